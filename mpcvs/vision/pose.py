@@ -1,7 +1,9 @@
 """Pose of a known target from its image points (perspective-n-point, OpenCV).
 
 ``cv2.solvePnP`` with the IPPE solver for planar targets (the iterative solver otherwise), refined
-by Levenberg-Marquardt on the reprojection error.
+by Levenberg-Marquardt on the reprojection error. OpenCV's IPPE returns NaN for some exact
+configurations (a square turned by almost pi about the optical axis); SQPnP and the iterative
+solver are then tried, and the finite solution with the smallest reprojection error is kept.
 """
 
 from __future__ import annotations
@@ -40,11 +42,28 @@ def estimate_pose(target_points: np.ndarray, pixels: np.ndarray,
     img = np.ascontiguousarray(pixels, dtype=np.float64).reshape(-1, 2)
     if obj.shape[0] < 4 or obj.shape[0] != img.shape[0]:
         raise GeometryError(f"pose estimation needs N >= 4 matching points, got {obj.shape[0]} and {img.shape[0]}")
-    flag = cv2.SOLVEPNP_IPPE if _is_planar(obj) else cv2.SOLVEPNP_ITERATIVE
-    ok, rvec, tvec = cv2.solvePnP(obj, img, camera.matrix, None, flags=flag)
-    if not ok:
-        raise GeometryError("OpenCV found no pose for these points")
-    rvec, tvec = cv2.solvePnPRefineLM(obj, img, camera.matrix, None, rvec, tvec)
-    cMo = homogeneous(rotation_from_thetau(rvec.ravel()), tvec.ravel())
-    residual = camera.project(transform_points(cMo, obj)) - img
-    return cMo, float(np.max(np.linalg.norm(residual, axis=1)))
+    if not (np.isfinite(obj).all() and np.isfinite(img).all()):
+        raise GeometryError("pose estimation needs finite target points and pixels")
+    first = cv2.SOLVEPNP_IPPE if _is_planar(obj) else cv2.SOLVEPNP_ITERATIVE
+    best: tuple[float, np.ndarray] | None = None
+    for flag in (first, cv2.SOLVEPNP_SQPNP, cv2.SOLVEPNP_ITERATIVE):
+        try:
+            ok, rvec, tvec = cv2.solvePnP(obj, img, camera.matrix, None, flags=flag)
+            if ok and np.isfinite(rvec).all() and np.isfinite(tvec).all():
+                rvec, tvec = cv2.solvePnPRefineLM(obj, img, camera.matrix, None, rvec, tvec)
+        except cv2.error:
+            continue
+        if not (ok and np.isfinite(rvec).all() and np.isfinite(tvec).all()):
+            continue
+        cMo = homogeneous(rotation_from_thetau(rvec.ravel()), tvec.ravel())
+        points = transform_points(cMo, obj)
+        if (points[:, 2] <= 0).any():
+            continue
+        residual = float(np.max(np.linalg.norm(camera.project(points) - img, axis=1)))
+        if best is None or residual < best[0]:
+            best = (residual, cMo)
+        if residual < 1e-6:
+            break
+    if best is None:
+        raise GeometryError(f"OpenCV found no pose for these {obj.shape[0]} points (degenerate target or pixels?)")
+    return best[1], best[0]
