@@ -38,13 +38,12 @@ def main() -> None:
     sc = scenario()
     for interaction in ("current", "desired", "mean"):
         law = mpcvs.IBVS(interaction=interaction)
-        rng = np.random.default_rng(0)
-        camera, factors = sc.controller_view(rng)
-        law.reset(sc.task(camera, factors))
+        camera, _, _ = sc.controller_view()
+        law.reset(sc.servo_task(camera))
         cMo = sc.initial_pose
         points = mpcvs.geometry.transform_points(cMo, sc.target_points)
         obs = Observation(time=0.0, pixels=sc.camera.project(points), depths=points[:, 2], cMo=cMo,
-                          points=points, wMc=mpcvs.geometry.pose_inverse(cMo), previous_twist=np.zeros(6))
+                          points=points, wMc=mpcvs.geometry.pose_inverse(cMo), previous_control=np.zeros(6))
         us = median_us(lambda: law.step(obs), repeats=15, inner=2000)
         print(f"ibvs-{interaction:8s} step (4 points, pinv)     median {us:8.2f} us   [{law._function.backend}]")
     law = mpcvs.IBVS()

@@ -5,13 +5,14 @@ camera, its motion and the visual features, run by one simulation harness.
 
 Conventions: twists are ``[vx, vy, vz, wx, wy, wz]`` in the camera frame; the error is
 ``e = s - s*`` and the proportional law ``xi = -lambda L^+ e``; ``cMo`` is the pose of the object
-frame in the camera frame.
+frame in the camera frame. Data flow: plant -> sensor -> estimators -> controller (on a feature
+task) -> command in the plant's control space -> plant (saturating like a real drive) -> run.
 """
 
 __version__ = "0.1.0"
 
 from .camera import PinholeCamera
-from .constraints import Constraints
+from .constraints import Constraints, ControlSpace
 from .controller import Command, Controller, Observation, ServoTask, Status
 from .errors import (
     CompilationError,
@@ -21,10 +22,14 @@ from .errors import (
     ScenarioError,
     SolverError,
 )
-from .laws import IBVS, PBVS, AdaptiveGain
+from .features import FeatureSet, ImagePoints, PoseFeatures, Task, View
+from .laws import IBVS, PBVS, AdaptiveGain, ProportionalLaw
 from .mpc import MpcWeights, Nmpc, QpMpc
 from .sim import (
+    Estimation,
+    FreeCamera,
     Metrics,
+    Plant,
     Noise,
     Run,
     Scenario,
@@ -41,6 +46,16 @@ __all__ = [
     "__version__",
     "PinholeCamera",
     "Constraints",
+    "ControlSpace",
+    "FeatureSet",
+    "ImagePoints",
+    "PoseFeatures",
+    "Task",
+    "View",
+    "ProportionalLaw",
+    "Estimation",
+    "FreeCamera",
+    "Plant",
     "Command",
     "Controller",
     "Observation",

@@ -155,13 +155,19 @@ class PinholeCamera:
         """True for each pixel inside the image rectangle shrunk by ``margin`` pixels."""
         return self.border_distance(pixels) >= margin
 
-    def perturbed(self, rng: np.random.Generator, relative_focal: float, principal_px: float) -> "PinholeCamera":
+    def perturbed(self, focal_rng: np.random.Generator, principal_rng: np.random.Generator,
+                  relative_focal: float, principal_px: float) -> "PinholeCamera":
         """A camera whose focal lengths and principal point are off by random amounts.
 
-        The focal lengths are multiplied by ``1 + relative_focal * N(0, 1)`` and the principal point
-        moves by ``principal_px * N(0, 1)`` pixels; used to simulate a calibration error.
+        The focal lengths are multiplied by ``1 + relative_focal * N(0, 1)`` (drawn from
+        ``focal_rng``) and the principal point moves by ``principal_px * N(0, 1)`` pixels (drawn from
+        ``principal_rng``); used to simulate a calibration error. Raises ConfigurationError when a
+        drawn focal length is not positive.
         """
-        df = 1.0 + relative_focal * rng.standard_normal(2)
-        dc = principal_px * rng.standard_normal(2)
+        df = 1.0 + relative_focal * focal_rng.standard_normal(2)
+        dc = principal_px * principal_rng.standard_normal(2)
+        if (df <= 0).any():
+            raise ConfigurationError(f"relative focal error {relative_focal!r} drew focal factors {df.tolist()}, "
+                                     "not all positive")
         return PinholeCamera(fx=self.fx * df[0], fy=self.fy * df[1], u0=self.u0 + dc[0],
                              v0=self.v0 + dc[1], width=self.width, height=self.height, skew=self.skew)

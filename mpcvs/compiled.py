@@ -9,17 +9,26 @@ ctypes on preallocated NumPy buffers: about a microsecond per call.
 Without a C compiler (or with ``backend="casadi"``) the same object evaluates the Function through
 CasADi instead; results are identical, only slower. ``MPCVS_CACHE_DIR`` overrides the cache folder
 and ``CC`` the compiler.
+
+Inputs and outputs are reached by the names the Function declares (``f.input("pixels")``,
+``f.output("twist")``), never by position. :func:`compiled` memoizes a *builder*: a pure function
+of its arguments that returns the Function; the in-process cache key is derived from the builder and
+the full structure of its arguments (:func:`fingerprint`), so a key cannot forget a parameter, and
+the on-disk cache is keyed by the hash of the generated source.
 """
 
 from __future__ import annotations
 
 import ctypes
+import dataclasses
+import enum
 import hashlib
 import os
 import shutil
 import subprocess
 import sysconfig
 import tempfile
+import types
 import warnings
 from dataclasses import dataclass
 from pathlib import Path
@@ -30,7 +39,8 @@ import numpy as np
 
 from .errors import CompilationError
 
-__all__ = ["CompiledFunction", "compiled", "compile_library", "cache_dir", "c_compiler"]
+__all__ = ["CompiledFunction", "compiled", "compile_library", "cache_dir", "c_compiler", "fingerprint",
+           "generated_source"]
 
 Backend = Literal["auto", "c", "casadi"]
 _C_FLAGS = ("-fPIC", "-shared")
@@ -82,6 +92,15 @@ def compile_library(source: str, name: str, optimization: str = "-O2") -> Path:
     return library
 
 
+def generated_source(functions: Sequence[ca.Function], options: dict[str, Any] | None = None) -> str:
+    """C source of ``functions`` (CasADi's ``CodeGenerator``), as a string: nothing is written to
+    the working directory."""
+    generator = ca.CodeGenerator("mpcvs_generated.c", {"with_header": False, **(options or {})})
+    for function in functions:
+        generator.add(function)
+    return generator.dump()
+
+
 @dataclass(frozen=True)
 class NativeCode:
     """A compiled, loaded Function: its C symbol and the sizes of its work arrays."""
@@ -96,10 +115,9 @@ class NativeCode:
     @classmethod
     def build(cls, function: ca.Function) -> "NativeCode":
         """Generate C for ``function``, compile it (cached on disk) and load it."""
-        generator = ca.CodeGenerator(f"{function.name()}.c", {"with_header": False, "casadi_int": "long long int"})
-        generator.add(function)
         optimization = "-O2" if function.n_instructions() <= LARGE_FUNCTION else "-Og"
-        library = ctypes.CDLL(str(compile_library(generator.dump(), function.name(), optimization)))
+        source = generated_source([function], {"casadi_int": "long long int"})
+        library = ctypes.CDLL(str(compile_library(source, function.name(), optimization)))
         symbol = getattr(library, function.name())
         symbol.restype = ctypes.c_int
         return cls(symbol, library, function.sz_arg(), function.sz_res(), function.sz_iw(), function.sz_w())
@@ -140,6 +158,8 @@ class CompiledFunction:
             if function.nnz_in(i) != rows * cols:
                 raise ValueError(f"input {function.name_in(i)} of {function.name()} must be dense")
         self.output_shapes = [function.size_out(i) for i in range(function.n_out())]
+        self._in_index = {function.name_in(i): i for i in range(function.n_in())}
+        self._out_index = {function.name_out(i): i for i in range(function.n_out())}
         self.inputs = [np.zeros(r * c) for r, c in self.input_shapes]
         self.outputs = [np.zeros(function.nnz_out(i)) for i in range(function.n_out())]
         self.native: NativeCode | None = None
@@ -160,6 +180,27 @@ class CompiledFunction:
             self._w = np.zeros(max(n.sz_w, 1))
             self._w_ptr = self._w.ctypes.data_as(_DOUBLE_P)
 
+    def _index(self, table: dict[str, int], name: str | int, kind: str) -> int:
+        if isinstance(name, int):
+            return name
+        try:
+            return table[name]
+        except KeyError:
+            raise KeyError(f"{self.function.name()} has no {kind} {name!r} (it has {sorted(table)})") from None
+
+    def input(self, name: str) -> np.ndarray:
+        """The buffer of input ``name`` (write into it; column-major for matrices)."""
+        return self.inputs[self._index(self._in_index, name, "input")]
+
+    def output(self, name: str) -> np.ndarray:
+        """The buffer of output ``name`` after :meth:`evaluate` (reused by the next call)."""
+        return self.outputs[self._index(self._out_index, name, "output")]
+
+    def set(self, name: str, value: Any) -> None:
+        """Copy ``value`` into input ``name`` (matrices are stored column by column)."""
+        arr = np.asarray(value, dtype=float)
+        self.input(name)[:] = arr.ravel(order="F") if arr.ndim > 1 else arr
+
     def __call__(self, *values: Sequence[float] | np.ndarray) -> list[np.ndarray]:
         """Evaluate; positional ``values`` (if given) are copied into the inputs first."""
         for buffer, value in zip(self.inputs, values):
@@ -178,31 +219,70 @@ class CompiledFunction:
                 buffer[:] = value.nonzeros()
         return self.outputs
 
-    def output_matrix(self, index: int) -> np.ndarray:
-        """Dense output ``index`` reshaped to its matrix shape (a view on the buffer)."""
+    def output_matrix(self, name: str | int) -> np.ndarray:
+        """Dense output ``name`` reshaped to its matrix shape (a view on the buffer)."""
+        index = self._index(self._out_index, name, "output")
         rows, cols = self.output_shapes[index]
         return self.outputs[index].reshape((rows, cols), order="F")
 
-    def output_sparsity(self, index: int) -> tuple[tuple[int, int], np.ndarray, np.ndarray]:
+    def output_sparsity(self, name: str | int) -> tuple[tuple[int, int], np.ndarray, np.ndarray]:
         """``(shape, colind, row)``: the CSC pattern of output ``index`` (its buffer holds the
         nonzeros in this order, as ``scipy.sparse.csc_matrix((data, row, colind), shape)`` reads them)."""
-        sp = self.function.sparsity_out(index)
+        sp = self.function.sparsity_out(self._index(self._out_index, name, "output"))
         return (sp.size1(), sp.size2()), np.array(sp.colind(), dtype=np.int64), np.array(sp.row(), dtype=np.int64)
+
+
+def fingerprint(value: Any) -> Hashable:
+    """A hashable description of the whole structure of ``value``.
+
+    Numbers, strings, sequences, mappings, arrays (shape, type and bytes), enums, functions (module,
+    qualified name, defaults and closure), bound methods (their object and function), dataclasses
+    and plain objects (their type and every public attribute). Two values with equal fingerprints
+    build the same CasADi Function when given to the same pure builder.
+    """
+    if value is None or isinstance(value, (bool, int, float, str, bytes, complex)):
+        return (type(value).__name__, value)
+    if isinstance(value, enum.Enum):
+        return ("enum", type(value).__qualname__, value.name)
+    if isinstance(value, np.ndarray):
+        return ("array", value.shape, str(value.dtype), value.tobytes())
+    if isinstance(value, np.generic):
+        return ("scalar", str(value.dtype), value.item())
+    if isinstance(value, (list, tuple)):
+        return (type(value).__name__, tuple(fingerprint(v) for v in value))
+    if isinstance(value, (set, frozenset)):
+        return ("set", tuple(sorted(repr(fingerprint(v)) for v in value)))
+    if isinstance(value, dict):
+        return ("dict", tuple(sorted((repr(k), fingerprint(v)) for k, v in value.items())))
+    if isinstance(value, types.MethodType):
+        return ("method", fingerprint(value.__self__), value.__func__.__qualname__)
+    if isinstance(value, types.FunctionType):
+        closure = tuple(fingerprint(c.cell_contents) for c in value.__closure__ or ())
+        return ("function", value.__module__, value.__qualname__, fingerprint(value.__defaults__), closure)
+    if isinstance(value, type):
+        return ("class", value.__module__, value.__qualname__)
+    head = (type(value).__module__, type(value).__qualname__)
+    if dataclasses.is_dataclass(value):
+        return (*head, tuple((f.name, fingerprint(getattr(value, f.name))) for f in dataclasses.fields(value)))
+    if hasattr(value, "__dict__"):
+        return (*head, fingerprint({k: v for k, v in vars(value).items() if not k.startswith("_")}))
+    raise TypeError(f"cannot fingerprint a {type(value).__name__}")
 
 
 _BUILT: dict[Hashable, tuple[ca.Function, NativeCode | None]] = {}
 
 
-def compiled(key: Hashable, build: Callable[[], ca.Function], backend: Backend = "auto",
+def compiled(build: Callable[..., ca.Function], *args: Any, backend: Backend = "auto",
              sparse_outputs: bool = False) -> CompiledFunction:
-    """A :class:`CompiledFunction` of ``build()``, building and compiling once per ``key``.
+    """A :class:`CompiledFunction` of ``build(*args)``, built and compiled once per structure.
 
-    Later calls with the same key (in this process) reuse the Function and its loaded library and
-    only allocate fresh buffers, so a controller's ``reset`` costs microseconds, not a compilation.
+    ``build`` must be a pure function of its arguments. Later calls with arguments of the same
+    :func:`fingerprint` (in this process) reuse the Function and its loaded library and only
+    allocate fresh buffers, so a controller's ``reset`` costs microseconds, not a compilation.
     """
-    cache_key = (key, backend, sparse_outputs)
+    cache_key = (fingerprint(build), fingerprint(args), backend, sparse_outputs)
     if cache_key not in _BUILT:
-        first = CompiledFunction(build(), backend=backend, sparse_outputs=sparse_outputs)
+        first = CompiledFunction(build(*args), backend=backend, sparse_outputs=sparse_outputs)
         _BUILT[cache_key] = (first.function, first.native)
         return first
     function, native = _BUILT[cache_key]

@@ -14,7 +14,7 @@ import numpy as np
 
 from .errors import ConfigurationError
 
-__all__ = ["Constraints", "SOFTENABLE"]
+__all__ = ["Constraints", "ControlSpace", "SOFTENABLE", "scale_into_box"]
 
 #: The state constraints that can be made soft (inputs and rates are always hard).
 SOFTENABLE = ("fov", "depth", "workspace", "terminal")
@@ -112,3 +112,78 @@ class Constraints:
 
     def is_soft(self, name: str) -> bool:
         return name in self.soft
+
+
+def scale_into_box(vector: np.ndarray, bound: np.ndarray) -> tuple[np.ndarray, bool]:
+    r"""Scale ``vector`` so that every :math:`|v_i| \le \bar v_i`, keeping its direction:
+    :math:`v / \max(1, \max_i |v_i| / \bar v_i)`; also returns whether it was scaled."""
+    worst = float((np.abs(vector) / bound).max()) if vector.size else 0.0  # bounds are > 0
+    if not worst > 1.0 + 1e-9:
+        return vector, False
+    return vector / worst, True
+
+
+@dataclass(frozen=True)
+class ControlSpace:
+    """What a plant is commanded with: its name, components, bounds and rate limits.
+
+    A real drive saturates a command beyond its limits keeping its direction
+    (:meth:`saturate`): first the command is scaled into the bound box, then its change from the
+    previous period is scaled into the rate box (the result stays in the bound box, which is convex).
+
+    Attributes
+    ----------
+    name : str
+        What the control is (``"camera twist"``, ``"joint velocities"``).
+    labels : tuple of str
+        One name per component (``"vx"`` ...).
+    bound : (n,) array
+        Per-component bound on ``|u_i|`` (``inf`` for none).
+    rate : (n,) array
+        Per-component bound on ``|u_i(k) - u_i(k-1)|`` per control period (``inf`` for none).
+    """
+
+    name: str
+    labels: tuple[str, ...]
+    bound: np.ndarray
+    rate: np.ndarray
+
+    def __post_init__(self) -> None:
+        n = len(self.labels)
+        for field_name in ("bound", "rate"):
+            arr = np.asarray(getattr(self, field_name), dtype=float).reshape(-1)
+            if arr.shape != (n,) or np.isnan(arr).any() or (arr <= 0).any():
+                raise ConfigurationError(f"control.{field_name} = {getattr(self, field_name)!r}: must be {n} "
+                                         "numbers > 0 (inf for none)")
+            object.__setattr__(self, field_name, arr)
+        object.__setattr__(self, "_bounded", bool(np.isfinite(self.bound).any()))
+        object.__setattr__(self, "_rate_limited", bool(np.isfinite(self.rate).any()))
+
+    @classmethod
+    def camera_twist(cls, constraints: "Constraints") -> "ControlSpace":
+        """The free camera's control: the twist ``[vx, vy, vz, wx, wy, wz]`` with the bounds and
+        rate limits of ``constraints``."""
+        return cls("camera twist", ("vx", "vy", "vz", "wx", "wy", "wz"), constraints.twist_bound,
+                   constraints.twist_change_bound)
+
+    @property
+    def dimension(self) -> int:
+        return len(self.labels)
+
+    @property
+    def has_rate(self) -> bool:
+        return self._rate_limited
+
+    def saturate(self, command: np.ndarray, previous: np.ndarray) -> tuple[np.ndarray, bool]:
+        """``(applied, saturated)``: ``command`` as a drive with these limits applies it."""
+        applied, clipped = command, False
+        if self._bounded:
+            applied, clipped = scale_into_box(command, self.bound)
+        if self._rate_limited:
+            change, rate_clipped = scale_into_box(applied - previous, self.rate)
+            applied, clipped = previous + change, clipped or rate_clipped
+        return applied, clipped
+
+    def settings(self) -> dict[str, object]:
+        return {"name": self.name, "labels": list(self.labels), "bound": self.bound.tolist(),
+                "rate": self.rate.tolist()}

@@ -1,9 +1,11 @@
 """The interface every controller of mpcvs implements, classical or predictive.
 
 The harness (:func:`mpcvs.simulate`) calls :meth:`Controller.reset` once with the
-:class:`ServoTask` (what the controller is allowed to know about the task), then
-:meth:`Controller.step` once per control period with an :class:`Observation`; each step returns a
-:class:`Command`: the camera twist ``[vx, vy, vz, wx, wy, wz]`` in the camera frame, plus what the
+:class:`ServoTask` (what the controller is allowed to know about the task: the controller's camera
+model, the goal, the feature task, the plant's control space and the limits), then
+:meth:`Controller.step` once per control period with an :class:`Observation` (the measured pixels
+and what the estimators made of them); each step returns a :class:`Command`: the plant's control
+(for the free camera, the twist ``[vx, vy, vz, wx, wy, wz]`` in the camera frame), plus what the
 run records about the step (status, solve time, iterations, fallback used, interaction matrix).
 
 A controller never raises and never returns a non-finite twist during a run: a degenerate
@@ -20,7 +22,7 @@ from typing import Any
 import numpy as np
 
 from .camera import PinholeCamera
-from .constraints import Constraints
+from .constraints import Constraints, ControlSpace
 from .errors import ConfigurationError
 
 __all__ = ["Controller", "ServoTask", "Observation", "Command", "Status", "require"]
@@ -45,6 +47,12 @@ def require(condition: bool, name: str, value: Any, reason: str) -> None:
         raise ConfigurationError(f"{name} = {value!r}: {reason}")
 
 
+def _point_task() -> Any:
+    from .features.task import Task
+
+    return Task(["points"])
+
+
 @dataclass(frozen=True)
 class ServoTask:
     """What a controller knows about the task; built by the harness from a scenario.
@@ -55,17 +63,22 @@ class ServoTask:
         The controller's camera model (it differs from the true camera when the scenario
         simulates a calibration error).
     desired_pixels : ndarray (N, 2)
-        The features in the desired image, in pixels.
+        The target points in the desired image, in pixels.
     desired_depths : ndarray (N,)
         Depths of the points at the desired pose (used by the desired and mean L).
     cdMo : ndarray (4, 4)
-        Desired pose of the object in the camera frame (PBVS).
+        Desired pose of the target in the camera frame.
     target_points : ndarray (N, 3)
-        The target model, in the object frame.
+        The target model, in the target frame.
     dt : float
         Control period in seconds.
+    control : ControlSpace
+        The plant's control: its size, bounds and rate limits.
+    features : Task
+        The scenario's feature task (image points unless the scenario names others); a controller
+        with features of its own servoes those instead.
     constraints : Constraints
-        The limits the task must respect (image margin, depth, twist, rate, workspace).
+        The limits the task must respect (image margin, depth, workspace, terminal).
     """
 
     camera: PinholeCamera
@@ -74,6 +87,8 @@ class ServoTask:
     cdMo: np.ndarray
     target_points: np.ndarray
     dt: float
+    control: ControlSpace = field(default_factory=lambda: ControlSpace.camera_twist(Constraints()))
+    features: Any = field(default_factory=lambda: _point_task())
     constraints: Constraints = field(default_factory=Constraints)
 
     @property
@@ -83,25 +98,28 @@ class ServoTask:
 
 @dataclass
 class Observation:
-    """What the controller receives at one control step (arrays are reused between steps).
+    """What the controller receives at one control step (arrays may be reused between steps).
 
     Attributes
     ----------
     time : float
         Time since the start of the run (s).
     pixels : ndarray (N, 2)
-        Measured image points (with the scenario's pixel noise).
+        Measured image points (with the scenario's pixel noise); NaN where not ``visible``.
+    visible : ndarray (N,) of bool
+        Whether each point is in the image and in front of the camera.
     depths : ndarray (N,)
-        Depth estimates of the points (true depths times the scenario's depth error).
+        Depth estimates of the points (the scenario's depth estimator).
     cMo : ndarray (4, 4)
-        Estimated pose of the object in the camera frame (ground truth for now).
+        Estimate of the target pose in the camera frame (the scenario's pose estimator: PnP by
+        default); NaN when it could not be estimated or the controller does not need it.
     points : ndarray (N, 3)
         Estimated points in the camera frame: the measured pixels back-projected with the
-        controller's camera at the estimated depths.
+        controller's camera at the estimated depths (NaN when the controller does not need them).
     wMc : ndarray (4, 4)
-        Camera pose in the world (object) frame, from the robot's odometry.
-    previous_twist : ndarray (6,)
-        The twist applied during the previous period (zero at the start).
+        Camera pose in the world frame, from the robot's odometry.
+    previous_control : ndarray (n,)
+        The control applied during the previous period (zero at the start).
     """
 
     time: float
@@ -110,7 +128,12 @@ class Observation:
     cMo: np.ndarray
     points: np.ndarray
     wMc: np.ndarray
-    previous_twist: np.ndarray
+    previous_control: np.ndarray
+    visible: np.ndarray | None = None
+
+    def __post_init__(self) -> None:
+        if self.visible is None:
+            self.visible = np.isfinite(np.asarray(self.pixels, float)).all(axis=-1)
 
 
 @dataclass
@@ -119,8 +142,8 @@ class Command:
 
     Attributes
     ----------
-    twist : ndarray (6,)
-        Camera twist ``[vx, vy, vz, wx, wy, wz]`` in the camera frame; always finite.
+    control : ndarray (n,)
+        The plant's control (the camera twist for the free camera); always finite.
     status : str
         One of :class:`Status`.
     solve_time : float
@@ -128,14 +151,14 @@ class Command:
     iterations : int
         Solver iterations (0 for the classical laws).
     fallback : str
-        ``""`` when the controller's own answer was used, else which fallback produced ``twist``.
+        ``""`` when the controller's own answer was used, else which fallback produced ``control``.
     interaction : ndarray or None
-        The interaction matrix the controller used (2N x 6 or 6 x 6), for ``cond(L_hat)``.
+        The interaction matrix the controller used (k x 6), for ``cond(L_hat)``.
     message : str
         Details for a non-ok status.
     """
 
-    twist: np.ndarray
+    control: np.ndarray
     status: str = Status.OK
     solve_time: float = 0.0
     iterations: int = 0
@@ -156,9 +179,14 @@ class Controller(ABC):
 
     @abstractmethod
     def step(self, observation: Observation) -> Command:
-        """Compute the twist to apply during the next control period."""
+        """Compute the control to apply during the next control period."""
+
+    def needs(self, task: ServoTask) -> frozenset[str]:
+        """The estimates this controller reads on ``task`` (``"depth"``, ``"pose"``, ``"points"``:
+        the measured points back-projected at the estimated depths), so the harness computes only
+        those; the others are NaN in the observation."""
+        return frozenset({"depth", "pose", "points"})
 
     def settings(self) -> dict[str, Any]:
         """The controller's settings, for the run metadata (JSON-serializable)."""
         return {}
-

@@ -3,6 +3,12 @@
 A controller spec is a registered name, optionally followed by keyword arguments of its
 constructor: ``"ibvs-current"``, ``"ibvs-mean:gain=0.8,max_linear=0.2"``. Values are read as
 numbers, ``true``/``false``, ``inf`` or ``none`` where they look like one, else as strings.
+
+A controller defined in the user's own module is named ``"package.module:ClassName"`` (a
+:class:`~mpcvs.controller.Controller` subclass or a factory returning one), with keywords after a
+second colon: ``"mylab.servo:MyLaw:gain=2"``. Feature sets are given to any controller that takes
+``features=`` the same way: ``"ibvs-current:features=mylab.features:Centroid"`` (several joined
+by ``+``).
 """
 
 from __future__ import annotations
@@ -13,6 +19,7 @@ from typing import Any, Callable
 
 from .controller import Controller
 from .errors import ConfigurationError
+from .features.base import import_object
 from .laws import IBVS, PBVS
 from .mpc import MpcWeights, Nmpc, QpMpc
 
@@ -53,8 +60,13 @@ def _value(text: str) -> Any:
 
 
 def parse_spec(spec: str) -> tuple[str, dict[str, Any]]:
-    """``"name:key=value,..."`` -> ``(name, {key: value})``."""
+    """``"name:key=value,..."`` (or ``"module:Name:key=value,..."``) -> ``(name, {key: value})``."""
+    if not isinstance(spec, str):
+        raise ConfigurationError(f"controller spec {spec!r}: must be a string")
     name, _, rest = spec.partition(":")
+    attribute = rest.split(":", 1)[0]
+    if attribute and "=" not in attribute and "," not in attribute:  # "package.module:Name[:kwargs]"
+        name, rest = f"{name}:{attribute}", rest[len(attribute) + 1:]
     kwargs: dict[str, Any] = {}
     for item in filter(None, (p.strip() for p in rest.split(","))):
         key, sep, value = item.partition("=")
@@ -67,12 +79,22 @@ def parse_spec(spec: str) -> tuple[str, dict[str, Any]]:
 def make_controller(spec: str) -> Controller:
     """Build a controller from a spec (module docstring); errors name the spec and the problem."""
     name, kwargs = parse_spec(spec)
-    if name not in CONTROLLERS:
-        raise ConfigurationError(f"unknown controller {name!r}; available: {', '.join(sorted(CONTROLLERS))}")
+    if name in CONTROLLERS:
+        factory = CONTROLLERS[name].factory
+    elif ":" in name:
+        factory = import_object(name, "controller")
+        if not callable(factory):
+            raise ConfigurationError(f"controller = {name!r}: not a class or a factory")
+    else:
+        raise ConfigurationError(f"unknown controller {name!r}; available: {', '.join(sorted(CONTROLLERS))} "
+                                 "(or 'package.module:Name')")
     try:
-        return CONTROLLERS[name].factory(name=name if not kwargs else spec, **kwargs)
+        controller = factory(name=name if not kwargs else spec, **kwargs)
     except TypeError as exc:
         raise ConfigurationError(f"controller spec {spec!r}: {exc}") from None
+    if not isinstance(controller, Controller):
+        raise ConfigurationError(f"controller spec {spec!r}: {type(controller).__name__} is not a mpcvs Controller")
+    return controller
 
 
 register("ibvs-current", lambda **kw: IBVS(interaction="current", **kw),

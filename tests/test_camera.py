@@ -87,10 +87,9 @@ def test_border_distance_and_in_image_with_margin(seed002_camera):
 
 
 def test_perturbed_camera_applies_the_drawn_errors(seed002_camera):
-    draws = np.random.default_rng(7)
-    df = 1.0 + 0.05 * draws.standard_normal(2)
-    dc = 3.0 * draws.standard_normal(2)
-    cam = seed002_camera.perturbed(np.random.default_rng(7), 0.05, 3.0)
+    df = 1.0 + 0.05 * np.random.default_rng(7).standard_normal(2)
+    dc = 3.0 * np.random.default_rng(8).standard_normal(2)
+    cam = seed002_camera.perturbed(np.random.default_rng(7), np.random.default_rng(8), 0.05, 3.0)
     np.testing.assert_allclose([cam.fx, cam.fy, cam.u0, cam.v0],
                                [819.2 * df[0], 819.2 * df[1], 512 + dc[0], 512 + dc[1]], rtol=0, atol=1e-12)
     assert (cam.width, cam.height, cam.skew) == (1024, 1024, 0.0)

@@ -31,7 +31,7 @@ class ConstantTwist(Controller):
     def step(self, observation):
         self.observations.append((observation.time, observation.pixels.copy(), observation.depths.copy(),
                                   observation.points.copy()))
-        return Command(twist=self.twist.copy())
+        return Command(control=self.twist.copy())
 
 
 class Raising(ConstantTwist):
@@ -191,7 +191,7 @@ def test_no_noise_means_exact_measurements(square_scenario):
 def test_depth_error_multiplies_each_depth_by_a_factor_drawn_once(square_scenario):
     controller = ConstantTwist([0, 0, 0.01, 0, 0, 0])
     run = mpcvs.simulate(square_scenario(duration=1.0, noise=Noise(depth_error=0.2, seed=9)), controller)
-    expected = np.maximum(1.0 + 0.2 * np.random.default_rng(9).standard_normal(4), 0.1)
+    expected = np.maximum(1.0 + 0.2 * Noise(seed=9).streams()["depth"].standard_normal(4), 0.1)
     for k, (_, _, depths, _) in enumerate(controller.observations):
         np.testing.assert_allclose(depths / run.depths[k], expected, rtol=1e-12)
     # the desired depths the controller is given carry the same factors
@@ -205,7 +205,8 @@ def test_focal_error_changes_the_controller_camera_and_ibvs_still_converges(squa
     run = mpcvs.simulate(scenario, IBVS())
     true = scenario.camera.intrinsics
     controller_camera = run.meta["controller_camera"]
-    expected = scenario.camera.perturbed(np.random.default_rng(2), 0.03, 0.0)
+    streams = Noise(seed=2).streams()
+    expected = scenario.camera.perturbed(streams["focal"], streams["principal_point"], 0.03, 0.0)
     np.testing.assert_allclose(controller_camera, expected.intrinsics, rtol=1e-15)
     assert abs(controller_camera[0] - true[0]) > 1.0 and abs(controller_camera[1] - true[1]) > 1.0
     assert run.converged

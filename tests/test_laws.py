@@ -31,7 +31,7 @@ def observation(camera, cMo, target, *, time=0.0, depths=None, pixels=None) -> O
                        pixels=camera.project(points) if pixels is None else np.asarray(pixels, float),
                        depths=points[:, 2].copy() if depths is None else np.asarray(depths, float),
                        cMo=np.array(cMo, float), points=points, wMc=pose_inverse(cMo),
-                       previous_twist=np.zeros(6))
+                       previous_control=np.zeros(6))
 
 
 def make_task(camera, target, cdMo=DESIRED) -> ServoTask:
@@ -89,13 +89,13 @@ def test_ibvs_step_equals_numpy_pseudo_inverse(seed002_camera, interaction):
     command = stepped(IBVS(interaction=interaction, gain=0.7), seed002_camera)
     expected = ibvs_reference(INITIAL, DESIRED, mpcvs.square_target(0.2), 0.7, interaction)
     assert command.status == Status.OK
-    np.testing.assert_allclose(command.twist, expected, rtol=0, atol=1e-12)
+    np.testing.assert_allclose(command.control, expected, rtol=0, atol=1e-12)
 
 
 def test_ibvs_with_desired_depths_uses_z_star_in_the_current_matrix(seed002_camera):
     command = stepped(IBVS(depth="desired", gain=0.7), seed002_camera)
     expected = ibvs_reference(INITIAL, DESIRED, mpcvs.square_target(0.2), 0.7, depth="desired")
-    np.testing.assert_allclose(command.twist, expected, rtol=0, atol=1e-12)
+    np.testing.assert_allclose(command.control, expected, rtol=0, atol=1e-12)
     assert np.abs(expected - ibvs_reference(INITIAL, DESIRED, mpcvs.square_target(0.2), 0.7)).max() > 1e-3
 
 
@@ -120,17 +120,17 @@ def test_command_interaction_is_not_overwritten_by_the_next_step(seed002_camera)
 def test_ibvs_transpose_inversion(seed002_camera):
     command = stepped(IBVS(inversion="transpose", gain=0.3), seed002_camera)
     expected = ibvs_reference(INITIAL, DESIRED, mpcvs.square_target(0.2), 0.3, inversion="transpose")
-    np.testing.assert_allclose(command.twist, expected, rtol=0, atol=1e-12)
+    np.testing.assert_allclose(command.control, expected, rtol=0, atol=1e-12)
 
 
 def test_ibvs_exact_inverse_with_three_points(seed002_camera):
     command = stepped(IBVS(inversion="inverse", gain=0.6), seed002_camera, target=TRIANGLE)
     expected = ibvs_reference(INITIAL, DESIRED, TRIANGLE, 0.6, inversion="inverse")
     assert command.status == Status.OK
-    np.testing.assert_allclose(command.twist, expected, rtol=0, atol=1e-11)
+    np.testing.assert_allclose(command.control, expected, rtol=0, atol=1e-11)
     # with three points L is square: pinv and inverse agree
     pinv = stepped(IBVS(gain=0.6), seed002_camera, target=TRIANGLE)
-    np.testing.assert_allclose(pinv.twist, expected, rtol=0, atol=1e-11)
+    np.testing.assert_allclose(pinv.control, expected, rtol=0, atol=1e-11)
 
 
 def test_ibvs_inverse_with_four_points_is_refused_at_reset(seed002_camera):
@@ -143,7 +143,7 @@ def test_ibvs_inverse_with_four_points_is_refused_at_reset(seed002_camera):
 def test_pbvs_step_equals_the_closed_forms_of_seed002(seed002_camera, variant):
     command = stepped(PBVS(variant=variant, gain=0.8), seed002_camera)
     assert command.status == Status.OK
-    np.testing.assert_allclose(command.twist, pbvs_reference(variant, INITIAL, DESIRED, 0.8), rtol=0, atol=1e-12)
+    np.testing.assert_allclose(command.control, pbvs_reference(variant, INITIAL, DESIRED, 0.8), rtol=0, atol=1e-12)
 
 
 @pytest.mark.parametrize("make", [lambda b: IBVS(interaction="current", backend=b),
@@ -158,7 +158,7 @@ def test_c_and_casadi_backends_give_identical_twists(seed002_camera, make):
     ca_law.reset(make_task(seed002_camera, square))
     for cMo in (INITIAL, LATER):
         obs = observation(seed002_camera, cMo, square)
-        np.testing.assert_allclose(c_law.step(obs).twist, ca_law.step(obs).twist, rtol=1e-14, atol=1e-15)
+        np.testing.assert_allclose(c_law.step(obs).control, ca_law.step(obs).control, rtol=1e-14, atol=1e-15)
 
 
 # --------------------------------------------------------------------------- gain, saturation, smooth start
@@ -192,8 +192,8 @@ def test_ibvs_with_adaptive_gain_scales_the_unit_gain_twist_by_gain_of_error_nor
     f = PointFeatures.from_points(transform_points(INITIAL, square))
     fd = PointFeatures.from_points(transform_points(DESIRED, square))
     norm = np.linalg.norm(f.error(fd))
-    adaptive = stepped(IBVS(gain=gain), seed002_camera).twist
-    unit = stepped(IBVS(gain=1.0), seed002_camera).twist
+    adaptive = stepped(IBVS(gain=gain), seed002_camera).control
+    unit = stepped(IBVS(gain=1.0), seed002_camera).control
     np.testing.assert_allclose(adaptive, gain(norm) * unit, rtol=0, atol=1e-12)
     assert 0.4 < gain(norm) < 4.0 - 1e-3  # the gain actually adapted
 
@@ -202,8 +202,8 @@ def test_ibvs_with_adaptive_gain_scales_the_unit_gain_twist_by_gain_of_error_nor
 def test_saturation_keeps_the_direction_and_bounds_every_component(seed002_camera, make):
     limits = dict(max_linear=0.01, max_angular=0.02)
     bound = np.array([0.01] * 3 + [0.02] * 3)
-    free = stepped(make(gain=1.0), seed002_camera).twist
-    saturated = stepped(make(gain=1.0, **limits), seed002_camera).twist
+    free = stepped(make(gain=1.0), seed002_camera).control
+    saturated = stepped(make(gain=1.0, **limits), seed002_camera).control
     ratio = np.max(np.abs(free) / bound)
     assert ratio > 1.5  # the test case does saturate
     np.testing.assert_allclose(saturated, free / ratio, rtol=0, atol=1e-14)
@@ -211,7 +211,7 @@ def test_saturation_keeps_the_direction_and_bounds_every_component(seed002_camer
     cosine = saturated @ free / (np.linalg.norm(saturated) * np.linalg.norm(free))
     assert cosine == pytest.approx(1.0, abs=1e-12)
     # a twist within the bounds is left alone
-    loose = stepped(make(gain=1.0, max_linear=10.0, max_angular=10.0), seed002_camera).twist
+    loose = stepped(make(gain=1.0, max_linear=10.0, max_angular=10.0), seed002_camera).control
     np.testing.assert_allclose(loose, free, rtol=0, atol=0)
 
 
@@ -221,15 +221,15 @@ def test_ibvs_smooth_start_first_twist_is_zero_then_follows_the_smoothed_error(s
     law = IBVS(gain=gain, smooth_start=mu)
     law.reset(make_task(seed002_camera, square))
     first = law.step(observation(seed002_camera, INITIAL, square, time=0.0))
-    np.testing.assert_allclose(first.twist, np.zeros(6), rtol=0, atol=1e-15)
+    np.testing.assert_allclose(first.control, np.zeros(6), rtol=0, atol=1e-15)
     e0 = PointFeatures.from_points(transform_points(INITIAL, square)).error(
         PointFeatures.from_points(transform_points(DESIRED, square)))
     for t in (0.05, 0.4, 1.5):
         command = law.step(observation(seed002_camera, LATER, square, time=t))
         expected = ibvs_reference(LATER, DESIRED, square, gain, smoothed_offset=e0 * math.exp(-mu * t))
-        np.testing.assert_allclose(command.twist, expected, rtol=0, atol=1e-12)
+        np.testing.assert_allclose(command.control, expected, rtol=0, atol=1e-12)
     # long after the start the law is the plain one
-    late = law.step(observation(seed002_camera, LATER, square, time=60.0)).twist
+    late = law.step(observation(seed002_camera, LATER, square, time=60.0)).control
     np.testing.assert_allclose(late, ibvs_reference(LATER, DESIRED, square, gain), rtol=0, atol=1e-12)
 
 
@@ -240,7 +240,7 @@ def test_ibvs_smooth_start_reset_takes_a_new_e0(seed002_camera):
     law.step(observation(seed002_camera, INITIAL, square))
     law.reset(make_task(seed002_camera, square))
     first = law.step(observation(seed002_camera, LATER, square))
-    np.testing.assert_allclose(first.twist, np.zeros(6), rtol=0, atol=1e-15)
+    np.testing.assert_allclose(first.control, np.zeros(6), rtol=0, atol=1e-15)
 
 
 @pytest.mark.parametrize("variant", ["cdMc", "cMo"])
@@ -249,13 +249,13 @@ def test_pbvs_smooth_start_starts_from_zero_and_ends_as_plain_pbvs(seed002_camer
     law = PBVS(variant=variant, gain=0.8, smooth_start=3.0)
     law.reset(make_task(seed002_camera, square))
     first = law.step(observation(seed002_camera, INITIAL, square, time=0.0))
-    np.testing.assert_allclose(first.twist, np.zeros(6), rtol=0, atol=1e-15)
-    middle = law.step(observation(seed002_camera, LATER, square, time=0.2)).twist
+    np.testing.assert_allclose(first.control, np.zeros(6), rtol=0, atol=1e-15)
+    middle = law.step(observation(seed002_camera, LATER, square, time=0.2)).control
     if variant == "cdMc":  # v = -lambda R^T (t - t0 e^{-mu t}) does not involve L_theta_u
         cdMc, cdMc0 = DESIRED @ np.linalg.inv(LATER), DESIRED @ np.linalg.inv(INITIAL)
         expected_v = -0.8 * cdMc[:3, :3].T @ (cdMc[:3, 3] - cdMc0[:3, 3] * math.exp(-0.6))
         np.testing.assert_allclose(middle[:3], expected_v, rtol=0, atol=1e-12)
-    late = law.step(observation(seed002_camera, LATER, square, time=60.0)).twist
+    late = law.step(observation(seed002_camera, LATER, square, time=60.0)).control
     np.testing.assert_allclose(late, pbvs_reference(variant, LATER, DESIRED, 0.8), rtol=0, atol=1e-12)
 
 
@@ -314,7 +314,7 @@ def _direct_task(camera, desired_pixels, desired_depths):
 def _direct_observation(pixels, depths, time=0.0):
     n = len(depths)
     return Observation(time=time, pixels=np.asarray(pixels, float), depths=np.asarray(depths, float),
-                       cMo=np.eye(4), points=np.zeros((n, 3)), wMc=np.eye(4), previous_twist=np.zeros(6))
+                       cMo=np.eye(4), points=np.zeros((n, 3)), wMc=np.eye(4), previous_control=np.zeros(6))
 
 
 def _minimum_norm_twist(camera, pixels, depths, desired_pixels, desired_depths, interaction, gain=0.5):
@@ -341,9 +341,9 @@ def test_singular_interaction_gives_the_minimum_norm_least_squares_twist(seed002
     expected, l_hat = _minimum_norm_twist(seed002_camera, pixels, depths, desired, depths, interaction)
     assert np.linalg.matrix_rank(l_hat) < 6
     assert command.status == Status.SINGULAR
-    assert np.isfinite(command.twist).all()
-    np.testing.assert_allclose(command.twist, expected, rtol=0, atol=1e-12)
-    assert np.linalg.norm(command.twist) > 1e-4
+    assert np.isfinite(command.control).all()
+    np.testing.assert_allclose(command.control, expected, rtol=0, atol=1e-12)
+    assert np.linalg.norm(command.control) > 1e-4
 
 
 def test_singular_interaction_with_smooth_start_uses_the_smoothed_error(seed002_camera):
@@ -355,14 +355,14 @@ def test_singular_interaction_with_smooth_start_uses_the_smoothed_error(seed002_
     law.reset(_direct_task(seed002_camera, desired, depths))
     first = law.step(_direct_observation(start, depths, time=0.0))
     assert first.status == Status.SINGULAR
-    np.testing.assert_allclose(first.twist, np.zeros(6), rtol=0, atol=1e-15)
+    np.testing.assert_allclose(first.control, np.zeros(6), rtol=0, atol=1e-15)
     command = law.step(_direct_observation(later, depths, time=0.2))
     m0 = seed002_camera.to_normalized(np.array(start, float))
     m, md = (seed002_camera.to_normalized(np.array(p, float)) for p in (later, desired))
     l_hat = PointFeatures(m, depths).interaction()
     smoothed = (m - md).ravel() - (m0 - md).ravel() * math.exp(-0.4)
     assert command.status == Status.SINGULAR
-    np.testing.assert_allclose(command.twist, -0.5 * np.linalg.pinv(l_hat, rcond=1e-10) @ smoothed,
+    np.testing.assert_allclose(command.control, -0.5 * np.linalg.pinv(l_hat, rcond=1e-10) @ smoothed,
                                rtol=0, atol=1e-12)
 
 
@@ -375,7 +375,7 @@ def test_point_estimated_behind_the_camera_gives_invalid_input_and_zero_twist(se
     depths[2] = bad_depth
     command = stepped(IBVS(interaction=interaction), seed002_camera, depths=depths)
     assert command.status == Status.INVALID_INPUT
-    np.testing.assert_array_equal(command.twist, np.zeros(6))
+    np.testing.assert_array_equal(command.control, np.zeros(6))
 
 
 def test_ibvs_desired_ignores_the_estimated_depths(seed002_camera):
@@ -383,7 +383,7 @@ def test_ibvs_desired_ignores_the_estimated_depths(seed002_camera):
     depths = -np.ones(4)
     command = stepped(IBVS(interaction="desired"), seed002_camera, depths=depths)
     assert command.status == Status.OK
-    np.testing.assert_allclose(command.twist, ibvs_reference(INITIAL, DESIRED, square, 0.5, "desired"), rtol=0, atol=1e-12)
+    np.testing.assert_allclose(command.control, ibvs_reference(INITIAL, DESIRED, square, 0.5, "desired"), rtol=0, atol=1e-12)
 
 
 def test_pbvs_non_finite_pose_gives_invalid_input_and_zero_twist(seed002_camera):
@@ -394,7 +394,7 @@ def test_pbvs_non_finite_pose_gives_invalid_input_and_zero_twist(seed002_camera)
     obs.cMo[0, 3] = np.nan
     command = law.step(obs)
     assert command.status == Status.INVALID_INPUT
-    np.testing.assert_array_equal(command.twist, np.zeros(6))
+    np.testing.assert_array_equal(command.control, np.zeros(6))
 
 
 def test_ibvs_never_returns_a_non_finite_twist(seed002_camera):
@@ -413,7 +413,7 @@ def test_ibvs_never_returns_a_non_finite_twist(seed002_camera):
             pixels[rng.integers(4), rng.integers(2)] = np.nan
         for law in laws:
             command = law.step(_direct_observation(pixels, depths))
-            assert np.isfinite(command.twist).all(), (law.name, pixels, depths)
+            assert np.isfinite(command.control).all(), (law.name, pixels, depths)
             assert command.status in Status.ALL
             if not np.isfinite(pixels).all():
                 assert command.status != Status.OK

@@ -125,19 +125,19 @@ def test_twist_and_rate_bounds_hold_at_every_step(problems_dir):
     sc = mpcvs.load_scenario(problems_dir / "twist-limits.toml")
     bound = sc.constraints.twist_bound
     change = sc.constraints.twist_change_bound
-    unsaturated = mpcvs.simulate(sc, make_controller("ibvs-current"))
-    assert (np.abs(unsaturated.twist) > bound).any()
-    saturated = mpcvs.simulate(sc, make_controller("ibvs-current:max_linear=0.2,max_angular=0.3"))
-    assert (np.abs(saturated.twist) <= bound + 1e-12).all()
-    from_rest = np.diff(np.vstack([np.zeros(6), saturated.twist[:-1]]), axis=0)
-    assert (np.abs(from_rest) > change + 1e-9).any()
-    for spec in ("qp-mpc", "qp-mpc-daqp", "nmpc-ipopt", "nmpc-fatrop", "nmpc-rti"):
-        run = mpcvs.simulate(sc, make_controller(spec))
+    # the classical law ignores the limits: the plant's drive saturates what it commands
+    classical = mpcvs.simulate(sc, make_controller("ibvs-current"))
+    assert (np.abs(classical.control) > bound).any()
+    assert classical.meta["metrics"]["saturated_steps"] > 0
+    for spec in ("ibvs-current", "qp-mpc", "qp-mpc-daqp", "nmpc-ipopt", "nmpc-fatrop", "nmpc-rti"):
+        run = classical if spec == "ibvs-current" else mpcvs.simulate(sc, make_controller(spec))
         applied = run.twist[:-1]
         steps = np.diff(np.vstack([np.zeros(6), applied]), axis=0)
         assert (np.abs(applied) <= bound + 1e-12).all(), spec
         assert (np.abs(steps) <= change + 1e-9).all(), spec
         assert run.converged, spec
+        if spec != "ibvs-current":  # the predictive controllers keep the limits themselves
+            assert not run.saturated.any(), spec
 
 
 @pytest.mark.parametrize("spec", ["qp-mpc", "nmpc-ipopt"])
@@ -220,11 +220,11 @@ def test_infeasible_hard_constraints_fall_back_with_finite_commands(seed002_came
 
 def test_fallback_chain_order(seed002_camera):
     sc = rotation_scenario(seed002_camera, constraints=mpcvs.Constraints(max_linear=0.1, max_angular=0.2))
-    task = sc.task(sc.camera, np.ones(4))
+    task = sc.servo_task(sc.camera)
     chain = FallbackChain(task)
     points = transform_points(sc.initial_pose, sc.target_points)
     obs = Observation(time=0.0, pixels=sc.camera.project(points), depths=points[:, 2], cMo=sc.initial_pose,
-                      points=points, wMc=pose_inverse(sc.initial_pose), previous_twist=np.zeros(6))
+                      points=points, wMc=pose_inverse(sc.initial_pose), previous_control=np.zeros(6))
     plan = np.arange(14.0).reshape(2, 7)
     np.testing.assert_array_equal(chain.command(obs, plan)[0], plan[0, :6])
     assert chain.command(obs, plan)[1] == "previous_plan"

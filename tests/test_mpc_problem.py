@@ -33,7 +33,7 @@ def scenario(camera: mpcvs.PinholeCamera) -> mpcvs.Scenario:
 def observation_at(sc: mpcvs.Scenario, cMo: np.ndarray, previous: np.ndarray) -> Observation:
     points = transform_points(cMo, sc.target_points)
     return Observation(time=0.0, pixels=sc.camera.project(points), depths=points[:, 2].copy(), cMo=cMo,
-                       points=points, wMc=pose_inverse(cMo), previous_twist=previous)
+                       points=points, wMc=pose_inverse(cMo), previous_control=previous)
 
 
 def condensed_linearization(problem, z0: np.ndarray, plan: np.ndarray, params: np.ndarray):
@@ -77,7 +77,7 @@ def condensed_linearization(problem, z0: np.ndarray, plan: np.ndarray, params: n
 def test_condensed_qp_equals_the_linearized_nlp(seed002_camera, model):
     sc = scenario(seed002_camera)
     problem = problem_for(model, 4, 5, sc.constraints)
-    task = sc.task(sc.camera, np.ones(4))
+    task = sc.servo_task(sc.camera)
     rng = np.random.default_rng(3)
     obs = observation_at(sc, sc.initial_pose, previous=rng.normal(scale=0.05, size=6))
     weights = MpcWeights(rate=0.3, reference_gain=0.8).vector(task.dt)
@@ -113,7 +113,7 @@ def test_global_model_predicts_the_plant_exactly(seed002_camera):
     """Under a constant twist the global model's predicted features equal the simulator's."""
     sc = scenario(seed002_camera)
     problem = problem_for(GlobalModel(points="true"), 4, 6, sc.constraints)
-    task = sc.task(sc.camera, np.ones(4))
+    task = sc.servo_task(sc.camera)
     twist = np.array([0.05, -0.02, 0.1, 0.2, -0.1, 0.3])
     obs = observation_at(sc, sc.initial_pose, previous=np.zeros(6))
     initial = CompiledFunction(problem.initial_function(), backend="casadi")
@@ -167,7 +167,7 @@ def test_warm_start_shift_moves_every_stage_block_by_one(seed002_camera):
 def test_bounds_follow_the_task(seed002_camera):
     sc = scenario(seed002_camera)
     problem = problem_for(LocalModel(), 4, 3, sc.constraints)
-    b = problem.bounds(sc.task(sc.camera, np.ones(4)))
+    b = problem.bounds(sc.servo_task(sc.camera))
     np.testing.assert_array_equal(b["path_lo"][:8], [20.0] * 8)
     np.testing.assert_array_equal(b["path_hi"][:8], [1004.0] * 8)
     np.testing.assert_array_equal(b["w_hi"][:6], [0.5] * 3 + [0.8] * 3)
@@ -177,6 +177,5 @@ def test_bounds_follow_the_task(seed002_camera):
 
 
 def test_a_margin_that_leaves_no_image_is_rejected(seed002_camera):
-    sc = scenario(seed002_camera).with_changes(constraints=mpcvs.Constraints(margin_px=600))
-    with pytest.raises(mpcvs.ConfigurationError, match="margin_px"):
-        mpcvs.simulate(sc, mpcvs.QpMpc())
+    with pytest.raises(mpcvs.ScenarioError, match="margin_px"):
+        scenario(seed002_camera).with_changes(constraints=mpcvs.Constraints(margin_px=600))

@@ -25,7 +25,7 @@ class ConstantTwist(Controller):
         pass
 
     def step(self, observation):
-        return Command(twist=self.twist.copy())
+        return Command(control=self.twist.copy())
 
 
 def leftovers(folder, keep):
@@ -183,15 +183,23 @@ def test_margin_violation_of_a_run_that_stays_in_the_image(square_scenario):
 
 
 def test_twist_bound_and_change_excess(square_scenario):
+    """The law ignores the limits; the plant's drive saturates its commands (keeping their
+    direction), so the applied twist keeps them and every saturated step is counted."""
     scenario = square_scenario(initial=((0.08, -0.06, 0.8), (5, -5, 50)),
                                constraints=Constraints(max_linear=0.01, max_angular_change=0.05))
-    run = mpcvs.simulate(scenario, IBVS())  # the law ignores the constraints
-    applied = run.twist[:-1]
+    run = mpcvs.simulate(scenario, IBVS())
+    commanded, applied = run.control[:-1], run.twist[:-1]
     m = compute_metrics(run)
-    assert m.twist_bound_excess == pytest.approx(max(0.0, np.abs(applied[:, :3]).max() - 0.01), rel=1e-12)
+    assert np.abs(commanded[:, :3]).max() > 0.05  # what the law asked for
+    assert m.twist_bound_excess == pytest.approx(max(0.0, np.abs(applied[:, :3]).max() - 0.01), abs=1e-15)
     changes = np.diff(np.vstack([np.zeros(6), applied]), axis=0)
-    assert m.twist_change_excess == pytest.approx(np.abs(changes[:, 3:]).max() - 0.05, rel=1e-12)
-    assert m.twist_bound_excess > 0 and m.twist_change_excess > 0
+    assert m.twist_change_excess == pytest.approx(max(0.0, np.abs(changes[:, 3:]).max() - 0.05), abs=1e-15)
+    assert m.twist_bound_excess < 1e-15 and m.twist_change_excess < 1e-15
+    assert m.saturated_steps == int(run.saturated[:-1].sum()) > 0
+    # each saturated command is the commanded one scaled (direction kept) ...
+    k = int(np.argmax(run.saturated[:-1] & (np.abs(applied[:, :3]).max(axis=1) > 0.0099)))
+    ratio = applied[k] / commanded[k]
+    np.testing.assert_allclose(ratio, ratio[0], rtol=1e-9)
 
 
 def test_workspace_excess(square_scenario):

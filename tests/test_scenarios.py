@@ -14,7 +14,7 @@ import mpcvs
 import mpcvs.registry
 from mpcvs import ScenarioError
 from mpcvs.geometry import transform_points
-from mpcvs.sim.scenario import scenario_from_dict
+from mpcvs.sim.loader import scenario_from_dict
 
 PROBLEMS = sorted((Path(__file__).resolve().parent.parent / "problems").glob("*.toml"))
 

@@ -25,6 +25,7 @@ import numpy as np
 from ..features.points import interaction_estimate, point_interaction_matrix
 from ..geometry import transform_points
 from ..sim.scenario import Scenario
+from ..sim.settings import noise_streams
 
 __all__ = ["LocalStability", "closed_loop_at_goal", "local_stability"]
 
@@ -66,18 +67,19 @@ def local_stability(scenario: Scenario, interaction: str = "current", gain: floa
                     seed: int | None = None) -> LocalStability:
     """Local stability at the goal of IBVS with ``interaction`` on ``scenario``.
 
-    The controller's view (camera model and depth factors) is drawn from the scenario's noise
-    settings as :func:`mpcvs.simulate` draws it (same ``seed``, by default the scenario's).
+    The controller's view (camera model and depth estimates at the goal) is drawn from the
+    scenario's noise settings as :func:`mpcvs.simulate` draws it (same ``seed``, by default the
+    scenario's).
     """
-    rng = np.random.default_rng(scenario.noise.seed if seed is None else seed)
-    camera, factors = scenario.controller_view(rng)
+    streams = noise_streams(scenario.noise.seed if seed is None else seed)
+    camera, depth_estimator, _ = scenario.controller_view(streams)
     points = transform_points(scenario.desired_pose, scenario.target_points)
     true = point_interaction_matrix(points[:, 0] / points[:, 2], points[:, 1] / points[:, 2], points[:, 2])
     # the controller reads the features through its own camera: s_c = A_c^-1 A m
     to_controller = np.linalg.solve(camera.pixel_jacobian, scenario.camera.pixel_jacobian)
     true = np.kron(np.eye(scenario.n_points), to_controller) @ true
     seen = camera.to_normalized(scenario.desired_pixels())
-    believed = point_interaction_matrix(seen[:, 0], seen[:, 1], points[:, 2] * factors)
+    believed = point_interaction_matrix(seen[:, 0], seen[:, 1], depth_estimator.estimate(points[:, 2]))
     # at the goal the current and desired features coincide: all three choices give the same L_hat
     estimate = interaction_estimate(interaction, believed, believed)
     return closed_loop_at_goal(true, estimate, gain, scenario.simulation.dt)

@@ -1,7 +1,9 @@
-"""Visual features: image points and PBVS pose features, with their interaction matrices."""
+"""Visual features as feature sets (value, interaction matrix, error), and the task that stacks them."""
 
+from .base import FEATURES, FeatureSet, View, register_feature, resolve_feature, wrap_angle
 from .points import (
     INTERACTION_CHOICES,
+    ImagePoints,
     PointFeatures,
     depth_interaction_matrix,
     interaction_estimate,
@@ -9,9 +11,20 @@ from .points import (
     point_interaction_matrix,
     stack_points,
 )
-from .pose import PBVS_VARIANTS, pose_features, pose_interaction, thetau_interaction
+from .pose import PBVS_VARIANTS, PoseFeatures, pose_features, pose_interaction, thetau_interaction
+from .task import Task, as_task
 
 __all__ = [
+    "FEATURES",
+    "FeatureSet",
+    "View",
+    "register_feature",
+    "resolve_feature",
+    "wrap_angle",
+    "Task",
+    "as_task",
+    "ImagePoints",
+    "PoseFeatures",
     "INTERACTION_CHOICES",
     "PointFeatures",
     "depth_interaction_matrix",

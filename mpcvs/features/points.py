@@ -28,6 +28,7 @@ import numpy as np
 
 from ..backend import ops_for
 from ..camera import Intrinsics
+from .base import FeatureSet, View, register_feature
 
 __all__ = [
     "point_interaction_rows",
@@ -39,6 +40,7 @@ __all__ = [
     "PointFeatures",
     "INTERACTION_CHOICES",
     "interaction_estimate",
+    "ImagePoints",
 ]
 
 Interaction = Literal["current", "desired", "mean"]
@@ -157,3 +159,23 @@ class PointFeatures:
     def interaction(self) -> np.ndarray:
         """L (2N x 6) at the current coordinates and depths."""
         return point_interaction_matrix(self.normalized[:, 0], self.normalized[:, 1], self.depths)
+
+
+class ImagePoints(FeatureSet):
+    r"""The N image points as a feature set: :math:`s = (x_1, y_1, \dots, x_N, y_N)`, the stacked
+    point interaction matrix of the module docstring (ViSP ``vpFeaturePoint``, stacked)."""
+
+    name = "points"
+    needs = frozenset({"depth"})
+
+    def dimension(self, n_points: int) -> int:
+        return 2 * n_points
+
+    def value(self, view: View, goal: View) -> Any:
+        return stack_points(view.x, view.y)
+
+    def interaction(self, view: View, goal: View) -> Any:
+        return point_interaction_matrix(view.x, view.y, view.z)
+
+
+register_feature("points", ImagePoints)

@@ -36,9 +36,11 @@ from __future__ import annotations
 from typing import Any, Literal
 
 from ..backend import ops_for
+from ..errors import ConfigurationError
+from .base import FeatureSet, View, register_feature
 from ..geometry import pose_inverse, skew, so3_left_jacobian_inverse, thetau_from_rotation
 
-__all__ = ["PBVS_VARIANTS", "PbvsVariant", "thetau_interaction", "pose_features", "pose_interaction"]
+__all__ = ["PBVS_VARIANTS", "PbvsVariant", "thetau_interaction", "pose_features", "pose_interaction", "PoseFeatures"]
 
 PbvsVariant = Literal["cdMc", "cMo"]
 PBVS_VARIANTS: tuple[str, ...] = ("cdMc", "cMo")
@@ -78,3 +80,44 @@ def pose_interaction(variant: PbvsVariant, cMo: Any, cdMo: Any) -> Any:
         t = ops.vector([cMo[0, 3], cMo[1, 3], cMo[2, 3]])
         return ops.block([[-ops.eye(3), skew(t)], [zero, l_thetau]])
     raise ValueError(f"PBVS variant must be one of {PBVS_VARIANTS}, got {variant!r}")
+
+
+class PoseFeatures(FeatureSet):
+    r"""The PBVS features of one variant (module docstring) as a feature set: 6 components,
+    :math:`(t, \theta u)`, from the estimated pose :math:`{}^cM_o` and the goal's :math:`{}^{c^*}M_o`.
+
+    Parameters
+    ----------
+    variant : {"cdMc", "cMo"}
+    selection, weight
+        As for :class:`~mpcvs.features.base.FeatureSet`.
+    """
+
+    name = "pose"
+    needs = frozenset({"pose"})
+
+    def __init__(self, variant: PbvsVariant = "cdMc", *, selection: tuple[int, ...] | None = None,
+                 weight: float = 1.0):
+        if variant not in PBVS_VARIANTS:
+            raise ConfigurationError(f"variant = {variant!r}: must be one of {PBVS_VARIANTS}")
+        super().__init__(selection=selection, weight=weight)
+        self.variant = variant
+
+    def dimension(self, n_points: int) -> int:
+        return 6
+
+    def value(self, view: View, goal: View) -> Any:
+        return pose_features(self.variant, view.cMo, goal.cMo)[0]
+
+    def desired(self, goal: View) -> Any:
+        return pose_features(self.variant, goal.cMo, goal.cMo)[1]
+
+    def interaction(self, view: View, goal: View) -> Any:
+        return pose_interaction(self.variant, view.cMo, goal.cMo)
+
+    def settings(self) -> dict[str, Any]:
+        return {**super().settings(), "variant": self.variant}
+
+
+register_feature("pose-cdMc", lambda: PoseFeatures("cdMc"))
+register_feature("pose-cMo", lambda: PoseFeatures("cMo"))

@@ -1,7 +1,8 @@
-"""Classical visual servoing laws (IBVS, PBVS) behind the common Controller interface."""
+"""Classical visual servoing laws (IBVS, PBVS, the proportional law on any task)."""
 
 from .common import AdaptiveGain
 from .ibvs import IBVS
 from .pbvs import PBVS
+from .proportional import ProportionalLaw
 
-__all__ = ["AdaptiveGain", "IBVS", "PBVS"]
+__all__ = ["AdaptiveGain", "IBVS", "PBVS", "ProportionalLaw"]

@@ -1,94 +1,217 @@
-"""The machinery shared by the compiled proportional laws (IBVS, PBVS).
+r"""The proportional law on any feature task: :math:`\xi = -\lambda\,\widehat L^{+} e` (seeds 000-004).
 
-A law describes its step as one CasADi Function (built from the feature kernels); this base class
-compiles it once per task (:class:`~mpcvs.compiled.CompiledFunction`), feeds it the observation at
-each step, handles the smooth start's :math:`e(0)`, and turns the outputs into a
-:class:`~mpcvs.controller.Command`. No Python-to-CasADi call happens during a step.
+For a task (:class:`~mpcvs.features.task.Task`) with error :math:`e = s \ominus s^*` and
+interaction matrix :math:`L_s`, :math:`\widehat L` is one of the three choices of seed 002:
 
-Function layout expected from :meth:`ProportionalLaw._build`: the inputs start with
-``gain (3), bound (6), e0 (k), decay (1)`` followed by the law's own; the outputs start with
-``twist (6), error (k), interaction (k x 6)``.
+* ``"current"``: :math:`L_s` at the current view (measured pixels, estimated depths and pose; with
+  ``depth="desired"`` the desired depths stand in for the current ones);
+* ``"desired"``: :math:`L_s` at the goal, constant;
+* ``"mean"``: :math:`\tfrac12 (L_s + L_{s^*})` (Malis),
+
+inverted by the Moore-Penrose pseudo-inverse (``"pinv"``, through a QR factorization), the exact
+inverse when :math:`\widehat L` is square (``"inverse"``) or the transpose (``"transpose"``). The
+step is one CasADi Function built from the task's expressions and compiled to C once per structure
+(:mod:`mpcvs.compiled`); its inputs are written by name into preallocated buffers, so a step makes
+no Python-to-CasADi call. A rank-deficient :math:`\widehat L` is reported as
+``singular_interaction`` and answered with the minimum-norm least-squares twist of a truncated SVD;
+a point estimated at :math:`\hat Z \le 0`, an unusable pose estimate or a point that is not visible
+is reported as ``invalid_input`` with a zero twist.
 """
 
 from __future__ import annotations
 
-from abc import abstractmethod
-from typing import Any
+import math
+from typing import Any, Literal
 
 import casadi as ca
 import numpy as np
 
-from ..compiled import Backend, CompiledFunction, compiled
-from ..controller import Command, Controller, Observation, ServoTask, Status
-from .common import LawOptions, proportional_twist
+from ..camera import pixel_to_normalized
+from ..compiled import Backend, compiled
+from ..controller import Command, Controller, Observation, ServoTask, Status, require
+from ..features.base import FeatureSet, View
+from ..features.points import INTERACTION_CHOICES, Interaction, interaction_estimate
+from ..features.task import Task, as_task
+from .common import AdaptiveGain, LawOptions, proportional_twist
 
-__all__ = ["ProportionalLaw"]
+__all__ = ["ProportionalLaw", "law_step_function", "INVERSION_CHOICES", "DEPTH_CHOICES"]
 
-_GAIN, _BOUND, _E0, _DECAY = 0, 1, 2, 3
-FIRST_LAW_INPUT = 4
+Inversion = Literal["pinv", "inverse", "transpose"]
+INVERSION_CHOICES = ("pinv", "inverse", "transpose")
+DEPTH_CHOICES = ("estimated", "desired")
+
+
+def law_step_function(features: Task, n_points: int, interaction: Interaction, inversion: Inversion,
+                      depth: str) -> ca.Function:
+    r"""The step of the law (module docstring) for this task, as a CasADi Function.
+
+    Inputs: ``gain (3), bound (6), e0 (k), decay, pixels (2N), depths (N), cMo (4x4),
+    desired_pixels (2N), desired_depths (N), cdMo (4x4), intrinsics (5)``. Outputs: ``twist, error,
+    interaction`` and ``check = (min depth, rank ratio, finite)``: the smallest depth in the current
+    :math:`\widehat L`, the ratio of the smallest to the largest diagonal entry of R in
+    :math:`\widehat L = QR` (0 for a rank-deficient :math:`\widehat L`), and a sum of the error
+    and the twist (NaN or infinite when either is), so a step tests three numbers.
+    """
+    n, k = n_points, features.dimension(n_points)
+    gain, bound = ca.SX.sym("gain", 3), ca.SX.sym("bound", 6)
+    e0, decay = ca.SX.sym("e0", k), ca.SX.sym("decay")
+    pixels, depths, cMo = ca.SX.sym("pixels", 2 * n), ca.SX.sym("depths", n), ca.SX.sym("cMo", 4, 4)
+    desired_pixels, desired_depths = ca.SX.sym("desired_pixels", 2 * n), ca.SX.sym("desired_depths", n)
+    cdMo, intr = ca.SX.sym("cdMo", 4, 4), ca.SX.sym("intrinsics", 5)
+    intrinsics = tuple(intr[i] for i in range(5))
+
+    x, y = pixel_to_normalized(pixels[0::2], pixels[1::2], intrinsics)
+    xd, yd = pixel_to_normalized(desired_pixels[0::2], desired_pixels[1::2], intrinsics)
+    view, goal = View(x, y, depths, cMo), View(xd, yd, desired_depths, cdMo)
+    error = features.error(view, goal)
+    current_depths = depths if depth == "estimated" else desired_depths
+    l_hat = interaction_estimate(interaction, features.interaction(view.with_depths(current_depths), goal),
+                                 features.interaction(goal, goal))
+    smoothed = error - e0 * decay
+    if inversion == "transpose":
+        direction = l_hat.T @ smoothed
+        ratio = ca.SX(1.0)
+    else:
+        q, r = ca.qr(l_hat)
+        direction = ca.solve(r, q.T @ smoothed) if inversion == "pinv" else ca.solve(l_hat, smoothed)
+        rdiag = ca.fabs(ca.diag(r))
+        ratio = ca.mmin(rdiag) / ca.mmax(rdiag)
+    twist = proportional_twist(direction, ca.norm_2(error), gain, bound)
+    check = ca.vertcat(ca.mmin(current_depths), ratio, ca.sum1(error) + ca.sum1(twist))
+    return ca.Function(
+        f"law_{interaction}_{inversion}_{depth}_{n}_{k}",
+        [gain, bound, e0, decay, pixels, depths, cMo, desired_pixels, desired_depths, cdMo, intr],
+        [twist, error, l_hat, check],
+        ["gain", "bound", "e0", "decay", "pixels", "depths", "cMo", "desired_pixels", "desired_depths",
+         "cdMo", "intrinsics"],
+        ["twist", "error", "interaction", "check"])
 
 
 class ProportionalLaw(Controller):
-    """Base of the laws :math:`\\xi = -\\lambda \\widehat L^{-1} e` evaluated by compiled code."""
+    """The proportional law on a feature task (module docstring).
 
-    #: Relative threshold under which the interaction matrix is treated as rank-deficient.
-    rcond: float = 1e-6
+    Parameters
+    ----------
+    features : Task, FeatureSet, str, list of them, or None
+        What to servo; None servoes the scenario's task (image points unless it names others).
+    interaction : {"current", "desired", "mean"}
+        Which interaction matrix to use.
+    inversion : {"pinv", "inverse", "transpose"}
+        How to invert it; ``"inverse"`` needs a square :math:`\\widehat L`.
+    depth : {"estimated", "desired"}
+        Depths in the current interaction matrix: the observation's estimates, or the desired
+        depths used as a constant approximation.
+    gain : float or AdaptiveGain
+        :math:`\\lambda` (> 0).
+    max_linear, max_angular : float
+        Per-component saturation of the twist (m/s, rad/s), keeping its direction.
+    smooth_start : float or None
+        :math:`\\mu` (1/s): use :math:`e - e(0)e^{-\\mu t}` so the twist starts from zero.
+    rcond : float
+        :math:`\\widehat L` is treated as rank-deficient when the smallest diagonal entry of its
+        R factor is below ``rcond`` times the largest.
+    backend : {"auto", "c", "casadi"}
+        Evaluation of the step Function (:class:`~mpcvs.compiled.CompiledFunction`).
+    name : str or None
+        Name in tables and figures.
+    """
 
-    def __init__(self, options: LawOptions, backend: Backend = "auto"):
-        self.options = options
+    def __init__(self, *, features: Task | FeatureSet | str | list | None = None,
+                 interaction: Interaction = "current", inversion: Inversion = "pinv",
+                 depth: str = "estimated", gain: float | AdaptiveGain = 0.5,
+                 max_linear: float = math.inf, max_angular: float = math.inf,
+                 smooth_start: float | None = None, rcond: float = 1e-6,
+                 backend: Backend = "auto", name: str | None = None):
+        require(interaction in INTERACTION_CHOICES, "interaction", interaction, f"must be one of {INTERACTION_CHOICES}")
+        require(inversion in INVERSION_CHOICES, "inversion", inversion, f"must be one of {INVERSION_CHOICES}")
+        require(depth in DEPTH_CHOICES, "depth", depth, f"must be one of {DEPTH_CHOICES}")
+        require(isinstance(rcond, float) and 0 < rcond < 1, "rcond", rcond, "must be a number in (0, 1)")
+        require(backend in ("auto", "c", "casadi"), "backend", backend, "must be 'auto', 'c' or 'casadi'")
+        self.features = as_task(features)
+        self.options = LawOptions(gain=gain, max_linear=max_linear, max_angular=max_angular,
+                                  smooth_start=smooth_start)
+        self.interaction = interaction
+        self.inversion = inversion
+        self.depth = depth
+        self.rcond = rcond
         self.backend = backend
-        self._function: CompiledFunction | None = None
+        self.name = name or f"law-{interaction}"
+        self._function = None
         self._needs_e0 = False
 
-    @abstractmethod
-    def _build(self, task: ServoTask) -> ca.Function:
-        """The step Function for this task (layout in the module docstring)."""
+    def task_features(self, task: ServoTask) -> Task:
+        """The task this law servoes on ``task``: its own features, else the scenario's."""
+        return self.features or task.features
 
-    @abstractmethod
-    def _function_key(self, task: ServoTask) -> tuple:
-        """What ``_build`` depends on: equal keys give the same Function (built once)."""
-
-    @abstractmethod
-    def _write_inputs(self, observation: Observation, inputs: list[np.ndarray]) -> None:
-        """Copy what the step needs from the observation into the Function's input buffers."""
+    def needs(self, task: ServoTask) -> frozenset[str]:
+        return self.task_features(task).needs
 
     def reset(self, task: ServoTask) -> None:
-        self._function = compiled(self._function_key(task), lambda: self._build(task), self.backend)
-        inputs = self._function.inputs
-        inputs[_GAIN][:] = self.options.gain_vector
-        inputs[_BOUND][:] = self.options.bound
-        inputs[_E0][:] = 0.0
-        inputs[_DECAY][0] = 0.0
+        features = self.task_features(task)
+        require(task.control.dimension == 6, "control", task.control.name,
+                "the classical laws command the camera twist (6 components)")
+        k = features.dimension(task.n_points)
+        require(self.inversion != "inverse" or k == 6, "inversion", self.inversion,
+                f"'inverse' needs a square L (6 rows), the task has {k}")
+        f = self._function = compiled(law_step_function, features, task.n_points, self.interaction,
+                                      self.inversion, self.depth, backend=self.backend)
+        f.input("gain")[:] = self.options.gain_vector
+        f.input("bound")[:] = self.options.bound
+        f.input("e0")[:] = 0.0
+        f.set("desired_pixels", np.asarray(task.desired_pixels, float).reshape(-1))
+        f.input("desired_depths")[:] = task.desired_depths
+        f.set("cdMo", task.cdMo)
+        f.input("intrinsics")[:] = task.camera.intrinsics
+        self._pixels, self._depths, self._cMo = f.input("pixels"), f.input("depths"), f.input("cMo")
+        self._decay, self._e0 = f.input("decay"), f.input("e0")
+        self._twist, self._error, self._check = f.output("twist"), f.output("error"), f.output("check")
+        self._check_depth = "depth" in features.needs and self.interaction != "desired"
+        self._check_pose = "pose" in features.needs
         self._needs_e0 = self.options.smooth_start is not None
 
-    def _evaluate(self, observation: Observation) -> list[np.ndarray]:
+    def _evaluate(self, observation: Observation) -> None:
         f = self._function
         if f is None:
             raise RuntimeError(f"{self.name}: call reset(task) before step()")
-        self._write_inputs(observation, f.inputs)
+        self._pixels[:] = observation.pixels.reshape(-1)
+        self._depths[:] = observation.depths
+        if self._check_pose:
+            self._cMo[:] = observation.cMo.ravel(order="F")
         if self._needs_e0:
-            f.inputs[_DECAY][0] = 0.0
-            f.inputs[_E0][:] = f.evaluate()[1]
+            self._decay[0] = 0.0
+            self._e0[:] = f.evaluate()[1]
             self._needs_e0 = False
-        f.inputs[_DECAY][0] = self.options.decay(observation.time)
-        return f.evaluate()
+        self._decay[0] = self.options.decay(observation.time)
+        f.evaluate()
 
-    def _command(self, outputs: list[np.ndarray]) -> Command:
-        return Command(twist=outputs[0].copy(), interaction=self._function.output_matrix(2).copy())
+    def step(self, observation: Observation) -> Command:
+        self._evaluate(observation)
+        min_depth, ratio, finite = self._check.tolist()
+        if self._check_depth and not min_depth > 0.0:
+            return Command(control=np.zeros(6), status=Status.INVALID_INPUT,
+                           message=f"a point is estimated at depth {min_depth:.3g} <= 0; zero twist")
+        if not math.isfinite(finite) and not np.isfinite(self._error).all():
+            return Command(control=np.zeros(6), status=Status.INVALID_INPUT,
+                           message="non-finite features (a point not visible, or an unusable pose estimate); "
+                                   "zero twist")
+        if not (ratio > self.rcond and math.isfinite(finite)):
+            return self._least_squares_command(Status.SINGULAR, "rank-deficient interaction matrix")
+        return Command(control=self._twist.copy(), interaction=self._function.output_matrix("interaction").copy())
 
     def _least_squares_command(self, status: str, message: str) -> Command:
         """Minimum-norm twist by a truncated SVD pseudo-inverse, for a rank-deficient L_hat."""
-        f = self._function
-        interaction = f.output_matrix(2).copy()
-        error = f.outputs[1] - f.inputs[_E0] * f.inputs[_DECAY][0]
+        interaction = self._function.output_matrix("interaction").copy()
+        error = self._error - self._e0 * self._decay[0]
         if not (np.isfinite(interaction).all() and np.isfinite(error).all()):
-            return Command(twist=np.zeros(6), status=Status.INVALID_INPUT,
+            return Command(control=np.zeros(6), status=Status.INVALID_INPUT,
                            message=f"{message}; non-finite interaction matrix, zero twist")
         direction = np.linalg.pinv(interaction, rcond=self.rcond) @ error
-        twist = proportional_twist(direction, float(np.linalg.norm(f.outputs[1])),
+        twist = proportional_twist(direction, float(np.linalg.norm(self._error)),
                                    self.options.gain_vector, self.options.bound)
-        return Command(twist=np.asarray(twist, dtype=float), status=status,
+        return Command(control=np.asarray(twist, dtype=float), status=status,
                        interaction=interaction, message=message)
 
     def settings(self) -> dict[str, Any]:
-        return {"law": type(self).__name__, **self.options.as_dict(), "backend": self.backend}
+        return {"law": type(self).__name__, **self.options.as_dict(), "backend": self.backend,
+                "interaction": self.interaction, "inversion": self.inversion, "depth": self.depth,
+                "rcond": self.rcond, "features": None if self.features is None else self.features.settings()}

@@ -15,9 +15,10 @@ from abc import abstractmethod
 from dataclasses import dataclass
 from typing import Any
 
+import casadi as ca
 import numpy as np
 
-from ..compiled import Backend, CompiledFunction, compiled
+from ..compiled import Backend, CompiledFunction, compiled, fingerprint
 from ..constraints import Constraints
 from ..controller import Command, Controller, Observation, ServoTask, Status, require
 from ..laws.ibvs import IBVS
@@ -26,15 +27,23 @@ from .ocp import MpcWeights, PredictiveProblem
 
 __all__ = ["PredictiveController", "SolveResult", "FallbackChain", "problem_for"]
 
-_PROBLEMS: dict[tuple, PredictiveProblem] = {}
+_PROBLEMS: dict[Any, PredictiveProblem] = {}
 
 
 def problem_for(model: PredictionModel, n_points: int, horizon: int, constraints: Constraints) -> PredictiveProblem:
-    """The :class:`PredictiveProblem` of this structure, declared once per process."""
-    probe = PredictiveProblem.structure_key(model, n_points, horizon, constraints)
+    """The :class:`PredictiveProblem` of this structure, declared once per process (keyed by the
+    fingerprint of everything the declaration reads)."""
+    probe = fingerprint(PredictiveProblem.structure_key(model, n_points, horizon, constraints))
     if probe not in _PROBLEMS:
         _PROBLEMS[probe] = PredictiveProblem(model, n_points, horizon, constraints)
     return _PROBLEMS[probe]
+
+
+def problem_function(model: PredictionModel, n_points: int, horizon: int, constraints: Constraints,
+                     which: str, *args: Any) -> ca.Function:
+    """The Function ``which(*args)`` of the problem of this structure (a pure builder for
+    :func:`~mpcvs.compiled.compiled`)."""
+    return getattr(problem_for(model, n_points, horizon, constraints), which)(*args)
 
 
 @dataclass
@@ -52,7 +61,7 @@ class FallbackChain:
     """Previous plan, then the saturated classical law, then a zero twist."""
 
     def __init__(self, task: ServoTask):
-        bound = task.constraints.twist_bound
+        bound = task.control.bound
         self.law = IBVS(interaction="current", max_linear=float(bound[:3].min()),
                         max_angular=float(bound[3:].min()), name="fallback-ibvs")
         self.law.reset(task)
@@ -62,9 +71,20 @@ class FallbackChain:
         if previous_plan is not None and len(previous_plan):
             return previous_plan[0, :6].copy(), "previous_plan"
         cmd = self.law.step(observation)
-        if cmd.status == Status.OK and np.isfinite(cmd.twist).all():
-            return cmd.twist, "classical"
+        if cmd.status == Status.OK and np.isfinite(cmd.control).all():
+            return cmd.control, "classical"
         return np.zeros(6), "zero"
+
+
+def _unusable(observation: Observation) -> str:
+    """Why an observation cannot be given to a solver ("" when it can)."""
+    if not observation.visible.all():
+        return f"{int((~observation.visible).sum())} point(s) not visible"
+    if not (np.isfinite(observation.pixels).all() and np.isfinite(observation.depths).all()):
+        return "non-finite pixels or depths"
+    if not (observation.depths > 0).all():
+        return f"a point is estimated at depth {observation.depths.min():.3g} <= 0"
+    return ""
 
 
 class PredictiveController(Controller):
@@ -92,11 +112,12 @@ class PredictiveController(Controller):
         self.task_params = task_vector(task)
         self.weight_vector = self.weights.vector(task.dt)
         self._obs = np.zeros(ModelSymbols.observation_size(task.n_points))
-        self._initial = compiled(("mpc_initial", self.problem.key()), self.problem.initial_function, self.backend)
+        self._structure = (self.model, task.n_points, self.horizon, task.constraints)
+        self._initial = compiled(problem_function, *self._structure, "initial_function", backend=self.backend)
         self._initial.inputs[1][:] = self.task_params
         self._fallback = FallbackChain(task)
-        self._bound = task.constraints.twist_bound
-        self._change = task.constraints.twist_change_bound
+        self._bound = task.control.bound
+        self._change = task.control.rate
         self._plan = None
         self._setup(task)
 
@@ -116,7 +137,16 @@ class PredictiveController(Controller):
         return out[0], out[1]
 
     # -- the step -------------------------------------------------------------------------
+    def needs(self, task: ServoTask) -> frozenset[str]:
+        return frozenset({"depth", "points"}) | task.features.needs | (
+            frozenset({"pose"}) if getattr(self.model, "points", "") == "true" else frozenset())
+
     def step(self, observation: Observation) -> Command:
+        problem = _unusable(observation)
+        if problem:
+            self._plan = None
+            return Command(control=np.zeros_like(self._bound), status=Status.INVALID_INPUT, fallback="zero",
+                           message=f"{problem}; zero command")
         observation_vector(observation, self._obs)
         start = time.perf_counter()
         result = self._solve(self._obs, observation)
@@ -129,8 +159,8 @@ class PredictiveController(Controller):
             previous = self._plan[1:] if self._plan is not None else None
             twist, fallback = self._fallback.command(observation, previous)
             self._plan = previous
-        twist = self._project(twist, observation.previous_twist)
-        return Command(twist=twist, status=result.status, solve_time=solve_time, iterations=result.iterations,
+        twist = self._project(twist, observation.previous_control)
+        return Command(control=twist, status=result.status, solve_time=solve_time, iterations=result.iterations,
                        fallback=fallback, message=result.message)
 
     def _project(self, twist: np.ndarray, previous: np.ndarray) -> np.ndarray:

@@ -127,7 +127,7 @@ def observation_vector(observation: Observation, out: np.ndarray | None = None) 
     read row by row.
     """
     parts = (observation.pixels.reshape(-1), observation.depths, observation.points.reshape(-1),
-             observation.cMo.ravel(order="F"), observation.wMc.ravel(order="F"), observation.previous_twist)
+             observation.cMo.ravel(order="F"), observation.wMc.ravel(order="F"), observation.previous_control)
     if out is None:
         return np.concatenate(parts)
     i = 0

@@ -34,7 +34,7 @@ from ..compiled import Backend, compile_library, compiled
 from ..errors import CompilationError
 from ..controller import Observation, ServoTask, Status, require
 from ..laws.pbvs import PBVS
-from .base import PredictiveController, SolveResult
+from .base import PredictiveController, SolveResult, problem_function
 from .models import GlobalModel, LocalModel, PredictionModel
 from .ocp import MpcWeights, PredictiveProblem
 
@@ -174,6 +174,9 @@ class Nmpc(PredictiveController):
         self.hessian = hessian
         self.initial_guess = initial_guess
 
+    def needs(self, task: ServoTask) -> frozenset[str]:
+        return super().needs(task) | (frozenset({"pose"}) if self.initial_guess == "pbvs" else frozenset())
+
     # -- set-up ---------------------------------------------------------------------------
     def _setup(self, task: ServoTask) -> None:
         p: PredictiveProblem = self.problem
@@ -185,7 +188,7 @@ class Nmpc(PredictiveController):
         self._startup = self._nlp_solver(layout, startup) if self.solver == "rti" else self._nlp
         self._restart = True
         self._bounds = p.nlp_bounds(task, np.zeros(p.nz))
-        self._rollout = compiled(("mpc_rollout", p.key()), p.rollout_function, self.backend)
+        self._rollout = compiled(problem_function, *self._structure, "rollout_function", backend=self.backend)
         self._params = np.concatenate([self.task_params, np.zeros(p.ntheta), self.weight_vector])
         self._theta_slice = slice(self.task_params.size, self.task_params.size + p.ntheta)
         self._duals: tuple[np.ndarray, np.ndarray] | None = None
@@ -239,7 +242,7 @@ class Nmpc(PredictiveController):
         else:
             plan = np.zeros((p.horizon, p.nw))
             if self._pbvs is not None:
-                plan[:, :6] = np.clip(self._pbvs.step(observation).twist, -self._bound, self._bound)
+                plan[:, :6] = np.clip(self._pbvs.step(observation).control, -self._bound, self._bound)
         rollout = self._rollout
         rollout.inputs[0][:] = z0
         rollout.inputs[1][:] = plan.ravel()

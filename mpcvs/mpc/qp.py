@@ -24,7 +24,7 @@ import scipy.sparse as sparse
 
 from ..compiled import Backend, compiled
 from ..controller import Observation, ServoTask, Status, require
-from .base import PredictiveController, SolveResult
+from .base import PredictiveController, SolveResult, problem_function
 from .models import GlobalModel, LocalModel, PredictionModel
 from .ocp import MpcWeights
 
@@ -113,7 +113,7 @@ class QpMpc(PredictiveController):
     def _setup(self, task: ServoTask) -> None:
         p = self.problem
         m = self.control_horizon
-        self._qp = qp = compiled(("mpc_condensed_qp", p.key(), m), lambda: p.condensed_qp(m), self.backend,
+        self._qp = qp = compiled(problem_function, *self._structure, "condensed_qp", m, backend=self.backend,
                                  sparse_outputs=True)
         qp.inputs[2][:] = self.task_params
         qp.inputs[3][:] = self.weight_vector

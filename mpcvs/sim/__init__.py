@@ -3,7 +3,10 @@
 from .harness import OUTCOMES, simulate
 from .metrics import Metrics, compute_metrics, metrics_table
 from .run import Run
-from .scenario import Noise, Scenario, SimulationSettings, load_scenario, pose, scenario_from_dict, square_target
+from .loader import load_scenario, scenario_from_dict
+from .plant import FreeCamera, Plant
+from .scenario import Estimation, Scenario, pose, square_target
+from .settings import Noise, SimulationSettings
 
 __all__ = [
     "OUTCOMES",
@@ -13,6 +16,9 @@ __all__ = [
     "metrics_table",
     "Run",
     "Noise",
+    "Estimation",
+    "Plant",
+    "FreeCamera",
     "Scenario",
     "SimulationSettings",
     "load_scenario",

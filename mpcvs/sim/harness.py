@@ -1,15 +1,19 @@
-"""The simulation loop shared by every controller: observe, step, apply, record.
+"""The simulation loop shared by every controller: plant -> sensor -> estimators -> controller.
 
-At each control period :func:`simulate` projects the target into the true camera, records the
-state, checks the stopping rules, hands an :class:`~mpcvs.controller.Observation` to the
-controller, records its :class:`~mpcvs.controller.Command` and moves the camera exactly. Every
-controller sees the same plant, the same sensor (same noise sequence for the same seed) and the same
-stopping rules, so comparisons are fair.
+At each control period :func:`simulate` asks the plant where the camera and the target are, lets
+the sensor project the target into the true camera (pixels with the scenario's noise, visibility
+flags), records the truth, checks the stopping rules, lets the estimators turn the measurement into
+depths and a pose (only what the controller needs), hands the :class:`~mpcvs.controller.Observation`
+to the controller, and applies its :class:`~mpcvs.controller.Command` through the plant, which
+saturates it like a real drive (recorded) and moves exactly. Every controller sees the same plant,
+the same sensor, the same noise draws (one random stream per noise source) and the same stopping
+rules, so comparisons are fair.
 
 Outcomes: ``converged`` (every feature within ``tolerance_px`` of its goal), ``left_image`` (a
 feature left the image), ``camera_plane`` (a point reached the camera plane), ``retreated`` (a
 point went farther than ``max_depth``: the camera ran away), ``non_finite`` (the controller
-returned a non-finite twist), ``controller_error`` (the controller raised) and ``time_limit``.
+returned a non-finite command, or the plant's state became non-finite), ``controller_error`` (the
+controller raised) and ``time_limit``.
 """
 
 from __future__ import annotations
@@ -23,22 +27,24 @@ import numpy as np
 
 from .. import __version__
 from ..controller import Controller, Observation
-from ..geometry import pose_inverse
 from .metrics import compute_metrics
-from .plant import CameraSensor, FreeCamera
 from .run import Run, jsonable
 from .scenario import Scenario
+from .sensor import CameraSensor
 
 __all__ = ["simulate", "OUTCOMES"]
 
 #: At most this many per-step messages (non-ok statuses) are kept in ``run.meta["step_messages"]``.
 MAX_STEP_MESSAGES = 100
+#: Rows allocated at the start of a run; the record grows with the steps actually run.
+INITIAL_ROWS = 512
 
 OUTCOMES = ("converged", "left_image", "camera_plane", "retreated", "non_finite",
             "controller_error", "time_limit")
 
 
-def _metadata(scenario: Scenario, controller: Controller, task_camera: Any) -> dict[str, Any]:
+def _metadata(scenario: Scenario, controller: Controller, task_camera: Any, estimators: dict[str, Any],
+              task: Any) -> dict[str, Any]:
     cam = scenario.camera
     c = scenario.constraints
     # Stored as JSON types from the start, so a run reads the same before and after save/load.
@@ -52,6 +58,10 @@ def _metadata(scenario: Scenario, controller: Controller, task_camera: Any) -> d
         "camera": {"fx": cam.fx, "fy": cam.fy, "u0": cam.u0, "v0": cam.v0, "skew": cam.skew,
                    "width": cam.width, "height": cam.height},
         "controller_camera": list(task_camera.intrinsics),
+        "control": task.control.settings(),
+        "features": controller_features(controller, task),
+        "estimation": estimators,
+        "target_twist": scenario.target_twist,
         "target_points": scenario.target_points,
         "initial_pose": scenario.initial_pose,
         "desired_pose": scenario.desired_pose,
@@ -69,13 +79,19 @@ def _metadata(scenario: Scenario, controller: Controller, task_camera: Any) -> d
     })
 
 
+def controller_features(controller: Controller, task: Any) -> Any:
+    """The feature task a controller servoes, for the metadata."""
+    chosen = getattr(controller, "task_features", None)
+    return (chosen(task) if chosen else task.features).settings()
+
+
 def simulate(scenario: Scenario, controller: Controller, *, duration: float | None = None) -> Run:
     """Run ``controller`` on ``scenario`` and return the recorded :class:`~mpcvs.sim.run.Run`.
 
     Parameters
     ----------
     scenario : Scenario
-        The problem (camera, target, poses, noise, limits, stopping rules).
+        The problem (camera, target, poses, noise, estimators, limits, stopping rules).
     controller : Controller
         Any controller; ``reset`` is called here with the scenario's :class:`ServoTask`.
     duration : float, optional
@@ -88,42 +104,54 @@ def simulate(scenario: Scenario, controller: Controller, *, duration: float | No
         ``run.meta["metrics"]`` the :class:`~mpcvs.sim.metrics.Metrics` as a dict.
     """
     sim = scenario.simulation
-    dt = sim.dt
-    rng = np.random.default_rng(scenario.noise.seed)
-    controller_camera, depth_factors = scenario.controller_view(rng)
-    task = scenario.task(controller_camera, depth_factors)
+    if duration is not None:
+        sim = type(sim)(dt=sim.dt, duration=duration, tolerance_px=sim.tolerance_px,
+                        max_depth=sim.max_depth, camera_plane=sim.camera_plane)
+    dt, steps = sim.dt, sim.steps
+    streams = scenario.noise.streams()
+    controller_camera, depth_estimator, pose_estimator = scenario.controller_view(streams)
+    task = scenario.servo_task(controller_camera, getattr(depth_estimator, "factors", None))
     controller.reset(task)
+    needs = controller.needs(task)
+    estimators = {**depth_estimator.settings(), **pose_estimator.settings(),
+                  "pose_estimated": "pose" in needs}
 
-    n = scenario.n_points
-    steps = int(round((duration if duration is not None else sim.duration) / dt))
-    run = Run.allocate(steps + 1, n, _metadata(scenario, controller, controller_camera))
-    plant = FreeCamera(pose_inverse(scenario.initial_pose))
+    n, nu = scenario.n_points, task.control.dimension
+    run = Run.allocate(min(steps + 1, INITIAL_ROWS), n,
+                       _metadata(scenario, controller, controller_camera, estimators, task), n_controls=nu)
+    plant = scenario.plant()
     sensor = CameraSensor(scenario.camera, scenario.target_points, scenario.desired_pixels(),
-                          controller_camera, depth_factors, scenario.noise.pixel_std,
-                          sim.camera_plane, rng)
+                          scenario.noise.pixel_std, sim.camera_plane, streams["pixel"])
     max_depth, tolerance, camera_plane = scenario.max_depth, sim.tolerance_px, sim.camera_plane
-    previous = np.zeros(6)
-    interactions: np.ndarray | None = None
+    previous = np.zeros(nu)
+    no_pose, no_points = np.full((4, 4), np.nan), np.full((n, 3), np.nan)
+    wants_pose, wants_points = "pose" in needs, "points" in needs
+    interactions: list[np.ndarray | None] = []
     outcome, message = "time_limit", ""
 
-    rec = run.arrays
     messages: dict[str, str] = {}
     run.meta["step_messages"] = messages
     k = 0
     for k in range(steps + 1):
         t = k * dt
-        wMc = plant.wMc
-        sensor.observe(wMc)
+        if k >= len(run):
+            run.grow(min(2 * len(run), steps + 1))
+        rec = run.arrays
+        wMc = plant.camera_pose()
+        sensor.observe(wMc, plant.target_pose())
         rec["time"][k] = t
+        if not sensor.finite:
+            outcome, message = "non_finite", f"the plant's pose is not finite at t = {t:.2f} s"
+            break
         rec["wMc"][k] = wMc
         rec["pixels"][k] = sensor.pixels
-        rec["depths"][k] = sensor.points[:, 2]
+        rec["depths"][k] = sensor.depths
         rec["error"][k] = sensor.error
         rec["pixel_error"][k] = sensor.pixel_error
         if sensor.min_depth <= camera_plane:
             outcome, message = "camera_plane", f"a point reached the camera plane at t = {t:.2f} s"
             break
-        if sensor.border < 0:
+        if sensor.min_border < 0:
             outcome, message = "left_image", f"a feature left the image at t = {t:.2f} s"
             break
         if sensor.max_depth > max_depth:
@@ -134,9 +162,12 @@ def simulate(scenario: Scenario, controller: Controller, *, duration: float | No
             break
         if k == steps:
             break
-        observation = Observation(time=t, pixels=sensor.measured.copy(), depths=sensor.depth_estimates.copy(),
-                                  cMo=sensor.cMo.copy(), points=sensor.point_estimates.copy(), wMc=wMc,
-                                  previous_twist=previous)
+        depths = depth_estimator.estimate(sensor.depths).copy()
+        pixels = sensor.measured.copy()
+        pose = pose_estimator.estimate(pixels, sensor.visible, sensor.cMo).copy() if wants_pose else no_pose
+        points = controller_camera.back_project(pixels, depths) if wants_points else no_points
+        observation = Observation(time=t, pixels=pixels, depths=depths, cMo=pose, points=points, wMc=wMc,
+                                  previous_control=previous, visible=sensor.visible)
         start = time.perf_counter()
         try:
             command = controller.step(observation)
@@ -146,32 +177,37 @@ def simulate(scenario: Scenario, controller: Controller, *, duration: float | No
             run.meta["traceback"] = traceback.format_exc()
             break
         rec["compute_time"][k] = time.perf_counter() - start
-        twist = command.twist
+        control = np.asarray(command.control, dtype=float)
         rec["status"][k] = command.status
         if command.message and len(messages) < MAX_STEP_MESSAGES:
             messages[str(k)] = command.message[:500]
         rec["fallback"][k] = command.fallback
         rec["solve_time"][k] = command.solve_time
         rec["iterations"][k] = command.iterations
-        if command.interaction is not None:
-            if interactions is None:
-                interactions = np.full((steps + 1, *command.interaction.shape), np.nan)
-            interactions[k] = command.interaction
-        if not np.isfinite(twist).all():
-            outcome, message = "non_finite", f"non-finite twist {twist} at t = {t:.2f} s"
+        interactions.append(command.interaction)
+        if control.shape != (nu,) or not np.isfinite(control).all():
+            outcome, message = "non_finite", f"non-finite or misshaped command {control} at t = {t:.2f} s"
             break
+        rec["control"][k] = control
+        applied, twist, saturated = plant.apply(control, previous, dt)
         rec["twist"][k] = twist
-        plant.advance(twist, dt)
-        previous = np.array(twist, dtype=float)
+        rec["saturated"][k] = saturated
+        previous = applied
 
     run.truncate(k + 1)
-    if interactions is not None:
-        usable = np.isfinite(interactions[: k + 1]).all(axis=(1, 2))
-        if usable.any():
-            singular = np.linalg.svd(interactions[: k + 1][usable], compute_uv=False)
-            with np.errstate(divide="ignore"):
-                run.cond[usable] = singular[:, 0] / singular[:, -1]
+    _record_conditioning(run, interactions)
     run.meta["outcome"] = outcome
     run.meta["message"] = message
     run.meta["metrics"] = compute_metrics(run).as_dict()
     return run
+
+
+def _record_conditioning(run: Run, interactions: list[np.ndarray | None]) -> None:
+    """``run.cond[k]``: the condition number (SVD) of the interaction matrix used at step k."""
+    shapes = {m.shape for m in interactions if m is not None}
+    for shape in shapes:
+        rows = [k for k, m in enumerate(interactions) if m is not None and m.shape == shape and np.isfinite(m).all()]
+        if rows:
+            singular = np.linalg.svd(np.stack([interactions[k] for k in rows]), compute_uv=False)
+            with np.errstate(divide="ignore"):
+                run.cond[rows] = singular[:, 0] / singular[:, -1]

@@ -2,7 +2,9 @@
 
 All distances are in metres, speeds in m/s and rad/s, image quantities in pixels. The border
 violation is how far a feature went outside the image (0 if it never did); the margin violation is
-how far it went inside the scenario's margin band (``constraints.margin_px``); the optical-axis
+how far it went inside the scenario's margin band (``constraints.margin_px``); the twist excesses
+are measured on what the plant applied (its drive saturates every command), the command excess on
+what the controller asked for; the optical-axis
 travel is measured along the optical axis of the camera at the start of the run, positive backwards
 (a retreat away from the scene).
 """
@@ -40,6 +42,7 @@ class Metrics:
     peak_angular_speed: float
     twist_bound_excess: float
     twist_change_excess: float
+    command_bound_excess: float
     workspace_excess: float
     compute_median_ms: float
     compute_p95_ms: float
@@ -47,6 +50,7 @@ class Metrics:
     steps: int
     non_ok_steps: int
     fallback_steps: int
+    saturated_steps: int
 
     def as_dict(self) -> dict[str, Any]:
         return asdict(self)
@@ -81,6 +85,10 @@ def compute_metrics(run: Run) -> Metrics:
     twist_excess = float(np.max(np.abs(applied) - bound, initial=0.0))
     changes = np.diff(np.vstack([np.zeros((1, 6)), applied]), axis=0)
     change_excess = float(np.max(np.abs(changes) - change_bound, initial=0.0))
+    commanded = run.control[: len(applied)]
+    control_bound = np.array([_float(b, math.inf) for b in meta.get("control", {}).get("bound", [])])
+    command_excess = float(np.max(np.abs(commanded) - control_bound, initial=0.0)) \
+        if control_bound.size == commanded.shape[1] else 0.0
     workspace_excess = 0.0
     if constraints.get("workspace_lower") is not None:
         lo = np.array([_float(v, -math.inf) for v in constraints["workspace_lower"]])
@@ -107,6 +115,7 @@ def compute_metrics(run: Run) -> Metrics:
         peak_angular_speed=float(np.linalg.norm(applied[:, 3:], axis=1).max(initial=0.0)),
         twist_bound_excess=twist_excess,
         twist_change_excess=change_excess,
+        command_bound_excess=command_excess,
         workspace_excess=workspace_excess,
         compute_median_ms=float(np.median(compute)) if len(compute) else 0.0,
         compute_p95_ms=float(np.percentile(compute, 95)) if len(compute) else 0.0,
@@ -114,6 +123,7 @@ def compute_metrics(run: Run) -> Metrics:
         steps=len(applied),
         non_ok_steps=int(np.sum(run.status[: len(applied)] != "ok")),
         fallback_steps=int(np.sum(run.fallback[: len(applied)] != "")),
+        saturated_steps=int(np.sum(run.saturated[: len(applied)])),
     )
 
 
@@ -142,6 +152,7 @@ TABLE_COLUMNS: Sequence[tuple[str, str, str]] = (
     ("step med[ms]", "compute_median_ms", "{:.3f}"),
     ("step p95[ms]", "compute_p95_ms", "{:.3f}"),
     ("fallbacks", "fallback_steps", "{}"),
+    ("saturated", "saturated_steps", "{}"),
 )
 
 

@@ -24,7 +24,7 @@ __all__ = ["Run", "write_atomic", "jsonable"]
 _STATUS_WIDTH = 24
 
 
-def _fields(n_points: int) -> dict[str, tuple[tuple[int, ...], Any]]:
+def _fields(n_points: int, n_controls: int = 6) -> dict[str, tuple[tuple[int, ...], Any]]:
     return {
         "time": ((), float),
         "wMc": ((4, 4), float),
@@ -33,6 +33,8 @@ def _fields(n_points: int) -> dict[str, tuple[tuple[int, ...], Any]]:
         "error": ((2 * n_points,), float),
         "pixel_error": ((), float),
         "twist": ((6,), float),
+        "control": ((n_controls,), float),
+        "saturated": ((), bool),
         "cond": ((), float),
         "compute_time": ((), float),
         "solve_time": ((), float),
@@ -70,7 +72,9 @@ class Run:
     depths : (K, N) true depths of the points
     error : (K, 2N) feature error s - s* in normalized coordinates (true camera, no noise)
     pixel_error : (K,) largest distance (px) of a feature from its desired position
-    twist : (K, 6) command applied after each observation
+    twist : (K, 6) camera twist applied after each observation (after the plant's saturation)
+    control : (K, n) the controller's command, in the plant's control space
+    saturated : (K,) whether the plant's drive saturated the command
     cond : (K,) condition number of the controller's interaction matrix (NaN if it has none)
     compute_time : (K,) seconds spent in ``controller.step``
     solve_time, iterations : (K,) solver time (s) and iterations reported by the controller
@@ -85,11 +89,21 @@ class Run:
         self.meta = meta
 
     @classmethod
-    def allocate(cls, capacity: int, n_points: int, meta: dict[str, Any]) -> "Run":
+    def allocate(cls, capacity: int, n_points: int, meta: dict[str, Any], n_controls: int = 6) -> "Run":
         arrays = {name: np.zeros((capacity, *shape), dtype=dtype)
-                  for name, (shape, dtype) in _fields(n_points).items()}
+                  for name, (shape, dtype) in _fields(n_points, n_controls).items()}
         arrays["cond"][:] = np.nan
         return cls(arrays, meta)
+
+    def grow(self, rows: int) -> None:
+        """Enlarge every array to ``rows`` rows (new rows zero, ``cond`` NaN)."""
+        for name, arr in self._arrays.items():
+            if arr.shape[0] < rows:
+                bigger = np.zeros((rows, *arr.shape[1:]), dtype=arr.dtype)
+                if name == "cond":
+                    bigger[:] = np.nan
+                bigger[: arr.shape[0]] = arr
+                self._arrays[name] = bigger
 
     def truncate(self, steps: int) -> None:
         """Keep the first ``steps`` rows."""

@@ -1,0 +1,7 @@
+"""Estimators: turn what the sensor measures into what a law needs (depths, camera pose)."""
+
+from .depth import DEPTH_ESTIMATORS, ConstantDepth, DepthEstimator, DesiredDepth, TrueDepth
+from .pose import POSE_ESTIMATORS, OraclePose, PnpPose, PoseEstimator
+
+__all__ = ["DEPTH_ESTIMATORS", "DepthEstimator", "TrueDepth", "DesiredDepth", "ConstantDepth",
+           "POSE_ESTIMATORS", "PoseEstimator", "PnpPose", "OraclePose"]

@@ -1,0 +1,92 @@
+r"""Depth estimators: the depth :math:`\hat Z_i` of each point that the interaction matrix uses.
+
+* :class:`TrueDepth` -- the simulator's depths (an oracle: a real camera does not measure them),
+  times a per-point factor :math:`\max(1 + \sigma_Z\,\mathcal N(0, 1), 0.1)` drawn once per run from
+  the depth stream, to simulate a depth error;
+* :class:`DesiredDepth` -- the depths at the goal, :math:`\hat Z_i = Z_i^*` (seed 002's
+  constant-L choice applied to the current L);
+* :class:`ConstantDepth` -- one constant value for every point, as Corke's toolbox (``depth=``)
+  and ViSP (``vpFeaturePoint::set_Z``) do when no depth is measured.
+"""
+
+from __future__ import annotations
+
+import math
+from abc import ABC, abstractmethod
+from typing import Any
+
+import numpy as np
+
+from ..controller import require
+
+__all__ = ["DepthEstimator", "TrueDepth", "DesiredDepth", "ConstantDepth", "DEPTH_ESTIMATORS"]
+
+#: Names accepted by ``[estimation] depth`` besides a number (a constant depth, in metres).
+DEPTH_ESTIMATORS = ("true", "desired")
+
+
+class DepthEstimator(ABC):
+    """Depth estimates of the N points at each step (module docstring)."""
+
+    #: True when the estimate uses the simulator's ground truth.
+    oracle: bool = False
+
+    @abstractmethod
+    def estimate(self, true_depths: np.ndarray) -> np.ndarray:
+        """Depth estimates (N,); ``true_depths`` is only read by oracle estimators."""
+
+    @abstractmethod
+    def settings(self) -> dict[str, Any]:
+        """Description for the run metadata."""
+
+
+class TrueDepth(DepthEstimator):
+    """The simulator's depths times fixed per-point factors (an oracle)."""
+
+    oracle = True
+
+    def __init__(self, factors: np.ndarray):
+        self.factors = np.asarray(factors, dtype=float)
+        self._out = np.zeros_like(self.factors)
+
+    @classmethod
+    def with_error(cls, n_points: int, depth_error: float, rng: np.random.Generator) -> "TrueDepth":
+        """Factors ``max(1 + depth_error * N(0, 1), 0.1)`` drawn from ``rng`` (ones without error)."""
+        draws = rng.standard_normal(n_points)
+        return cls(np.maximum(1.0 + depth_error * draws, 0.1) if depth_error > 0 else np.ones(n_points))
+
+    def estimate(self, true_depths: np.ndarray) -> np.ndarray:
+        np.multiply(true_depths, self.factors, out=self._out)
+        return self._out
+
+    def settings(self) -> dict[str, Any]:
+        return {"depth": "true", "oracle": True, "factors": self.factors.tolist()}
+
+
+class DesiredDepth(DepthEstimator):
+    """The depths at the goal, held constant."""
+
+    def __init__(self, desired_depths: np.ndarray):
+        self.depths = np.asarray(desired_depths, dtype=float).copy()
+
+    def estimate(self, true_depths: np.ndarray) -> np.ndarray:
+        return self.depths
+
+    def settings(self) -> dict[str, Any]:
+        return {"depth": "desired", "oracle": False}
+
+
+class ConstantDepth(DepthEstimator):
+    """One constant depth (m) for every point."""
+
+    def __init__(self, value: float, n_points: int):
+        require(isinstance(value, (int, float)) and not isinstance(value, bool) and math.isfinite(value)
+                and value > 0, "estimation.depth", value, "a constant depth must be a finite number > 0 (m)")
+        self.value = float(value)
+        self.depths = np.full(n_points, self.value)
+
+    def estimate(self, true_depths: np.ndarray) -> np.ndarray:
+        return self.depths
+
+    def settings(self) -> dict[str, Any]:
+        return {"depth": self.value, "oracle": False}

@@ -1,0 +1,176 @@
+r"""Feature sets: the ViSP ``vpBasicFeature`` idea, written once for NumPy and CasADi.
+
+A feature set turns what the camera sees into a feature vector :math:`s \in \mathbb R^k` and gives
+its interaction matrix :math:`L_s` (:math:`\dot s = L_s \xi`, :math:`\xi` the camera twist in the
+camera frame) and the error :math:`e = s \ominus s^*` to its desired value (a plain difference,
+or a wrapped one for angles). It is computed from a :class:`View`: the normalized coordinates and
+depths of the N target points and the pose of the target in the camera frame, either measured and
+estimated (the classical laws) or predicted (the predictive controllers' models), always together
+with the :class:`View` at the goal. Every method works on NumPy numbers and on CasADi symbols
+(:mod:`mpcvs.backend`), so the interaction matrix of a feature exists once and both the laws and the
+MPC use it.
+
+A user defines a feature set by subclassing :class:`FeatureSet` in their own module; a scenario file
+or the command line names it ``"package.module:ClassName"`` (:func:`resolve_feature`).
+"""
+
+from __future__ import annotations
+
+import importlib
+from abc import ABC, abstractmethod
+from dataclasses import dataclass
+from typing import Any, Callable, ClassVar
+
+from ..backend import ops_for
+from ..errors import ConfigurationError
+
+__all__ = ["View", "FeatureSet", "resolve_feature", "FEATURES", "register_feature", "wrap_angle", "import_object"]
+
+
+@dataclass(frozen=True)
+class View:
+    """What a feature set is computed from (NumPy arrays or CasADi symbols).
+
+    Attributes
+    ----------
+    x, y : (N,)
+        Normalized image coordinates of the points, ``x = X/Z``, ``y = Y/Z``.
+    z : (N,)
+        Depths of the points (estimated, predicted or desired).
+    cMo : (4, 4)
+        Pose of the target in the camera frame (estimated, predicted or desired).
+    """
+
+    x: Any
+    y: Any
+    z: Any
+    cMo: Any
+
+    @property
+    def n_points(self) -> int:
+        shape = getattr(self.x, "shape", None)
+        return int(shape[0]) if shape else int(self.x.numel())
+
+    def with_depths(self, z: Any) -> "View":
+        """The same view with other depths (e.g. the desired ones, as a constant estimate)."""
+        return View(self.x, self.y, z, self.cMo)
+
+
+class FeatureSet(ABC):
+    r"""A set of visual features with its interaction matrix (module docstring).
+
+    Subclasses implement :meth:`dimension`, :meth:`value` and :meth:`interaction`; override
+    :meth:`error` when a component needs wrapping (angles) and :meth:`desired` when :math:`s^*`
+    is not simply the value at the goal. ``needs`` says which estimates the value and the
+    interaction matrix use (``"depth"``, ``"pose"``), so the harness only computes those.
+
+    Parameters
+    ----------
+    selection : sequence of int or None
+        Indices of the components to servo (ViSP's ``select``); None servoes them all.
+    weight : float
+        Weight of this set's rows in a stacked task (> 0).
+    """
+
+    #: Short name for tables, metadata and the registry.
+    name: ClassVar[str] = "features"
+    #: Estimates used by value/interaction: a subset of {"depth", "pose"}.
+    needs: ClassVar[frozenset[str]] = frozenset()
+
+    def __init__(self, *, selection: tuple[int, ...] | None = None, weight: float = 1.0):
+        if selection is not None:
+            if isinstance(selection, (str, bytes)) or not all(isinstance(i, int) and not isinstance(i, bool)
+                                                             and i >= 0 for i in selection):
+                raise ConfigurationError(f"selection = {selection!r}: must be a sequence of indices >= 0")
+            if len(set(selection)) != len(selection) or not selection:
+                raise ConfigurationError(f"selection = {selection!r}: must be distinct indices, at least one")
+            selection = tuple(selection)
+        if isinstance(weight, bool) or not isinstance(weight, (int, float)) or not weight > 0 or weight == float("inf"):
+            raise ConfigurationError(f"weight = {weight!r}: must be a finite number > 0")
+        self.selection = selection
+        self.weight = float(weight)
+
+    @abstractmethod
+    def dimension(self, n_points: int) -> int:
+        """Number of components of :math:`s` (before the selection) for N points."""
+
+    @abstractmethod
+    def value(self, view: View, goal: View) -> Any:
+        """The feature vector :math:`s` (k,) seen in ``view``; ``goal`` is the view at the goal."""
+
+    @abstractmethod
+    def interaction(self, view: View, goal: View) -> Any:
+        r"""The interaction matrix :math:`L_s` (k x 6) at ``view``."""
+
+    def error(self, s: Any, s_star: Any) -> Any:
+        """:math:`e = s - s^*` (override to wrap angles)."""
+        return s - s_star
+
+    def desired(self, goal: View) -> Any:
+        """:math:`s^*`: the value at the goal."""
+        return self.value(goal, goal)
+
+    def rows(self, n_points: int) -> tuple[int, ...]:
+        """The selected components, checked against the dimension."""
+        k = self.dimension(n_points)
+        if self.selection is None:
+            return tuple(range(k))
+        if max(self.selection) >= k:
+            raise ConfigurationError(f"{self.name}: selection = {self.selection!r} is out of range for "
+                                     f"{k} components")
+        return self.selection
+
+    def settings(self) -> dict[str, Any]:
+        """Description of the feature set for the run metadata."""
+        return {"feature": self.name, "class": f"{type(self).__module__}:{type(self).__qualname__}",
+                "selection": None if self.selection is None else list(self.selection), "weight": self.weight}
+
+    def __repr__(self) -> str:
+        return f"{type(self).__name__}(selection={self.selection!r}, weight={self.weight!r})"
+
+
+def wrap_angle(angle: Any) -> Any:
+    """``angle`` wrapped into (-pi, pi] (numbers or symbols): ``atan2(sin a, cos a)``."""
+    ops = ops_for(angle)
+    return ops.atan2(ops.sin(angle), ops.cos(angle))
+
+
+#: Feature set factories by name, for scenario files and controller specs.
+FEATURES: dict[str, Callable[[], FeatureSet]] = {}
+
+
+def register_feature(name: str, factory: Callable[[], FeatureSet]) -> None:
+    """Make ``factory()`` available as the feature set ``name``."""
+    FEATURES[name] = factory
+
+
+def resolve_feature(spec: str | FeatureSet) -> FeatureSet:
+    """A feature set from a registered name (``"points"``, ``"pose-cdMc"``) or from
+    ``"package.module:ClassName"`` (a class or a factory in the user's own module)."""
+    if isinstance(spec, FeatureSet):
+        return spec
+    if not isinstance(spec, str) or not spec.strip():
+        raise ConfigurationError(f"feature = {spec!r}: must be a feature name or 'module:Name'")
+    if spec in FEATURES:
+        return FEATURES[spec]()
+    if ":" not in spec:
+        raise ConfigurationError(f"feature = {spec!r}: unknown feature set (registered: "
+                                 f"{', '.join(sorted(FEATURES))}; or give 'package.module:ClassName')")
+    factory = import_object(spec, "feature")
+    made = factory() if callable(factory) else factory
+    if not isinstance(made, FeatureSet):
+        raise ConfigurationError(f"feature = {spec!r}: {type(made).__name__} is not a mpcvs FeatureSet")
+    return made
+
+
+def import_object(spec: str, field: str) -> Any:
+    """The object named by ``"package.module:Name"``; errors name ``field`` and the spec."""
+    module_name, _, attribute = spec.partition(":")
+    try:
+        module = importlib.import_module(module_name)
+    except ImportError as exc:
+        raise ConfigurationError(f"{field} = {spec!r}: cannot import {module_name!r} ({exc})") from None
+    try:
+        return getattr(module, attribute)
+    except AttributeError:
+        raise ConfigurationError(f"{field} = {spec!r}: module {module_name!r} has no {attribute!r}") from None

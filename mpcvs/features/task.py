@@ -1,0 +1,102 @@
+r"""A task stacks feature sets (the ViSP ``vpServo`` idea): one error, one interaction matrix.
+
+For feature sets :math:`s_1, \dots, s_m` with selections :math:`S_j` (rows) and weights
+:math:`w_j`,
+
+.. math::
+    e = \begin{pmatrix} w_1 S_1 (s_1 \ominus s_1^*) \\ \vdots \\ w_m S_m (s_m \ominus s_m^*) \end{pmatrix},
+    \qquad
+    L = \begin{pmatrix} w_1 S_1 L_{s_1} \\ \vdots \\ w_m S_m L_{s_m} \end{pmatrix},
+
+so :math:`\dot e = L \xi` and the classical law is :math:`\xi = -\lambda \widehat L^{+} e`. The
+same expressions, on CasADi symbols, are the predictive controllers' cost residuals.
+"""
+
+from __future__ import annotations
+
+from typing import Any, Iterable, Sequence
+
+import numpy as np
+
+from ..backend import ops_for
+from ..errors import ConfigurationError
+from .base import FeatureSet, View, resolve_feature
+
+__all__ = ["Task", "as_task"]
+
+
+class Task:
+    """Feature sets stacked into one error and one interaction matrix (module docstring).
+
+    Parameters
+    ----------
+    features : FeatureSet or registered names / ``"module:Name"`` specs
+    """
+
+    def __init__(self, features: Iterable[FeatureSet | str]):
+        self.features: tuple[FeatureSet, ...] = tuple(resolve_feature(f) for f in features)
+        if not self.features:
+            raise ConfigurationError("features = []: a task needs at least one feature set")
+
+    @property
+    def needs(self) -> frozenset[str]:
+        """Estimates the task uses (union over its feature sets)."""
+        return frozenset().union(*(f.needs for f in self.features))
+
+    @property
+    def is_points(self) -> bool:
+        """True for the plain image-point task (every point, unweighted)."""
+        from .points import ImagePoints
+
+        return len(self.features) == 1 and type(self.features[0]) is ImagePoints and \
+            self.features[0].selection is None
+
+    def dimension(self, n_points: int) -> int:
+        """Rows of the stacked error (after the selections)."""
+        return sum(len(f.rows(n_points)) for f in self.features)
+
+    def _stack(self, blocks: Sequence[Any], view: View) -> Any:
+        ops = ops_for(view.x, view.z, view.cMo)
+        n = view.n_points
+        parts = []
+        for feature, block in zip(self.features, blocks):
+            rows = feature.rows(n)
+            if len(rows) != feature.dimension(n):
+                block = block[list(rows)] if not ops.symbolic else ops.vcat([block[i, :] for i in rows])
+            parts.append(feature.weight * block if feature.weight != 1.0 else block)
+        return ops.vcat(parts) if len(parts) > 1 else parts[0]
+
+    def error(self, view: View, goal: View) -> Any:
+        """The stacked, selected and weighted error :math:`e` (module docstring)."""
+        blocks = [_column(f.error(f.value(view, goal), f.desired(goal))) for f in self.features]
+        return _flatten(self._stack(blocks, view))
+
+    def interaction(self, view: View, goal: View) -> Any:
+        """The stacked, selected and weighted interaction matrix :math:`L` (k x 6)."""
+        return self._stack([f.interaction(view, goal) for f in self.features], view)
+
+    def settings(self) -> list[dict[str, Any]]:
+        return [f.settings() for f in self.features]
+
+    def __repr__(self) -> str:
+        return f"Task({list(self.features)!r})"
+
+
+def _column(v: Any) -> Any:
+    """A vector as a column (so that row selection works on both back ends)."""
+    return v.reshape(-1, 1) if isinstance(v, np.ndarray) else v
+
+
+def _flatten(v: Any) -> Any:
+    return v.reshape(-1) if isinstance(v, np.ndarray) else v
+
+
+def as_task(features: "Task | FeatureSet | str | Iterable[FeatureSet | str] | None") -> Task | None:
+    """A :class:`Task` from a task, one feature set, a spec, a list of them, or None."""
+    if features is None or isinstance(features, Task):
+        return features
+    if isinstance(features, str):
+        return Task(features.split("+"))
+    if isinstance(features, FeatureSet):
+        return Task([features])
+    return Task(features)

@@ -1,0 +1,244 @@
+"""Scenario files: TOML tables read and validated field by field into a :class:`Scenario`.
+
+:func:`load_scenario` validates every field and raises :class:`~mpcvs.errors.ScenarioError`
+naming the file, the field and the value at fault.
+
+The TOML layout (every table but ``camera``, ``target``, ``initial`` and ``desired`` optional)::
+
+    name = "square-general"
+    description = "..."
+    controllers = ["ibvs-current", "pbvs"]      # what `mpcvs run` compares by default
+
+    [camera]          # fx, fy, u0, v0 [, skew] -- or focal_length, pixel_density, principal_point
+    focal_length = 0.008
+    pixel_density = [102400, 102400]
+    principal_point = [512, 512]
+    width = 1024
+    height = 1024
+
+    [target]          # points = [[x, y, z], ...] in the target frame -- or shape = "square", side
+    shape = "square"  # optional: twist = [vx, vy, vz, wx, wy, wz], a constant motion of the target
+    side = 0.2
+
+    [initial]         # cMo: translation and one of rpy_deg / thetau_deg -- or pixels (pose by PnP)
+    translation = [0.05, -0.04, 0.9]
+    rpy_deg = [0, 0, 40]
+
+    [desired]
+    translation = [0, 0, 0.6]
+
+    [simulation]      # dt, duration, tolerance_px, max_depth, camera_plane
+    [noise]           # pixel_std, depth_error, focal_error, principal_point_error, seed
+    [constraints]     # fields of mpcvs.Constraints
+    [task]            # features = ["points"] (registered names or "package.module:Name")
+    [estimation]      # depth = "true" | "desired" | a constant (m); pose = "pnp" | "oracle"
+"""
+
+from __future__ import annotations
+
+import math
+import sys
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from ..camera import PinholeCamera
+from ..constraints import SOFTENABLE, Constraints
+from ..errors import ConfigurationError, GeometryError, MpcvsError, ScenarioError
+from .fields import Table
+from .scenario import Estimation, Noise, Scenario, SimulationSettings, pose, square_target
+
+if sys.version_info >= (3, 11):
+    import tomllib
+else:  # pragma: no cover
+    import tomli as tomllib
+
+__all__ = ["load_scenario", "scenario_from_dict"]
+
+
+def _read_camera(t: Table) -> PinholeCamera:
+    width = t.integer("width", positive=True)
+    height = t.integer("height", positive=True)
+    skew = t.number("skew", 0.0)
+    if t.has("focal_length") or t.has("pixel_density"):
+        f = t.number("focal_length", positive=True)
+        density = t.array("pixel_density", shape=(2,))
+        if (density <= 0).any():
+            t.fail("pixel_density", "must be > 0")
+        principal = t.array("principal_point", shape=(2,))
+        cam = PinholeCamera.from_physical(f, (density[0], density[1]), (principal[0], principal[1]),
+                                          width, height, skew)
+    else:
+        cam = PinholeCamera(fx=t.number("fx", positive=True), fy=t.number("fy", positive=True),
+                            u0=t.number("u0"), v0=t.number("v0"), width=width, height=height, skew=skew)
+    t.done()
+    return cam
+
+
+def _read_target(t: Table) -> tuple[np.ndarray, np.ndarray]:
+    if t.has("points"):
+        points = t.array("points", shape=(None, 3))
+        if points.shape[0] < 3:
+            t.fail("points", "needs at least 3 points")
+    else:
+        t.string("shape", choices=("square",))
+        points = square_target(t.number("side", positive=True))
+    twist = t.array("twist", np.zeros(6), shape=(6,))
+    t.done()
+    return points, twist
+
+
+def _built(t: Table, make: Any, **kwargs: Any) -> Any:
+    """``make(**kwargs)``, its ConfigurationError turned into a ScenarioError of table ``t``."""
+    try:
+        return make(**kwargs)
+    except ConfigurationError as exc:
+        raise ScenarioError(t.path, t.data, str(exc), t.source) from None
+
+
+def _read_estimation(t: Table) -> Estimation:
+    depth = t.raw("depth", "true")
+    if isinstance(depth, bool) or not isinstance(depth, (str, int, float)):
+        t.fail("depth", "must be 'true', 'desired' or a constant depth in metres")
+    pose_kind = t.string("pose", "pnp")
+    t.done()
+    return _built(t, Estimation, depth=depth if isinstance(depth, str) else float(depth), pose=pose_kind)
+
+
+def _read_task(t: Table) -> tuple[str, ...]:
+    features = t.raw("features", ["points"])
+    if not isinstance(features, list) or not features or not all(isinstance(f, str) for f in features):
+        t.fail("features", "must be a non-empty list of feature names or 'package.module:Name' specs")
+    t.done()
+    return tuple(features)
+
+
+def _read_pose(t: Table, target: np.ndarray, camera: PinholeCamera, notes: dict[str, Any]) -> np.ndarray:
+    if t.has("pixels"):
+        from ..vision import estimate_pose
+
+        pixels = t.array("pixels", shape=(target.shape[0], 2))
+        try:
+            cMo, residual = estimate_pose(target, pixels, camera)
+        except GeometryError as exc:
+            t.fail("pixels", str(exc))
+        tolerance = t.number("max_reprojection_px", 2.0, positive=True)
+        if residual > tolerance:
+            t.fail("pixels", f"no pose of the target reprojects within {tolerance} px "
+                             f"(best: {residual:.2f} px)")
+        notes[f"{t.path}_reprojection_px"] = residual
+        t.done()
+        return cMo
+    translation = t.array("translation", shape=(3,))
+    rpy = t.array("rpy_deg", None, shape=(3,))
+    thetau = t.array("thetau_deg", None, shape=(3,))
+    if rpy is not None and thetau is not None:
+        t.fail("thetau_deg", "give rpy_deg or thetau_deg, not both")
+    t.done()
+    return pose(translation, rpy_deg=rpy, thetau_deg=thetau)
+
+
+def _read_constraints(t: Table) -> Constraints:
+    kwargs: dict[str, Any] = {
+        "margin_px": t.number("margin_px", 0.0, minimum=0.0),
+        "z_min": t.number("z_min", Constraints.z_min, positive=True),
+        "terminal": t.boolean("terminal", False),
+    }
+    for name in ("max_linear", "max_angular", "max_linear_change", "max_angular_change"):
+        kwargs[name] = t.bound(name)
+    lower = t.array("workspace_lower", None, shape=(3,), allow_inf=True)
+    upper = t.array("workspace_upper", None, shape=(3,), allow_inf=True)
+    if (lower is None) != (upper is None):
+        t.fail("workspace_lower" if lower is None else "workspace_upper",
+               "workspace_lower and workspace_upper go together")
+    if lower is not None:
+        if (lower >= upper).any():
+            t.fail("workspace_lower", f"must be below workspace_upper = {upper.tolist()} on every axis")
+        kwargs["workspace_lower"] = tuple(float(v) for v in lower)
+        kwargs["workspace_upper"] = tuple(float(v) for v in upper)
+    soft = t.raw("soft", [])
+    if not isinstance(soft, list) or any(s not in SOFTENABLE for s in soft):
+        t.fail("soft", f"must be a list of names from {SOFTENABLE}")
+    kwargs["soft"] = tuple(soft)
+    t.done()
+    try:
+        return Constraints(**kwargs)
+    except ConfigurationError as exc:
+        raise ScenarioError(t.path, t.data, str(exc), t.source) from None
+
+
+def scenario_from_dict(data: dict[str, Any], name: str = "scenario", source: str | None = None) -> Scenario:
+    """Build and validate a :class:`Scenario` from the parsed TOML tables (see module docstring)."""
+    root = Table(data, "", source)
+    name = root.string("name", name)
+    description = root.string("description", "")
+    controllers = root.raw("controllers", list(Scenario.controllers))
+    if not isinstance(controllers, list) or not controllers or not all(isinstance(c, str) for c in controllers):
+        root.fail("controllers", "must be a non-empty list of controller names")
+    from ..registry import CONTROLLERS, parse_spec  # the registry imports every controller
+
+    for spec in controllers:
+        try:
+            controller_name = parse_spec(spec)[0]
+        except ConfigurationError as exc:
+            root.fail("controllers", str(exc))
+        if controller_name not in CONTROLLERS and ":" not in controller_name:
+            root.fail("controllers", f"{spec!r} is not a registered controller ({', '.join(sorted(CONTROLLERS))}; "
+                                     "or give 'package.module:Name')")
+    camera = _read_camera(root.table("camera", required=True))
+    target, target_twist = _read_target(root.table("target", required=True))
+    notes: dict[str, Any] = {}
+    initial = _read_pose(root.table("initial", required=True), target, camera, notes)
+    desired = _read_pose(root.table("desired", required=True), target, camera, notes)
+
+    sim = root.table("simulation")
+    if sim.has("dt") and sim.has("duration") and sim.number("dt", positive=True) > sim.number("duration", positive=True):
+        sim.fail("dt", f"must not exceed simulation.duration = {sim.data['duration']}")
+    simulation = _built(
+        sim, SimulationSettings,
+        dt=sim.number("dt", SimulationSettings.dt, positive=True),
+        duration=sim.number("duration", SimulationSettings.duration, positive=True),
+        tolerance_px=sim.number("tolerance_px", SimulationSettings.tolerance_px, positive=True),
+        max_depth=sim.number("max_depth", None, positive=True),
+        camera_plane=sim.number("camera_plane", SimulationSettings.camera_plane, positive=True))
+    sim.done()
+
+    nz = root.table("noise")
+    noise = _built(nz, Noise, pixel_std=nz.number("pixel_std", 0.0, minimum=0.0),
+                   depth_error=nz.number("depth_error", 0.0, minimum=0.0),
+                   focal_error=nz.number("focal_error", 0.0, minimum=0.0),
+                   principal_point_error=nz.number("principal_point_error", 0.0, minimum=0.0),
+                   seed=nz.integer("seed", 0, minimum=0))
+    nz.done()
+    constraints = _read_constraints(root.table("constraints"))
+    features = _read_task(root.table("task"))
+    estimation = _read_estimation(root.table("estimation"))
+    root.done()
+    return Scenario(name=name, camera=camera, target_points=target, initial_pose=initial,
+                    desired_pose=desired, simulation=simulation, noise=noise,
+                    constraints=constraints, features=features, estimation=estimation,
+                    target_twist=target_twist, controllers=tuple(controllers),
+                    description=description, notes=notes, source=source)
+
+
+def load_scenario(path: str | Path) -> Scenario:
+    """Load and validate a scenario file (TOML); errors name the file, the field and the value."""
+    path = Path(path)
+    source = str(path)
+    try:
+        text = path.read_text(encoding="utf-8")
+    except OSError as exc:
+        raise ScenarioError("<file>", source, f"cannot be read: {exc.strerror}", source) from None
+    except UnicodeDecodeError as exc:
+        raise ScenarioError("<file>", source, f"is not UTF-8 text (byte {exc.start}: {exc.reason})", source) from None
+    try:
+        data = tomllib.loads(text)
+    except tomllib.TOMLDecodeError as exc:
+        raise ScenarioError("<file>", source, f"is not valid TOML: {exc}", source) from None
+    try:
+        return scenario_from_dict(data, name=path.stem, source=source)
+    except ScenarioError:
+        raise
+    except MpcvsError as exc:
+        raise ScenarioError("<scenario>", path.stem, str(exc), source) from None

@@ -1,0 +1,116 @@
+"""The camera sensor: projects the target into the true camera and returns what a camera returns.
+
+What the controller gets is only the measured pixels (true projection plus the scenario's pixel
+noise, drawn from the sensor's own random stream) and a visibility flag per point (inside the image
+and in front of the camera); the pixels of a point that is not visible are not given (NaN). The
+simulator's truth (points, pixels, depths, error, border distance) is kept beside, for the run
+record and the stopping rules. One compiled CasADi Function (:mod:`mpcvs.compiled`) does it all,
+so a simulated step costs a few microseconds besides the controller.
+"""
+
+from __future__ import annotations
+
+import math
+
+import casadi as ca
+import numpy as np
+
+from ..camera import PinholeCamera, normalized_to_pixel, pixel_to_normalized, project_normalized
+from ..compiled import compiled
+from ..geometry import pose_inverse
+
+__all__ = ["CameraSensor"]
+
+
+def sensor_function(n: int) -> ca.Function:
+    """The true view of N target points from the camera and target poses ``wMc``, ``wMo``.
+
+    Outputs ``cMo``, ``points``, ``pixels``, ``error``, ``pixel_error``, ``border`` and ``depths``
+    per point, and ``summary = (smallest border distance, smallest depth, largest depth, a sum of
+    cMo that is NaN or infinite when the pose is)``.
+    """
+    wMc, wMo, target = ca.SX.sym("wMc", 4, 4), ca.SX.sym("wMo", 4, 4), ca.SX.sym("target", 3, n)
+    intr, desired = ca.SX.sym("intrinsics", 5), ca.SX.sym("desired_pixels", 2, n)
+    size, plane = ca.SX.sym("image_size", 2), ca.SX.sym("camera_plane")
+    intrinsics = tuple(intr[i] for i in range(5))
+    cMo = pose_inverse(wMc) @ wMo
+    points = cMo[:3, :3] @ target + ca.repmat(cMo[:3, 3], 1, n)
+    z_clipped = ca.fmax(points[2, :], plane)
+    x, y = project_normalized(points[0, :], points[1, :], z_clipped)
+    u, v = normalized_to_pixel(x, y, intrinsics)
+    xd, yd = pixel_to_normalized(desired[0, :], desired[1, :], intrinsics)
+    du, dv = u - desired[0, :], v - desired[1, :]
+    border = ca.fmin(ca.fmin(u, size[0] - u), ca.fmin(v, size[1] - v))
+    summary = ca.vertcat(ca.mmin(border), ca.mmin(points[2, :]), ca.mmax(points[2, :]), ca.sum1(ca.vec(cMo)))
+    return ca.Function(
+        f"camera_sensor_{n}", [wMc, wMo, target, intr, desired, size, plane],
+        [cMo, points, ca.vertcat(u, v), ca.vertcat(x - xd, y - yd), ca.sqrt(ca.mmax(du * du + dv * dv)),
+         border, points[2, :], summary],
+        ["wMc", "wMo", "target", "intrinsics", "desired_pixels", "image_size", "camera_plane"],
+        ["cMo", "points", "pixels", "error", "pixel_error", "border", "depths", "summary"])
+
+
+class CameraSensor:
+    """The true camera looking at the target, with pixel noise (module docstring).
+
+    Parameters
+    ----------
+    camera : PinholeCamera
+        The true camera.
+    target_points : (N, 3)
+        The target model, in the target frame.
+    desired_pixels : (N, 2)
+        The goal image (for the recorded error and the pixel error).
+    pixel_std : float
+        Standard deviation (px) of the pixel noise.
+    camera_plane : float
+        Depths are clipped here for the projection, so that the true pixels stay finite.
+    rng : numpy Generator
+        The pixel-noise stream.
+
+    After :meth:`observe`: ``cMo`` (4x4), ``points`` (N, 3), ``pixels`` (N, 2), ``depths`` (N,),
+    ``error`` (2N,), ``pixel_error``, ``border`` (N,), ``min_border``, ``min_depth``, ``max_depth``,
+    ``finite`` (the truth), ``visible`` (N,) and ``measured`` (N, 2, NaN where not visible). They
+    are overwritten by the next call.
+    """
+
+    def __init__(self, camera: PinholeCamera, target_points: np.ndarray, desired_pixels: np.ndarray,
+                 pixel_std: float, camera_plane: float, rng: np.random.Generator):
+        n = target_points.shape[0]
+        self.n = n
+        self.pixel_std = pixel_std
+        self.rng = rng
+        self.camera_plane = camera_plane
+        self._f = f = compiled(sensor_function, n)
+        f.set("target", np.asarray(target_points, float).T)
+        f.input("intrinsics")[:] = camera.intrinsics
+        f.set("desired_pixels", np.asarray(desired_pixels, float).T)
+        f.input("image_size")[:] = (camera.width, camera.height)
+        f.input("camera_plane")[0] = camera_plane
+        self._wMc, self._wMo = f.input("wMc"), f.input("wMo")
+        self.cMo = f.output_matrix("cMo")
+        self.points = f.output("points").reshape(n, 3)
+        self.pixels = f.output("pixels").reshape(n, 2)
+        self.error = f.output("error")
+        self.border = f.output("border")
+        self.depths = f.output("depths")
+        self._pixel_error, self._summary = f.output("pixel_error"), f.output("summary")
+        self.measured = np.zeros((n, 2))
+        self._all_visible = np.ones(n, dtype=bool)
+
+    def observe(self, wMc: np.ndarray, wMo: np.ndarray) -> None:
+        """Look at the target from the camera pose ``wMc`` (draws this step's pixel noise)."""
+        self._wMc[:] = wMc.ravel(order="F")
+        self._wMo[:] = wMo.ravel(order="F")
+        self._f.evaluate()
+        self.pixel_error = float(self._pixel_error[0])
+        self.min_border, self.min_depth, self.max_depth, finite = self._summary.tolist()
+        self.finite = math.isfinite(finite)
+        np.copyto(self.measured, self.pixels)
+        if self.pixel_std > 0:
+            self.measured += self.pixel_std * self.rng.standard_normal((self.n, 2))
+        if self.min_border >= 0 and self.min_depth > self.camera_plane:
+            self.visible = self._all_visible
+        else:
+            self.visible = (self.border >= 0) & (self.depths > self.camera_plane)
+            self.measured[~self.visible] = np.nan

@@ -1,0 +1,121 @@
+"""Settings of a simulated run: noise sources with their own random streams, and the loop's limits.
+
+Every noise source draws from its own generator, spawned from the scenario's seed with a fixed
+``spawn_key`` per source (NumPy's ``SeedSequence``): two controllers run on one scenario and seed see
+the same pixel noise whatever they do, and switching a source on or off does not change the draws of
+the others (common random numbers for comparisons and sweeps). Both settings objects validate every
+field on construction, with an error naming the field and the value.
+"""
+
+from __future__ import annotations
+
+import math
+import numbers
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from ..controller import require
+
+__all__ = ["Noise", "SimulationSettings", "NOISE_STREAMS", "noise_streams", "MAX_STEPS"]
+
+#: The noise sources, each with its own random stream (append new sources at the end: the index
+#: is the stream's spawn key, so the existing sources keep their draws).
+NOISE_STREAMS = ("pixel", "depth", "focal", "principal_point")
+#: A run may not ask for more control periods than this.
+MAX_STEPS = 10_000_000
+
+
+def _check_number(name: str, value: Any, *, minimum: float | None = None, positive: bool = False) -> None:
+    require(isinstance(value, numbers.Real) and not isinstance(value, (bool, np.bool_)), name, value, "must be a number")
+    require(math.isfinite(value), name, value, "must be a finite number")
+    if positive:
+        require(value > 0, name, value, "must be > 0")
+    if minimum is not None:
+        require(value >= minimum, name, value, f"must be >= {minimum}")
+
+
+def noise_streams(seed: int) -> dict[str, np.random.Generator]:
+    """One independent generator per noise source (module docstring)."""
+    return {name: np.random.default_rng(np.random.SeedSequence(seed, spawn_key=(index,)))
+            for index, name in enumerate(NOISE_STREAMS)}
+
+
+@dataclass(frozen=True)
+class Noise:
+    """Measurement and calibration errors, each drawn from its own seeded stream.
+
+    Attributes
+    ----------
+    pixel_std : float
+        Standard deviation (px) of white Gaussian noise added to every measured pixel (>= 0).
+    depth_error : float
+        With the ``"true"`` depth estimator, each point's depth estimate is its true depth times
+        ``max(1 + depth_error * N(0, 1), 0.1)``, drawn once per run (>= 0).
+    focal_error : float
+        The controller's focal lengths are the true ones times ``1 + focal_error * N(0, 1)`` (>= 0).
+    principal_point_error : float
+        The controller's principal point is off by ``principal_point_error * N(0, 1)`` px (>= 0).
+    seed : int
+        Seed of the streams (>= 0).
+    """
+
+    pixel_std: float = 0.0
+    depth_error: float = 0.0
+    focal_error: float = 0.0
+    principal_point_error: float = 0.0
+    seed: int = 0
+
+    def __post_init__(self) -> None:
+        for name in ("pixel_std", "depth_error", "focal_error", "principal_point_error"):
+            _check_number(f"noise.{name}", getattr(self, name), minimum=0.0)
+        require(isinstance(self.seed, numbers.Integral) and not isinstance(self.seed, (bool, np.bool_)),
+                "noise.seed", self.seed, "must be an integer")
+        require(self.seed >= 0, "noise.seed", self.seed, "must be >= 0")
+
+    def streams(self) -> dict[str, np.random.Generator]:
+        return noise_streams(int(self.seed))
+
+
+@dataclass(frozen=True)
+class SimulationSettings:
+    """Control period, stopping rules and limits of a run.
+
+    Attributes
+    ----------
+    dt : float
+        Control period (s, > 0); the plant is integrated exactly over it.
+    duration : float
+        Time limit (s, >= dt, at most :data:`MAX_STEPS` periods).
+    tolerance_px : float
+        The run has converged when every feature is within this distance (px, > 0) of its goal.
+    max_depth : float or None
+        The run stops as ``retreated`` when a point is farther than this (m); None means five times
+        the largest depth at the initial or desired pose.
+    camera_plane : float
+        The run stops as ``camera_plane`` when a point comes closer than this depth (m, > 0).
+    """
+
+    dt: float = 0.05
+    duration: float = 20.0
+    tolerance_px: float = 0.5
+    max_depth: float | None = None
+    camera_plane: float = 1e-3
+
+    def __post_init__(self) -> None:
+        for name in ("dt", "duration", "tolerance_px", "camera_plane"):
+            _check_number(f"simulation.{name}", getattr(self, name), positive=True)
+        if self.max_depth is not None:
+            _check_number("simulation.max_depth", self.max_depth, positive=True)
+            require(self.max_depth > self.camera_plane, "simulation.max_depth", self.max_depth,
+                    f"must exceed simulation.camera_plane = {self.camera_plane}")
+        require(self.dt <= self.duration, "simulation.dt", self.dt,
+                f"must not exceed simulation.duration = {self.duration}")
+        require(self.duration / self.dt <= MAX_STEPS, "simulation.duration", self.duration,
+                f"asks for {self.duration / self.dt:.3g} periods of {self.dt} s (at most {MAX_STEPS})")
+
+    @property
+    def steps(self) -> int:
+        """Number of control periods in the time limit."""
+        return int(round(self.duration / self.dt))
