@@ -192,7 +192,11 @@ def estimate_homography(current: np.ndarray, desired: np.ndarray, camera: Pinhol
                       np.hstack([b[:, 2:] * a, zero, -b[:, :1] * a])])
     h_norm = dlt(rows, dof=8, what="homography (three of the points collinear?)")
     h = np.linalg.solve(t_cur, h_norm.reshape(3, 3)) @ t_des
-    h = h / np.linalg.svd(h, compute_uv=False)[1]
+    sv = np.linalg.svd(h, compute_uv=False)
+    if sv[2] <= 1e-9 * sv[0]:
+        raise GeometryError(f"the fitted homography is singular (singular values {sv.round(6)}): the "
+                            "plane passes through a camera centre, or the pairs are grossly wrong")
+    h = h / sv[1]
     if np.sum((m_star @ h.T)[:, 2] > 0) < len(m) / 2:
         h = -h                                  # third row of eq. 5: (H m*_i)_3 = z_i/z*_i > 0
     signs = np.minimum((m_star @ h.T)[:, 2], np.linalg.solve(h, m.T)[2])
