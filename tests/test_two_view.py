@@ -190,7 +190,7 @@ def square_views():
     ("three points", "at least 4"),
     ("collinear", "collinear"),
     ("three collinear", "rank < 8"),
-    ("three collinear in one image", "singular"),
+    ("three collinear in one image", "singular homography"),
     ("coincident", "coincident"),
     ("nan", "non-finite"),
     ("inf", "non-finite"),

@@ -33,15 +33,8 @@ import numpy as np
 from ..camera import PinholeCamera
 from ..errors import GeometryError
 
-__all__ = [
-    "Candidate",
-    "HomographyFit",
-    "HomographyDecomposition",
-    "estimate_homography",
-    "decompose_homography",
-    "depth_ratios",
-    "homography_from_pixels",
-]
+__all__ = ["Candidate", "HomographyFit", "HomographyDecomposition", "estimate_homography",
+           "decompose_homography", "depth_ratios", "homography_from_pixels"]
 
 
 def check_pairs(current: np.ndarray, desired: np.ndarray, minimum: int,
@@ -194,8 +187,8 @@ def estimate_homography(current: np.ndarray, desired: np.ndarray, camera: Pinhol
     h = np.linalg.solve(t_cur, h_norm.reshape(3, 3)) @ t_des
     sv = np.linalg.svd(h, compute_uv=False)
     if sv[2] <= 1e-9 * sv[0]:
-        raise GeometryError(f"the fitted homography is singular (singular values {sv.round(6)}): the "
-                            "plane passes through a camera centre, or the pairs are grossly wrong")
+        raise GeometryError(f"singular homography (singular values {sv.round(6)}): the plane "
+                            "passes through a camera centre, or the pairs are grossly wrong")
     h = h / sv[1]
     if np.sum((m_star @ h.T)[:, 2] > 0) < len(m) / 2:
         h = -h                                  # third row of eq. 5: (H m*_i)_3 = z_i/z*_i > 0
