@@ -166,8 +166,8 @@ def estimate_homography(current: np.ndarray, desired: np.ndarray, camera: Pinhol
     Direct linear transform on the normalized coordinates :math:`m = A^{-1} p`, each image first
     centred and scaled (Hartley's normalization), least squares over all points (exact for exact
     data). Then :math:`H \leftarrow H / \sigma_2(H)` (for :math:`H = R + t n^T` the middle
-    singular value is 1) and its sign is the one that makes :math:`m_i^T H m_i^* > 0` for every
-    point, i.e. :math:`\alpha_i > 0` (both views in front of the camera).
+    singular value is 1) and its sign makes the third row of eq. 5 positive,
+    :math:`(H m_i^*)_3 = z_i/z_i^* > 0` and :math:`(H^{-1} m_i)_3 > 0` for every point.
 
     ``current`` and ``desired`` are the (N, 2) pixels :math:`p_i`, :math:`p_i^*` (N >= 4), the
     camera gives :math:`A`. ``max_transfer_px`` bounds the RMS symmetric transfer error (px): beyond
