@@ -69,8 +69,8 @@ def _clean(m: np.ndarray) -> np.ndarray:
 
 
 def constant(m: np.ndarray, symbolic: bool) -> Any:
-    """A constant matrix for the back end: itself (NumPy) or a sparse ``DM`` (CasADi)."""
-    return ca.sparsify(ca.DM(m)) if symbolic else m
+    """A constant matrix for the back end: itself (NumPy) or a sparse constant ``SX`` (CasADi)."""
+    return ca.SX(ca.sparsify(ca.DM(m))) if symbolic else m
 
 
 @dataclass(frozen=True)
