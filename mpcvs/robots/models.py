@@ -32,9 +32,9 @@ def planar_2r(l1: float = 0.5, l2: float = 0.5, velocity: float = 1.0,
               J = \begin{pmatrix} -(l_1 s_1 + l_2 s_{12}) & -l_2 s_{12} \\
               l_1 c_1 + l_2 c_{12} & l_2 c_{12} \\ 0&0\\0&0\\0&0\\ 1 & 1 \end{pmatrix}
 
-    as printed in seed 002. The seed gives no numbers: the lengths (0.5 m each), the joint range
-    :math:`\pm\pi` and the speed and acceleration bounds are illustrative defaults, not a
-    product's data.
+    Source: seed 002 (the form of J as printed there). The seed gives no numbers: the lengths
+    (0.5 m each), the joint range :math:`\pm\pi` and the speed and acceleration bounds are
+    illustrative defaults, not a product's data.
     """
     links = [DHLink(a=l1, name="joint1"), DHLink(a=l2, name="joint2")]
     limits = JointLimits.create(2, -np.pi, np.pi, velocity, acceleration)
