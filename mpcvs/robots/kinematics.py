@@ -27,6 +27,7 @@ from typing import Any, NamedTuple, Sequence
 import numpy as np
 
 from ..backend import ops_for
+from ..geometry import skew
 from .joints import Joint, constant, joint_motion
 
 __all__ = ["Kinematics", "joint_frames", "forward_kinematics", "jacobian_base",
@@ -80,7 +81,8 @@ def _columns(ops: Any, joints: Sequence[Joint], frames: list[Any], pose: Any) ->
     for joint, frame in zip(joints, frames):
         z = frame[:3, :3] @ constant(joint.axis.reshape(3, 1) if symbolic else joint.axis, symbolic)
         if joint.revolute:
-            cols.append(ops.vcat([ops.cross(z, p_e - frame[:3, 3]), z]))
+            # z x r as [z]x r: numpy.cross costs ~100 us per call at this size
+            cols.append(ops.vcat([skew(z) @ (p_e - frame[:3, 3]), z]))
         else:
             cols.append(ops.vcat([z, ops.zeros(3)]))
     if symbolic:
