@@ -92,3 +92,9 @@ def test_panda_hand_tcp_and_the_toolbox_tool():
     q = arm.random_configuration(np.random.default_rng(4))
     np.testing.assert_allclose(arm.forward_kinematics(q), ref.fkine(q).A, atol=TOL)
     np.testing.assert_allclose(arm.jacobian_end_effector(q), ref.jacobe(q), atol=TOL)
+
+
+def test_panda_position_limits_match_the_toolbox():
+    ref = rtb.models.DH.Panda()
+    np.testing.assert_array_equal(ref.qlim[0], panda().limits.lower)
+    np.testing.assert_array_equal(ref.qlim[1], panda().limits.upper)
