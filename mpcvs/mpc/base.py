@@ -13,7 +13,7 @@ from __future__ import annotations
 import time
 from abc import abstractmethod
 from dataclasses import dataclass
-from typing import Any
+from typing import Any, get_args
 
 import numpy as np
 
@@ -21,6 +21,7 @@ from ..compiled import Backend, CompiledFunction, compiled
 from ..constraints import Constraints
 from ..controller import Command, Controller, Observation, ServoTask, Status, require
 from ..laws.ibvs import IBVS
+from ..validation import check_choice, check_integer, check_string
 from .models import ModelSymbols, PredictionModel, observation_vector, task_vector
 from .ocp import MpcWeights, PredictiveProblem
 
@@ -75,8 +76,13 @@ class PredictiveController(Controller):
 
     def __init__(self, *, model: PredictionModel, horizon: int, weights: MpcWeights | None,
                  backend: Backend, name: str):
-        require(isinstance(horizon, int) and horizon >= 1, "horizon", horizon, "must be an integer >= 1")
+        require(isinstance(model, PredictionModel), "model", model, "must be a PredictionModel")
+        check_integer("horizon", horizon, minimum=1)
         require(weights is None or isinstance(weights, MpcWeights), "weights", weights, "must be an MpcWeights")
+        for field, value in vars(weights or MpcWeights()).items():  # MpcWeights reads True as 1
+            require(not isinstance(value, (bool, np.bool_)), f"weights.{field}", value, "must be a number, not a bool")
+        check_choice("backend", backend, get_args(Backend))
+        check_string("name", name)
         self.model = model
         self.horizon = horizon
         self.weights = weights or MpcWeights()

@@ -35,6 +35,7 @@ from ..errors import CompilationError
 from ..controller import Observation, ServoTask, Status, require
 from ..laws.pbvs import PBVS
 from .base import PredictiveController, SolveResult
+from ..validation import check_bool, check_choice, check_integer, check_number, check_optional_positive
 from .models import GlobalModel, LocalModel, PredictionModel
 from .ocp import MpcWeights, PredictiveProblem
 
@@ -149,19 +150,21 @@ class Nmpc(PredictiveController):
                  tolerance: float = 1e-6, time_limit: float | None = None, codegen: bool = False,
                  hessian: str | None = None, initial_guess: str = "pbvs", backend: Backend = "auto",
                  name: str | None = None):
-        require(solver in NLP_SOLVERS, "solver", solver, f"must be one of {NLP_SOLVERS}")
-        require(qp_solver in RTI_QP_SOLVERS, "qp_solver", qp_solver, f"must be one of {RTI_QP_SOLVERS}")
-        require(isinstance(max_iterations, int) and max_iterations >= 0, "max_iterations", max_iterations,
-                "must be an integer >= 0")
-        require(tolerance > 0, "tolerance", tolerance, "must be > 0")
-        require(time_limit is None or time_limit > 0, "time_limit", time_limit, "must be > 0 or None")
-        require(initial_guess in ("pbvs", "zero"), "initial_guess", initial_guess, "must be 'pbvs' or 'zero'")
+        check_choice("solver", solver, NLP_SOLVERS)
+        check_choice("qp_solver", qp_solver, RTI_QP_SOLVERS)
+        check_integer("max_iterations", max_iterations, minimum=0)
+        check_number("tolerance", tolerance, positive=True)
+        check_optional_positive("time_limit", time_limit)
+        check_bool("codegen", codegen)
+        check_choice("initial_guess", initial_guess, ("pbvs", "zero"))
+        if hessian is not None:
+            check_choice("hessian", hessian, ("exact", "gauss-newton"))
         hessian = hessian or ("gauss-newton" if solver == "rti" else "exact")
         require(hessian in ("exact", "gauss-newton"), "hessian", hessian, "must be 'exact' or 'gauss-newton'")
         require(hessian == "exact" or solver == "rti", "hessian", hessian,
                 "a Gauss-Newton Hessian is available for solver='rti' only")
-        if isinstance(model, str):
-            require(model in ("global", "local"), "model", model, "must be 'global', 'local' or a PredictionModel")
+        if not isinstance(model, PredictionModel):  # a name
+            check_choice("model", model, ("global", "local"))
             model = GlobalModel() if model == "global" else LocalModel(frozen=False)
         super().__init__(model=model, horizon=horizon, weights=weights, backend=backend,
                          name=name or f"nmpc-{solver}" + ("" if model.kind == "global" else f"-{model.kind}"))

@@ -25,7 +25,9 @@ import scipy.sparse as sparse
 from ..compiled import Backend, compiled
 from ..controller import Observation, ServoTask, Status, require
 from .base import PredictiveController, SolveResult
-from .models import GlobalModel, LocalModel, PredictionModel
+from ..validation import (check_bool, check_choice, check_integer, check_number, check_optional_integer,
+                          check_optional_positive)
+from .models import INTERACTION_CHOICES, GlobalModel, LocalModel, PredictionModel
 from .ocp import MpcWeights
 
 __all__ = ["QpMpc", "qp_backends"]
@@ -90,15 +92,18 @@ class QpMpc(PredictiveController):
                  solver: str = "osqp", tolerance: float = 1e-5, max_iterations: int = 4000,
                  polishing: bool = False, time_limit: float | None = None, backend: Backend = "auto",
                  name: str | None = None):
-        require(solver in qp_backends(), "solver", solver, f"must be one of {qp_backends()}")
-        require(control_horizon is None or (isinstance(control_horizon, int) and 1 <= control_horizon <= horizon),
-                "control_horizon", control_horizon, f"must be None or an integer in 1..horizon ({horizon})")
-        require(tolerance > 0, "tolerance", tolerance, "must be > 0")
-        require(isinstance(max_iterations, int) and max_iterations >= 1, "max_iterations", max_iterations,
-                "must be an integer >= 1")
-        require(time_limit is None or time_limit > 0, "time_limit", time_limit, "must be > 0 or None")
-        if isinstance(model, str):
-            require(model in ("local", "global"), "model", model, "must be 'local', 'global' or a PredictionModel")
+        check_choice("solver", solver, qp_backends())
+        check_integer("horizon", horizon, minimum=1)
+        check_optional_integer("control_horizon", control_horizon, minimum=1, maximum=horizon)
+        check_number("tolerance", tolerance, positive=True)
+        check_integer("max_iterations", max_iterations, minimum=1)
+        check_bool("polishing", polishing)
+        check_bool("frozen", frozen)
+        check_optional_positive("time_limit", time_limit)
+        check_choice("interaction", interaction, INTERACTION_CHOICES)
+        check_choice("depth", depth, ("estimated", "desired"))
+        if not isinstance(model, PredictionModel):  # a name
+            check_choice("model", model, ("local", "global"))
             model = LocalModel(interaction, depth, frozen) if model == "local" else GlobalModel()
         default_name = "qp-mpc" + ("" if model.kind == "local" else f"-{model.kind}") + \
             ("" if solver == "osqp" else f"-{solver.replace('qpsolvers:', '')}")

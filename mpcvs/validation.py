@@ -1,0 +1,116 @@
+"""Typed checks of settings at the API boundaries (constructors, controller specs, the CLI).
+
+Each check returns the value (numbers as given, integers as ``int``) or raises
+:class:`~mpcvs.errors.ConfigurationError` with the message ``"<field> = <value!r>: <reason>"``.
+The checks are strict, because a controller spec or a scenario file gives strings and a typo must
+not become a setting: a bool is neither a number nor an integer (``True`` would otherwise be
+read as 1), a string is not a bool, and NaN is never a number of anything.
+"""
+
+from __future__ import annotations
+
+import math
+import numbers
+from typing import Any, Collection
+
+import numpy as np
+
+from .errors import ConfigurationError
+
+__all__ = ["fail", "check_integer", "check_number", "check_bool", "check_choice", "check_optional_positive",
+           "check_optional_integer", "check_string"]
+
+
+def fail(name: str, value: Any, reason: str) -> None:
+    """Raise the :class:`~mpcvs.errors.ConfigurationError` of field ``name`` holding ``value``."""
+    raise ConfigurationError(f"{name} = {value!r}: {reason}")
+
+
+def _is_bool(value: Any) -> bool:
+    return isinstance(value, (bool, np.bool_))
+
+
+def check_integer(name: str, value: Any, minimum: int | None = None, maximum: int | None = None) -> int:
+    """An integer (``int`` or NumPy integer, never a bool or a float) in ``[minimum, maximum]``."""
+    bounds = _bounds_text(minimum, maximum)
+    if _is_bool(value) or not isinstance(value, numbers.Integral):
+        fail(name, value, "must be an integer" + bounds)
+    if (minimum is not None and value < minimum) or (maximum is not None and value > maximum):
+        fail(name, value, "must be an integer" + bounds)
+    return int(value)
+
+
+def check_optional_integer(name: str, value: Any, minimum: int | None = None,
+                           maximum: int | None = None) -> int | None:
+    """None, or :func:`check_integer`."""
+    if value is None:
+        return None
+    try:
+        return check_integer(name, value, minimum, maximum)
+    except ConfigurationError:
+        fail(name, value, "must be None or an integer" + _bounds_text(minimum, maximum))
+        raise  # pragma: no cover - fail raises
+
+
+def check_number(name: str, value: Any, *, minimum: float | None = None, maximum: float | None = None,
+                 positive: bool = False, allow_inf: bool = False) -> float:
+    """A real number (never a bool, a string or NaN), finite unless ``allow_inf``.
+
+    ``minimum`` and ``maximum`` are inclusive; ``positive`` asks for ``value > 0``.
+    """
+    what = ("a number" if allow_inf else "a finite number") + _bounds_text(minimum, maximum) + \
+        (" > 0" if positive else "")
+    if _is_bool(value) or not isinstance(value, numbers.Real):
+        fail(name, value, f"must be {what}")
+    x = float(value)
+    if math.isnan(x) or (math.isinf(x) and not allow_inf):
+        fail(name, value, f"must be {what}")
+    if (minimum is not None and x < minimum) or (maximum is not None and x > maximum) or (positive and x <= 0):
+        fail(name, value, f"must be {what}")
+    return value
+
+
+def check_optional_positive(name: str, value: Any, *, allow_inf: bool = False) -> float | None:
+    """None, or a number > 0 (finite unless ``allow_inf``)."""
+    if value is None:
+        return None
+    what = "a number > 0" if allow_inf else "a finite number > 0"
+    if _is_bool(value) or not isinstance(value, numbers.Real) or math.isnan(float(value)) \
+            or float(value) <= 0 or (math.isinf(float(value)) and not allow_inf):
+        fail(name, value, f"must be {what} or None")
+    return value
+
+
+def check_bool(name: str, value: Any) -> bool:
+    """``True`` or ``False`` (a string such as ``"no"`` or a number is refused)."""
+    if not _is_bool(value):
+        fail(name, value, "must be true or false")
+    return bool(value)
+
+
+def check_string(name: str, value: Any, *, optional: bool = False) -> str | None:
+    """A non-empty string (or None when ``optional``)."""
+    if value is None and optional:
+        return None
+    if not isinstance(value, str) or not value.strip():
+        fail(name, value, "must be a non-empty string" + (" or None" if optional else ""))
+    return value
+
+
+def check_choice(name: str, value: Any, choices: Collection[Any]) -> Any:
+    """One of ``choices`` (compared by type and value, so ``True`` is not ``1``)."""
+    for choice in choices:
+        if type(value) is type(choice) and value == choice:
+            return value
+    fail(name, value, "must be one of " + ", ".join(repr(c) for c in choices))
+    raise AssertionError  # pragma: no cover - fail raises
+
+
+def _bounds_text(minimum: float | None, maximum: float | None) -> str:
+    if minimum is not None and maximum is not None:
+        return f" in [{minimum:g}, {maximum:g}]"
+    if minimum is not None:
+        return f" >= {minimum:g}"
+    if maximum is not None:
+        return f" <= {maximum:g}"
+    return ""
