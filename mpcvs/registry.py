@@ -2,12 +2,15 @@
 
 A controller spec is a registered name, optionally followed by keyword arguments of its
 constructor: ``"ibvs-current"``, ``"ibvs-mean:gain=0.8,max_linear=0.2"``. Values are read as
-numbers, ``true``/``false``, ``inf`` or ``none`` where they look like one, else as strings.
+integers (``10``), decimal numbers (``0.8``, ``1e-3``), exactly ``true``/``false``, ``none``,
+``inf``/``-inf`` and ``nan``, else as strings; a key may appear once. The constructors check the
+types strictly, so ``polishing=yes`` or ``horizon=true`` is refused with the field named.
 """
 
 from __future__ import annotations
 
 import math
+import re
 from dataclasses import dataclass
 from typing import Any, Callable
 
@@ -15,6 +18,7 @@ from .controller import Controller
 from .errors import ConfigurationError
 from .laws import IBVS, PBVS
 from .mpc import MpcWeights, Nmpc, QpMpc
+from .validation import check_number
 
 __all__ = ["ControllerEntry", "CONTROLLERS", "make_controller", "register", "parse_spec"]
 
@@ -36,31 +40,43 @@ def register(name: str, factory: Callable[..., Controller], description: str) ->
     CONTROLLERS[name] = ControllerEntry(name, factory, description)
 
 
+_INTEGER = re.compile(r"[+-]?[0-9]+")
+_FLOAT = re.compile(r"[+-]?([0-9]+\.?[0-9]*|\.[0-9]+)([eE][+-]?[0-9]+)?")
+_WORDS: dict[str, Any] = {"true": True, "false": False, "none": None, "inf": math.inf, "+inf": math.inf,
+                          "-inf": -math.inf, "nan": math.nan}
+
+
 def _value(text: str) -> Any:
-    lowered = text.strip().lower()
-    if lowered in ("true", "false"):
-        return lowered == "true"
-    if lowered in ("none", "null"):
-        return None
-    if lowered in ("inf", "+inf", "-inf"):
-        return -math.inf if lowered.startswith("-") else math.inf
-    for kind in (int, float):
-        try:
-            return kind(text)
-        except ValueError:
-            pass
-    return text.strip()
+    """A spec value: exactly ``true``/``false``, ``none``, ``inf``/``-inf``, ``nan`` (refused later
+    by the constructors, with the field named), an integer, a decimal number, else the string."""
+    text = text.strip()
+    if text in _WORDS:
+        return _WORDS[text]
+    if _INTEGER.fullmatch(text):
+        return int(text)
+    if _FLOAT.fullmatch(text):
+        return float(text)
+    return text
 
 
 def parse_spec(spec: str) -> tuple[str, dict[str, Any]]:
-    """``"name:key=value,..."`` -> ``(name, {key: value})``."""
+    """``"name:key=value,..."`` -> ``(name, {key: value})``; a repeated key is an error."""
+    if not isinstance(spec, str):
+        raise ConfigurationError(f"controller spec {spec!r}: must be a string")
     name, _, rest = spec.partition(":")
+    if not name.strip():
+        raise ConfigurationError(f"controller spec {spec!r}: no controller name before ':'")
     kwargs: dict[str, Any] = {}
     for item in filter(None, (p.strip() for p in rest.split(","))):
         key, sep, value = item.partition("=")
-        if not sep or not key.strip():
+        key = key.strip()
+        if not sep or not key:
             raise ConfigurationError(f"controller spec {spec!r}: expected key=value, got {item!r}")
-        kwargs[key.strip()] = _value(value)
+        if not key.isidentifier():
+            raise ConfigurationError(f"controller spec {spec!r}: {key!r} is not a keyword name")
+        if key in kwargs:
+            raise ConfigurationError(f"controller spec {spec!r}: key {key!r} is given twice")
+        kwargs[key] = _value(value)
     return name.strip(), kwargs
 
 
@@ -71,7 +87,7 @@ def make_controller(spec: str) -> Controller:
         raise ConfigurationError(f"unknown controller {name!r}; available: {', '.join(sorted(CONTROLLERS))}")
     try:
         return CONTROLLERS[name].factory(name=name if not kwargs else spec, **kwargs)
-    except TypeError as exc:
+    except (TypeError, ConfigurationError) as exc:
         raise ConfigurationError(f"controller spec {spec!r}: {exc}") from None
 
 
@@ -94,6 +110,9 @@ def _predictive(cls: Callable[..., Controller], **fixed: Any) -> Callable[..., C
 
     def factory(**kwargs: Any) -> Controller:
         weights = {k: kwargs.pop(k) for k in _WEIGHT_FIELDS if k in kwargs}
+        for key, value in weights.items():  # MpcWeights would read true as 1
+            if not (key == "reference_gain" and value is None):
+                check_number(f"weights.{key}", value, minimum=0)
         if weights:
             kwargs["weights"] = MpcWeights(**weights)
         return cls(**{**fixed, **kwargs})
