@@ -1,27 +1,48 @@
-"""The record of one simulated run: preallocated time series plus readable metadata.
+"""The record of one simulated run: growable time series plus readable metadata.
 
 A :class:`Run` holds one row per control step (``time[k]`` is the time of the k-th observation and
 ``twist[k]`` the command applied from ``time[k]`` to ``time[k+1]``; the last row's twist is zero).
-It saves to ``<stem>.npz`` (the arrays) and ``<stem>.json`` (the metadata and metrics, readable),
-each written to a temporary file first and renamed, so an interrupted write never leaves a
-truncated file behind.
+The arrays grow geometrically (:meth:`Run.ensure`), so a run takes memory in proportion to the
+steps actually simulated, not to the time limit.
+
+A run is saved as one unit of two files: ``<stem>.npz`` (the arrays) and ``<stem>.json`` (the
+metadata and metrics, readable). Both are written to temporary files first; the JSON records the
+SHA-256, the size, the field names and the row count of the npz; then the npz is renamed into
+place, then the JSON. An exception at any point (a full disk, Ctrl-C) leaves the previous pair or
+the new one, never a mix, and no temporary file; should the process die between the two renames,
+:meth:`Run.load` sees that the digest does not match and says so instead of pairing new arrays
+with old metadata. Files get the permissions of the user's umask.
 """
 
 from __future__ import annotations
 
+import hashlib
+import io
 import json
 import os
+import secrets
+import shutil
 import tempfile
+import zipfile
+import zlib
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
 from ..errors import MpcvsError
+from ..validation import check_integer
 
-__all__ = ["Run", "write_atomic", "jsonable"]
+__all__ = ["Run", "write_atomic", "jsonable", "file_mode"]
 
 _STATUS_WIDTH = 24
+
+
+def _fill(name: str, dtype: Any) -> Any:
+    """The value of an empty row of field ``name``: NaN ``cond``, empty strings, else zero."""
+    if name == "cond":
+        return np.nan
+    return "" if np.dtype(dtype).kind in "US" else 0
 
 
 def _fields(n_points: int) -> dict[str, tuple[tuple[int, ...], Any]]:
@@ -42,21 +63,69 @@ def _fields(n_points: int) -> dict[str, tuple[tuple[int, ...], Any]]:
     }
 
 
-def write_atomic(path: Path, write: Any, mode: str = "wb") -> None:
-    """Write a file through ``write(file_object)`` into a temporary file, then rename it."""
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
+def file_mode() -> int:
+    """The permissions a new file gets here: ``0o666`` less the process's umask."""
+    mask = os.umask(0o022)  # reading the umask means setting it; put it back at once
+    os.umask(mask)
+    return 0o666 & ~mask
+
+
+def _unlink(path: str | Path | None) -> None:
+    if path is not None:
+        try:
+            os.unlink(path)
+        except FileNotFoundError:
+            pass
+
+
+def _temporary(path: Path, write: Any, mode: str = "wb") -> str:
+    """A temporary file beside ``path`` holding what ``write(file_object)`` wrote, synced to
+    disk, with the umask's permissions (``mkstemp`` makes it 0600); removed on any exception."""
     fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
     try:
         with os.fdopen(fd, mode) as handle:
             write(handle)
             handle.flush()
             os.fsync(handle.fileno())
+        os.chmod(tmp, file_mode())
+    except BaseException:
+        _unlink(tmp)
+        raise
+    return tmp
+
+
+def write_atomic(path: Path, write: Any, mode: str = "wb") -> None:
+    """Write a file through ``write(file_object)`` into a temporary file, then rename it."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = _temporary(path, write, mode)
+    try:
         os.replace(tmp, path)
     except BaseException:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
+        _unlink(tmp)
         raise
+
+
+def _backup(path: Path) -> Path | None:
+    """A second name (hard link, else a copy) of an existing ``path``, to restore it from."""
+    if not path.exists():
+        return None
+    backup = path.with_name(f".{path.name}.{secrets.token_hex(6)}.old")
+    try:
+        os.link(path, backup)
+    except OSError:  # no hard links on this file system
+        try:
+            shutil.copy2(path, backup)
+        except BaseException:
+            _unlink(backup)
+            raise
+    return backup
+
+
+def _stem_and_files(path: str | Path) -> tuple[Path, Path, Path]:
+    stem = Path(path)
+    stem = stem.with_suffix("") if stem.suffix in (".npz", ".json") else stem
+    return stem, stem.with_name(stem.name + ".npz"), stem.with_name(stem.name + ".json")
 
 
 class Run:
@@ -86,14 +155,44 @@ class Run:
 
     @classmethod
     def allocate(cls, capacity: int, n_points: int, meta: dict[str, Any]) -> "Run":
-        arrays = {name: np.zeros((capacity, *shape), dtype=dtype)
+        """A run of ``capacity`` empty rows (zeros, NaN ``cond``) for ``n_points`` features.
+
+        Start small and call :meth:`ensure` before writing each row; :meth:`truncate` keeps the
+        rows written.
+        """
+        capacity = check_integer("capacity", capacity, minimum=0)
+        n_points = check_integer("n_points", n_points, minimum=1)
+        arrays = {name: np.full((capacity, *shape), _fill(name, dtype), dtype=dtype)
                   for name, (shape, dtype) in _fields(n_points).items()}
-        arrays["cond"][:] = np.nan
         return cls(arrays, meta)
 
+    def ensure(self, rows: int) -> None:
+        """Make room for at least ``rows`` rows, growing every array geometrically (at least
+        doubling, so writing K rows one by one costs O(K) copies in all).
+
+        The new rows are empty (zeros, NaN ``cond``); the existing ones are kept. The
+        :attr:`arrays` dict is updated in place, so a reference to it stays valid (the arrays it
+        holds are new ones: fetch them from the dict after this call).
+        """
+        rows = check_integer("rows", rows, minimum=0)
+        capacity = len(self)
+        if rows <= capacity:
+            return
+        size = max(rows, 2 * capacity, 16)
+        for name, old in self._arrays.items():
+            grown = np.full((size, *old.shape[1:]), _fill(name, old.dtype), dtype=old.dtype)
+            grown[:capacity] = old
+            self._arrays[name] = grown
+
+    @property
+    def capacity(self) -> int:
+        """Rows allocated (:meth:`ensure`); ``len(run)`` is the same number."""
+        return len(self)
+
     def truncate(self, steps: int) -> None:
-        """Keep the first ``steps`` rows."""
-        self._arrays = {k: v[:steps].copy() for k, v in self._arrays.items()}
+        """Keep the first ``steps`` rows (copies, so the spare capacity is released)."""
+        steps = check_integer("steps", steps, minimum=0)
+        self._arrays.update({k: v[:steps].copy() for k, v in self._arrays.items()})
 
     def __getattr__(self, name: str) -> np.ndarray:
         arrays = self.__dict__.get("_arrays", {})
@@ -155,35 +254,103 @@ class Run:
         return pd.DataFrame(self.columns())
 
     def save(self, path: str | Path) -> tuple[Path, Path]:
-        """Write ``<path>.npz`` and ``<path>.json`` atomically; returns both paths."""
+        """Write ``<path>.npz`` and ``<path>.json`` as one unit (module docstring); returns both.
+
+        Raises
+        ------
+        TypeError
+            When the metadata holds something JSON cannot store (nothing is written then).
+        OSError
+            When the folder cannot be created or written (the previous files are kept).
+        """
         from .metrics import compute_metrics
 
-        stem = Path(path)
-        stem = stem.with_suffix("") if stem.suffix in (".npz", ".json") else stem
-        npz, js = stem.with_name(stem.name + ".npz"), stem.with_name(stem.name + ".json")
-        document = {"meta": self.meta, "metrics": compute_metrics(self).as_dict(), "fields": list(self._arrays)}
+        stem, npz, js = _stem_and_files(path)
+        rows = {name: int(a.shape[0]) for name, a in self._arrays.items()}
+        if len(set(rows.values())) > 1:
+            raise MpcvsError(f"run {stem}: the arrays have different lengths {rows}")
+        buffer = io.BytesIO()
+        np.savez_compressed(buffer, **self._arrays)
+        data = buffer.getvalue()
+        document = {"meta": self.meta, "metrics": compute_metrics(self).as_dict(), "fields": list(self._arrays),
+                    "npz": {"file": npz.name, "sha256": hashlib.sha256(data).hexdigest(), "bytes": len(data),
+                            "rows": len(self), "fields": list(self._arrays)}}
         text = json.dumps(jsonable(document), indent=2, allow_nan=False)  # fails before anything is written
-        write_atomic(npz, lambda f: np.savez_compressed(f, **self._arrays))
-        write_atomic(js, lambda f: f.write(text), mode="w")
+        stem.parent.mkdir(parents=True, exist_ok=True)
+        tmp_npz = tmp_js = backup = None
+        swapped = done = False
+        try:
+            tmp_npz = _temporary(npz, lambda f: f.write(data))
+            tmp_js = _temporary(js, lambda f: f.write(text.encode("utf-8")))
+            backup = _backup(npz)
+            os.replace(tmp_npz, npz)
+            tmp_npz, swapped = None, True
+            os.replace(tmp_js, js)
+            tmp_js, done = None, True
+        except BaseException:
+            if swapped and not done:  # new arrays beside the old metadata: put the old arrays back
+                if backup is not None:
+                    os.replace(backup, npz)
+                    backup = None
+                else:
+                    _unlink(npz)
+            raise
+        finally:
+            for leftover in (tmp_npz, tmp_js, backup):
+                _unlink(leftover)
         return npz, js
 
     @classmethod
     def load(cls, path: str | Path) -> "Run":
-        """Read a run written by :meth:`save` (give the stem or either file)."""
-        stem = Path(path)
-        stem = stem.with_suffix("") if stem.suffix in (".npz", ".json") else stem
-        npz, js = stem.with_name(stem.name + ".npz"), stem.with_name(stem.name + ".json")
+        """Read a run written by :meth:`save` (give the stem or either file).
+
+        Raises
+        ------
+        MpcvsError
+            Naming the file: when one is missing or unreadable, the npz is truncated or corrupt,
+            the JSON is not JSON or lacks the metadata, the arrays lack fields or differ in
+            length, or the two files are not from the same save (the npz's SHA-256 is not the one
+            the JSON records). Files saved before the digest was recorded load unchecked.
+        """
+        stem, npz, js = _stem_and_files(path)
+
+        def fault(reason: str) -> MpcvsError:
+            return MpcvsError(f"cannot load run {stem}: {reason}")
+
         try:
-            with np.load(npz, allow_pickle=False) as data:
-                arrays = {k: data[k] for k in data.files}
-            document = json.loads(js.read_text(encoding="utf-8"))
-            meta = document["meta"]
-        except (OSError, ValueError, KeyError, TypeError) as exc:
-            raise MpcvsError(f"cannot load run {stem}: {exc}") from None
+            text = js.read_text(encoding="utf-8")
+            data = npz.read_bytes()
+        except OSError as exc:
+            raise fault(f"{exc.filename}: {exc.strerror or exc}") from None
+        except UnicodeDecodeError:
+            raise fault(f"{js} is not UTF-8 text") from None
+        try:
+            document = json.loads(text)
+        except json.JSONDecodeError as exc:
+            raise fault(f"{js} is not JSON ({exc})") from None
+        if not isinstance(document, dict) or not isinstance(document.get("meta"), dict):
+            raise fault(f"{js} has no 'meta' table")
+        try:
+            with np.load(io.BytesIO(data), allow_pickle=False) as archive:
+                if not isinstance(archive, np.lib.npyio.NpzFile):  # pragma: no cover - np.load returned an array
+                    raise ValueError("not an npz archive")
+                arrays = {k: archive[k] for k in archive.files}
+        except (EOFError, zipfile.BadZipFile, zlib.error, ValueError, OSError, KeyError, AttributeError) as exc:
+            raise fault(f"{npz} is truncated or corrupt ({type(exc).__name__}: {exc})") from None
+        record = document.get("npz")
+        if record is not None:
+            if not isinstance(record, dict) or record.get("sha256") != hashlib.sha256(data).hexdigest():
+                raise MpcvsError(f"run files {npz} and {js} do not belong together (the arrays are not "
+                                 f"the ones the metadata was saved with)")
         missing = set(_fields(arrays["pixels"].shape[1] if "pixels" in arrays else 0)) - set(arrays)
         if missing:
-            raise MpcvsError(f"run {stem} lacks the fields {sorted(missing)}")
-        return cls(arrays, meta)
+            raise fault(f"{npz} lacks the fields {sorted(missing)}")
+        lengths = {name: int(a.shape[0]) if a.ndim else 0 for name, a in arrays.items()}
+        if len(set(lengths.values())) > 1:
+            raise fault(f"the arrays of {npz} have different lengths {lengths}")
+        if record is not None and record.get("rows") not in (None, *lengths.values()):
+            raise fault(f"{js} records {record.get('rows')} rows, {npz} holds {next(iter(lengths.values()))}")
+        return cls(arrays, document["meta"])
 
 
 def jsonable(value: Any) -> Any:
