@@ -14,7 +14,11 @@ metrics table and writes, under ``--out`` (default ``./runs/<scenario>/``), ever
 :func:`mpcvs.analysis.comparison_figures`, each file atomically.
 
 Bad input (an unknown scenario or controller, a scenario field at fault, a file that cannot be
-read or written) is reported on stderr as one line ``mpcvs: error: ...`` with exit status 2. A run
+read or written) is reported on stderr as one line ``mpcvs: error: ...`` with exit status 2; every
+controller spec is built and the output folder checked before anything is simulated. Each run is
+saved as soon as it finishes. A controller that fails during its run's set-up stops the comparison
+with one error line saying how many runs were saved (status 2, or 1 for an unexpected exception);
+Ctrl-C stops it with ``mpcvs: interrupted: 2 of 5 runs saved under DIR`` and status 130. A run
 that does not converge is a result, not an error: the status is 0.
 """
 
@@ -22,14 +26,16 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import re
+import tempfile
 import sys
 from pathlib import Path
 from typing import Iterable, Sequence
 
 from tqdm import tqdm
 
-from .errors import ConfigurationError, MpcvsError
+from .errors import ConfigurationError, MpcvsError, ScenarioError
 from .registry import CONTROLLERS, make_controller
 from .sim import Run, Scenario, load_scenario, metrics_table, simulate
 from .sim.metrics import compute_metrics
@@ -113,53 +119,107 @@ def _first_sentence(text: str) -> str:
     return match.group(1) if match else flat
 
 
-def _simulate_all(scenario: Scenario, specs: Sequence[str], duration: float | None) -> list[Run]:
-    """Build every controller first (a bad spec fails before anything runs), then simulate."""
-    controllers = [make_controller(spec) for spec in specs]
-    progress = tqdm(controllers, desc=scenario.name, unit="run", file=sys.stderr, leave=False,
-                    disable=not sys.stderr.isatty())
-    runs = []
-    for controller in progress:
-        progress.set_postfix_str(controller.name)
-        runs.append(simulate(scenario, controller, duration=duration))
-    return runs
+class _Stopped(Exception):
+    """The runs of a comparison stopped early; ``status`` is the exit status, ``message`` the line."""
+
+    def __init__(self, status: int, kind: str, message: str):
+        super().__init__(message)
+        self.status, self.kind, self.message = status, kind, message
 
 
-def _write_results(scenario: Scenario, runs: Sequence[Run], out: Path, table: str, figures: bool) -> list[Path]:
-    """Save the runs, ``metrics.json``, ``metrics.txt`` and (optionally) the figures."""
-    stems = _unique_stems(run.name for run in runs)
-    written: list[Path] = []
-    for run, stem in zip(runs, stems):
-        written.extend(run.save(out / stem))
+def _check_output_folder(out: Path) -> None:
+    """Create ``out`` and write (and remove) a probe file there, so that a folder that cannot be
+    written fails before anything is simulated."""
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+        fd, probe = tempfile.mkstemp(dir=out, prefix=".mpcvs-probe-", suffix=".tmp")
+        os.close(fd)
+        os.unlink(probe)
+    except OSError as exc:
+        reason = exc.strerror or str(exc)
+        raise ConfigurationError(f"output folder {str(out)!r} cannot be created or written: {reason}") from None
+
+
+def _write_summary(scenario: Scenario, runs: Sequence[Run], stems: Sequence[str], out: Path) -> str:
+    """Write ``metrics.json`` and ``metrics.txt`` for the runs so far; returns the table."""
+    table = metrics_table(runs)
     document = {"scenario": scenario.name, "source": scenario.source,
                 "runs": [{"file": stem, **compute_metrics(run).as_dict()} for run, stem in zip(runs, stems)]}
     text = json.dumps(jsonable(document), indent=2, allow_nan=False)
     write_atomic(out / "metrics.json", lambda f: f.write(text + "\n"), mode="w")
     write_atomic(out / "metrics.txt", lambda f: f.write(table + "\n"), mode="w")
-    written += [out / "metrics.json", out / "metrics.txt"]
-    if figures:
-        from .analysis import comparison_figures, save_figures
+    return table
 
-        written.extend(save_figures(comparison_figures(runs), out).values())
-    return written
+
+def _write_figures(runs: Sequence[Run], out: Path) -> list[Path]:
+    from .analysis import comparison_figures, save_figures
+
+    return list(save_figures(comparison_figures(runs), out).values())
 
 
 def _compare(scenario: Scenario, specs: Sequence[str], out: Path, *, duration: float | None = None,
              figures: bool = True) -> None:
-    """Simulate the controllers on the scenario, write the results, then print the table."""
-    runs = _simulate_all(scenario, specs, duration)
-    table = metrics_table(runs)
-    written = _write_results(scenario, runs, out, table, figures)
+    """Simulate the controllers on the scenario, saving each run as soon as it finishes.
+
+    Every controller is built first and the output folder checked, so a bad spec or an
+    unwritable folder fails before anything is simulated. Each finished run is saved at once
+    (``<stem>.npz``/``.json``, with ``metrics.json`` and ``metrics.txt`` updated); the figures are
+    drawn from the finished runs when the loop ends, also when it stops early. A controller that
+    fails (at set-up, say) or Ctrl-C stops the loop with :class:`_Stopped`, the finished runs saved.
+    """
+    controllers = [make_controller(spec) for spec in specs]  # errors name the spec
+    _check_output_folder(out)
+    stems = _unique_stems(c.name for c in controllers)
+    runs: list[Run] = []
+    table = ""
+    stopped: _Stopped | None = None
+    progress = tqdm(list(zip(controllers, stems)), desc=scenario.name, unit="run", file=sys.stderr,
+                    leave=False, disable=not sys.stderr.isatty())
+    try:
+        for controller, stem in progress:
+            progress.set_postfix_str(controller.name)
+            try:
+                run = simulate(scenario, controller, duration=duration)
+            except MpcvsError as exc:
+                stopped = _Stopped(2, "error", f"controller {controller.name!r}: {exc}")
+                break
+            except Exception as exc:  # a controller bug: report it, keep what finished
+                stopped = _Stopped(1, "error", f"controller {controller.name!r} failed: {type(exc).__name__}: {exc}")
+                break
+            run.save(out / stem)
+            runs.append(run)
+            table = _write_summary(scenario, runs, stems, out)
+    except KeyboardInterrupt:
+        stopped = _Stopped(130, "interrupted", "")
+    finally:
+        progress.close()
+    pngs: list[Path] = []
+    if figures and runs:
+        try:
+            pngs = _write_figures(runs, out)
+        except KeyboardInterrupt:  # a second Ctrl-C: no figures (each file is whole or absent)
+            stopped = stopped or _Stopped(130, "interrupted", "")
+    if stopped is not None:
+        saved = f"{len(runs)} of {_count(len(controllers), 'run')} saved under {out}"
+        stopped.message = f"{stopped.message} ({saved})" if stopped.message else saved
+        raise stopped
     print(f"{scenario.name}: {_count(len(runs), 'controller')}")
     print(table)
-    pngs = [p for p in written if p.suffix == ".png"]
     print(f"wrote {_count(len(runs), 'run')}, metrics.json and metrics.txt to {out}")
     if pngs:
         print("figures: " + ", ".join(str(p) for p in pngs))
 
 
+def _load(path: Path) -> Scenario:
+    """:func:`load_scenario`, with a file that is not UTF-8 reported as a :class:`ScenarioError`."""
+    try:
+        return load_scenario(path)
+    except UnicodeDecodeError as exc:  # load_scenario lets it through (it catches OSError only)
+        raise ScenarioError("<file>", str(path), f"is not UTF-8 text (byte {exc.start})", str(path)) from None
+
+
 def _run_command(args: argparse.Namespace) -> int:
-    scenario = load_scenario(find_scenario(args.scenario))
+    scenario = _load(find_scenario(args.scenario))
     out = Path(args.out) if args.out is not None else RUNS_FOLDER / _file_stem(scenario.name)
     _compare(scenario, args.controller or scenario.controllers, out, duration=args.duration,
              figures=not args.no_figures)
@@ -172,7 +232,7 @@ def _demo_command(args: argparse.Namespace) -> int:
     for k, name in enumerate(DEMO_SCENARIOS):
         if k:
             print()
-        scenario = load_scenario(find_scenario(name, folders))
+        scenario = _load(find_scenario(name, folders))
         _compare(scenario, scenario.controllers, out / _file_stem(scenario.name))
     print(f"\ndemo results and figures under {out}")
     return 0
@@ -193,9 +253,11 @@ def _list_command(args: argparse.Namespace) -> int:
     print("scenarios (" + ", ".join(str(f) for f in scenario_folders()) + "):")
     for path in files:
         try:
-            summary = _first_sentence(load_scenario(path).description)
+            summary = _first_sentence(_load(path).description)
         except MpcvsError as exc:
-            summary = f"(invalid: {exc})"
+            summary = f"(invalid: {' '.join(str(exc).split())})"
+        except Exception as exc:  # a file the loader trips on must not hide the others
+            summary = f"(invalid: {type(exc).__name__}: {' '.join(str(exc).split())})"
         print(f"  {path.stem:<{width}}  {summary}")
     print("controllers:")
     for name, entry in CONTROLLERS.items():
@@ -248,7 +310,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     Returns
     -------
     int
-        0 on success, 2 on bad input (reported on stderr as ``mpcvs: error: ...``).
+        0 on success, 2 on bad input (reported on stderr as ``mpcvs: error: ...``), 1 when a
+        controller failed unexpectedly, 130 when interrupted (Ctrl-C).
     """
     parser = _parser()
     try:
@@ -257,7 +320,13 @@ def main(argv: Sequence[str] | None = None) -> int:
         return int(exc.code or 0)
     try:
         return int(args.handler(args))
+    except _Stopped as stop:
+        print(f"{parser.prog}: {stop.kind}: {' '.join(stop.message.split())}", file=sys.stderr)
+        return stop.status
     except (MpcvsError, OSError) as exc:
         message = " ".join(str(exc).split())
         print(f"{parser.prog}: error: {message}", file=sys.stderr)
         return 2
+    except KeyboardInterrupt:
+        print(f"{parser.prog}: interrupted", file=sys.stderr)
+        return 130

@@ -193,9 +193,15 @@ def _console_script() -> str:
     return script
 
 
+def _this_tree() -> dict[str, str]:
+    """The environment of a subprocess that imports mpcvs from this tree (the editable install may
+    point to another checkout)."""
+    return {**os.environ, "PYTHONPATH": os.pathsep.join([str(REPOSITORY), os.environ.get("PYTHONPATH", "")])}
+
+
 def test_the_console_script_lists(tmp_path: Path) -> None:
     result = subprocess.run([_console_script(), "list"], capture_output=True, text=True, cwd=tmp_path,
-                            timeout=120)
+                            timeout=120, env=_this_tree())
     assert result.returncode == 0, result.stderr
     for name in [p.stem for p in (REPOSITORY / "problems").glob("*.toml")] + list(CONTROLLERS):
         assert name in result.stdout
@@ -203,7 +209,7 @@ def test_the_console_script_lists(tmp_path: Path) -> None:
 
 def test_python_dash_m_reports_errors_without_traceback(tmp_path: Path) -> None:
     result = subprocess.run([sys.executable, "-m", "mpcvs", "run", "no-such-scenario"], capture_output=True,
-                            text=True, cwd=tmp_path, timeout=120)
+                            text=True, cwd=tmp_path, timeout=120, env=_this_tree())
     assert result.returncode == 2
     assert result.stderr.startswith("mpcvs: error: unknown scenario 'no-such-scenario'")
     assert len(result.stderr.strip().splitlines()) == 1
