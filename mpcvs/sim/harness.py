@@ -135,7 +135,7 @@ def simulate(scenario: Scenario, controller: Controller, *, duration: float | No
     for k in range(steps + 1):
         t = k * dt
         if k >= len(run):
-            run.grow(min(2 * len(run), steps + 1))
+            run.ensure(min(2 * len(run), steps + 1))
         rec = run.arrays
         wMc = plant.camera_pose()
         sensor.observe(wMc, plant.target_pose())
