@@ -17,24 +17,39 @@ an :math:`\ell_\infty` relaxation within the group, an exact :math:`\ell_1` pena
 a small quadratic term :math:`10^{-4}\sigma^2` keeps the Hessian positive definite for active-set
 QP solvers).
 
-To keep every constraint stage-wise (what Fatrop's structure detection needs), the model state is
-augmented to :math:`z_k = (x_k, u_{k-1}, \sigma_k)` and the control to
-:math:`w_k = (u_k, \sigma_{k+1})`: the previous twist and the slacks are states driven by the
-control. Two transcriptions are derived from these stage functions:
+The problem is declared once through :class:`~mpcvs.mpc.declaration.OptimalControlProblem`
+(states ``"x"`` (the model's) and ``"previous_twist"``, control ``"twist"``, parameters ``"task"``,
+``"theta"``, ``"weights"``, outputs ``"features"``, ``"pixels"``, ``"depths"``, ``"position"``,
+residuals ``"feature_error"``, ``"linear_speed"``, ``"angular_speed"``, ``"twist_change"``,
+constraints ``"rate"``, ``"fov"``, ``"depth"``, ``"workspace"``, ``"terminal"``), and every
+transcription is derived from that declaration. To keep every constraint stage-wise (what Fatrop's
+structure detection needs), the model state is augmented to :math:`z_k = (x_k, u_{k-1}, \sigma_k)`
+and the control to :math:`w_k = (u_k, \sigma_{k+1})`: the previous twist and the slacks are states
+driven by the control. Two transcriptions follow:
 
-* :meth:`PredictiveProblem.nlp` -- multiple shooting, variables in stage order
+* :meth:`PredictiveProblem.nlp_layout` -- multiple shooting, variables in stage order
   :math:`(z_0, w_0, z_1, \dots, z_N)`, the initial state fixed by its bounds, dynamics rows
   :math:`z_{k+1} - F(z_k, w_k) = 0`; solved by IPOPT, Fatrop or SQP (:mod:`mpcvs.mpc.nmpc`);
 * :meth:`PredictiveProblem.condensed_qp` -- single shooting over the controls, linearized at a
   reference plan (Gauss-Newton Hessian of the least-squares cost, linearized constraints): the QP
   of :mod:`mpcvs.mpc.qp`, exact for the linear (desired-L) local model.
+
+Users add terms without editing mpcvs through ``extensions``: callables that receive the
+declaration after the standard terms, e.g. a floor under the predicted camera::
+
+    def floor(ocp):
+        ocp.add_constraint("floor", ocp["position"][2], stages="states", lower=0.2)
+
+    problem = PredictiveProblem(model, 4, 10, constraints, extensions=[floor])
 """
 
 from __future__ import annotations
 
+import functools
+import inspect
 import math
 from dataclasses import asdict, dataclass
-from typing import Any
+from typing import Any, Callable, Sequence
 
 import casadi as ca
 import numpy as np
@@ -43,11 +58,14 @@ from ..camera import normalized_to_pixel
 from ..constraints import Constraints
 from ..controller import ServoTask, require
 from ..features.points import stack_points
+from ..errors import ConfigurationError
+from .declaration import SLACK_QUADRATIC, OptimalControlProblem
 from .models import ModelSymbols, PredictionModel
 
-__all__ = ["MpcWeights", "PredictiveProblem", "SLACK_QUADRATIC"]
+__all__ = ["MpcWeights", "PredictiveProblem", "SLACK_QUADRATIC", "Extension"]
 
-SLACK_QUADRATIC = 1e-4
+#: A user term: called with the declaration after the standard terms (module docstring).
+Extension = Callable[[OptimalControlProblem], None]
 
 
 @dataclass(frozen=True)
@@ -96,8 +114,46 @@ class MpcWeights:
         return np.array([self.feature, self.terminal, self.linear, self.angular, self.rate, self.slack, decay])
 
 
+
+def extension_key(extension: Any) -> tuple:
+    """What identifies an extension in :meth:`PredictiveProblem.structure_key`.
+
+    A function is identified by its module, qualified name, code object (two lambdas of one
+    scope differ), defaults and the values its closure captured; a ``functools.partial`` by its
+    function and arguments; a bound method by its function and its (hashable) object; any other
+    callable object by its type and itself (make it hashable by value, e.g. a frozen dataclass
+    with ``__call__``). Module globals an extension reads are not part of the key. Raises
+    :class:`~mpcvs.errors.ConfigurationError` if the callable or what it captured is unhashable.
+    """
+    if not callable(extension):
+        raise ConfigurationError(f"extensions: {extension!r} is not callable")
+    if isinstance(extension, functools.partial):
+        key: tuple = ("partial", extension_key(extension.func), extension.args,
+                      tuple(sorted(extension.keywords.items())))
+    elif inspect.ismethod(extension):
+        key = ("method", extension_key(extension.__func__), extension.__self__)
+    elif inspect.isfunction(extension):
+        cells = []
+        for cell in extension.__closure__ or ():
+            try:
+                cells.append(cell.cell_contents)
+            except ValueError:  # an empty cell
+                cells.append(None)
+        key = ("function", extension.__module__, extension.__qualname__, extension.__code__,
+               extension.__defaults__, tuple(sorted((extension.__kwdefaults__ or {}).items())), tuple(cells))
+    else:
+        key = ("object", type(extension).__module__, type(extension).__qualname__, extension)
+    try:
+        hash(key)
+    except TypeError:
+        raise ConfigurationError(f"extensions: {extension!r} captures unhashable values (closure, defaults, "
+                                 "arguments or the object itself); capture numbers or tuples, or pass a "
+                                 "hashable callable object") from None
+    return key
+
+
 class PredictiveProblem:
-    """Stage functions, transcriptions and bounds of the predictive visual servoing OCP.
+    """Declaration, transcriptions and bounds of the predictive visual servoing OCP.
 
     Parameters
     ----------
@@ -108,15 +164,29 @@ class PredictiveProblem:
     constraints : Constraints
         Which state constraints exist (workspace, terminal, rate) and which are soft; the numbers
         themselves enter through :meth:`bounds`.
+    extensions : sequence of callables ``(OptimalControlProblem) -> None``
+        User terms, called in order after the standard declaration (module docstring). They see
+        the outputs ``"pixels"`` (u, v per point), ``"depths"``, ``"features"`` (normalized
+        x, y per point), ``"position"`` (camera, world frame), the control ``"twist"``, the state
+        ``"previous_twist"`` and the parameters ``"task"``, ``"theta"``, ``"weights"``; the
+        constraints they add need bounds (``lower``/``upper`` or ``set_bounds``). States they add
+        start at zero.
+
+    Attributes
+    ----------
+    ocp : OptimalControlProblem
+        The declaration every transcription is derived from.
     """
 
-    def __init__(self, model: PredictionModel, n_points: int, horizon: int, constraints: Constraints):
+    def __init__(self, model: PredictionModel, n_points: int, horizon: int, constraints: Constraints,
+                 extensions: Sequence[Extension] = ()):
         require(isinstance(horizon, int) and horizon >= 1, "horizon", horizon, "must be an integer >= 1")
         self.model = model
         self.n = n_points
         self.horizon = horizon
-        self._key = self.structure_key(model, n_points, horizon, constraints)
-        self.has_rate, self.has_workspace, self.has_terminal, self.soft = self._key[3:]
+        self.extensions = tuple(extensions)
+        self._key = self.structure_key(model, n_points, horizon, constraints, self.extensions)
+        self.has_rate, self.has_workspace, self.has_terminal, soft = self._key[3:7]
 
         sym = ModelSymbols.create(n_points)
         self.sym = sym
@@ -125,47 +195,74 @@ class PredictiveProblem:
         theta = ca.vertcat(model_theta, sym.measured_features())
         self.nx, self.ntheta = x0.numel(), theta.numel()
         self.n_model_theta = model_theta.numel()
-        self.nsig = len(self.soft)
-        self.nz, self.nw = self.nx + 6 + self.nsig, 6 + self.nsig
-        self.z, self.w = ca.SX.sym("z", self.nz), ca.SX.sym("w", self.nw)
-        self.theta = ca.SX.sym("theta", self.ntheta)
-        self.weights = ca.SX.sym("weights", 7)
-        #: NLP parameter vector: task, per-step model parameters, weights.
-        self.p = ca.vertcat(sym.task, self.theta, self.weights)
-        self.np = self.p.numel()
         self._initial = (x0, theta)
+        self.ocp = ocp = OptimalControlProblem(horizon)
+        x = ocp.state("x", self.nx)
+        u = ocp.control("twist", 6)
+        previous = ocp.previous("twist", "previous_twist")
+        ocp.parameter("task", symbol=sym.task)
+        self.theta = ocp.parameter("theta", self.ntheta)
+        self.weights = ocp.parameter("weights", 7)
+        ocp.set_next("x", model.step(x, u, self.model_theta, sym))
+        xs, ys, depths, s = self._features(x)
+        pu, pv = normalized_to_pixel(xs, ys, sym.intrinsics_tuple)
+        ocp.output("features", s)
+        ocp.output("pixels", ca.vertcat(*[ca.vertcat(pu[i], pv[i]) for i in range(n_points)]))
+        ocp.output("depths", depths)
+        ocp.output("position", model.position(x, self.model_theta, sym))
+
+        wt = ca.sqrt(self.weights)
+        ocp.add_residual("feature_error", lambda k: (wt[0] if k < horizon else wt[1]) * (s - self.reference(k)),
+                         stages="states")
+        ocp.add_residual("linear_speed", wt[2] * u[:3], stages="controls")
+        ocp.add_residual("angular_speed", wt[3] * u[3:], stages="controls")
+        ocp.add_residual("twist_change", wt[4] * (u - previous), stages="controls")
+        if self.has_rate:
+            ocp.add_constraint("rate", u - previous, stages="controls")
+        state_rows = {"fov": ocp["pixels"], "depth": depths, "workspace": ocp["position"],
+                      "terminal": s - sym.desired_features()}
+        for name in ["fov", "depth"] + (["workspace"] if self.has_workspace else []) + \
+                (["terminal"] if self.has_terminal else []):
+            ocp.add_constraint(name, state_rows[name], stages="terminal" if name == "terminal" else "states",
+                               soft=name in soft, penalty=self.weights[5])
+        for extension in self.extensions:
+            extension(ocp)
+        self.soft = ocp.soft
+        self.z, self.w, self.p = ocp.z, ocp.w, ocp.p
+        self.nz, self.nw, self.np = self.z.numel(), self.w.numel(), self.p.numel()
+        self.nsig = len(self.soft)
         self._layout: dict[str, Any] | None = None
 
-    # ------------------------------------------------------------------ stage functions
+    # ------------------------------------------------------------------ declaration
     @staticmethod
-    def structure_key(model: PredictionModel, n_points: int, horizon: int, constraints: Constraints) -> tuple:
-        """What the symbolic problem depends on: equal keys give identical problems."""
+    def structure_key(model: PredictionModel, n_points: int, horizon: int, constraints: Constraints,
+                      extensions: Sequence[Extension] = ()) -> tuple:
+        """What the symbolic problem depends on: equal keys give identical problems (extensions
+        by :func:`extension_key`; without any the key is that of the standard problem)."""
         has_rate = bool(np.isfinite(constraints.twist_change_bound).any())
         groups = ["fov", "depth"] + (["workspace"] if constraints.has_workspace else []) + \
             (["terminal"] if constraints.terminal else [])
         soft = tuple(g for g in groups if constraints.is_soft(g))
-        return (model.key(), n_points, horizon, has_rate, constraints.has_workspace, constraints.terminal, soft)
+        key = (model.key(), n_points, horizon, has_rate, constraints.has_workspace, constraints.terminal, soft)
+        if extensions:
+            key += (("extensions", tuple(extension_key(e) for e in extensions)),)
+        return key
 
     def key(self) -> tuple:
         """:meth:`structure_key` of this problem."""
         return self._key
 
     def split_state(self, z: ca.SX) -> tuple[ca.SX, ca.SX, ca.SX]:
-        """``(x, previous twist, slacks)`` of an augmented state."""
+        """``(x, previous twist, the rest: extension states and slacks)`` of an augmented state."""
         return z[: self.nx], z[self.nx: self.nx + 6], z[self.nx + 6:]
 
     def initial_function(self) -> ca.Function:
-        """``(observation, task) -> (z0, theta)``: the augmented initial state (zero slacks)."""
+        """``(observation, task) -> (z0, theta)``: the augmented initial state (zero slacks and
+        extension states)."""
         sym = self.sym
         x0, theta = self._initial
-        z0 = ca.vertcat(x0, sym.previous_twist, ca.SX.zeros(self.nsig))
+        z0 = ca.vertcat(x0, sym.previous_twist, ca.SX.zeros(self.nz - self.nx - 6))
         return ca.Function("mpc_initial", [sym.observation, sym.task], [z0, theta], ["observation", "task"], ["z0", "theta"])
-
-    def dynamics(self, z: ca.SX, w: ca.SX) -> ca.SX:
-        """:math:`z_{k+1} = F(z_k, w_k)`."""
-        x, _, _ = self.split_state(z)
-        u = w[:6]
-        return ca.vertcat(self.model.step(x, u, self.model_theta, self.sym), u, w[6:])
 
     @property
     def model_theta(self) -> ca.SX:
@@ -178,100 +275,49 @@ class PredictiveProblem:
         return s_star + self.weights[6] ** stage * (s_start - s_star)
 
     def _features(self, z: ca.SX) -> tuple[ca.SX, ca.SX, ca.SX, ca.SX]:
-        x, _, _ = self.split_state(z)
+        """``(x, y, Z, s)`` predicted from an augmented state (or its model part)."""
+        x = z[: self.nx]
         xs, ys, depths = self.model.view(x, self.model_theta, self.sym)
         return xs, ys, depths, stack_points(xs, ys)
 
-    def residual(self, z: ca.SX, w: ca.SX, stage: int) -> ca.SX:
-        """Least-squares residual of stage ``stage`` (its cost is ``sum(r**2)``)."""
-        _, previous, _ = self.split_state(z)
-        wt = ca.sqrt(self.weights)
-        u = w[:6]
-        parts = []
-        if 1 <= stage <= self.horizon:
-            _, _, _, s = self._features(z)
-            parts.append((wt[0] if stage < self.horizon else wt[1]) * (s - self.reference(stage)))
-        if stage < self.horizon:
-            parts += [wt[2] * u[:3], wt[3] * u[3:], wt[4] * (u - previous),
-                      math.sqrt(SLACK_QUADRATIC) * w[6:]]
-        return ca.vertcat(*parts)
-
-    def linear_cost(self, w: ca.SX) -> ca.SX:
-        """The slack penalty :math:`\\rho\\,\\mathbf 1^T \\sigma_{k+1}` carried by the control."""
-        return self.weights[5] * ca.sum1(w[6:]) if self.nsig else ca.SX(0)
-
-    def path_rows(self, z: ca.SX, stage: int) -> ca.SX:
-        """State constraint rows at predicted step ``stage`` (1..N); bounds in :meth:`bounds`."""
-        sym = self.sym
-        xs, ys, depths, s = self._features(z)
-        _, _, sigma = self.split_state(z)
-        slack = {name: sigma[i] for i, name in enumerate(self.soft)}
-        rows: list[ca.SX] = []
-
-        def add(name: str, expr: ca.SX) -> None:
-            # a soft group: a low row (expr + sigma >= lo) and a high row (expr - sigma <= hi)
-            rows.extend([expr + slack[name], expr - slack[name]] if name in slack else [expr])
-
-        u, v = normalized_to_pixel(xs, ys, sym.intrinsics_tuple)
-        add("fov", ca.vertcat(*[ca.vertcat(u[i], v[i]) for i in range(self.n)]))
-        add("depth", depths)
-        if self.has_workspace:
-            add("workspace", self.model.position(self.split_state(z)[0], self.model_theta, sym))
-        if self.has_terminal and stage == self.horizon:
-            add("terminal", s - sym.desired_features())
-        return ca.vertcat(*rows)
-
-    def rate_rows(self, z: ca.SX, w: ca.SX) -> ca.SX:
-        """:math:`u_k - u_{k-1}` (bounded by the rate limits), if any rate limit is finite."""
-        if not self.has_rate:
-            return ca.SX(0, 1)
-        _, previous, _ = self.split_state(z)
-        return w[:6] - previous
-
     # ------------------------------------------------------------------ bounds
-    def bounds(self, task: ServoTask) -> dict[str, np.ndarray]:
-        """Numeric bounds of the rows and of the controls for this task.
-
-        Returns the lower/upper bounds of the path rows of a middle step (``path_*``) and of the
-        last step (``terminal_*``), of the rate rows (``rate_*``) and of one control (``w_*``).
-        """
+    def _set_bounds(self, task: ServoTask) -> None:
+        """The task's numbers on the declaration's controls and standard constraints."""
         c = task.constraints
         cam = task.camera
         m = c.margin_px
-        lo_ws, hi_ws = c.workspace
         fov_lo = np.tile([m, m], self.n)
         fov_hi = np.tile([cam.width - m, cam.height - m], self.n)
         require(bool((fov_lo < fov_hi).all()), "constraints.margin_px", m, "leaves no image area")
-        group = {"fov": (fov_lo, fov_hi), "depth": (np.full(self.n, c.z_min), np.full(self.n, math.inf)),
-                 "workspace": (lo_ws, hi_ws), "terminal": (np.zeros(2 * self.n), np.zeros(2 * self.n))}
+        ocp = self.ocp
+        ocp.set_bounds("twist", -c.twist_bound, c.twist_bound)
+        if self.has_rate:
+            ocp.set_bounds("rate", -c.twist_change_bound, c.twist_change_bound)
+        ocp.set_bounds("fov", fov_lo, fov_hi)
+        ocp.set_bounds("depth", c.z_min, math.inf)
+        if self.has_workspace:
+            ocp.set_bounds("workspace", *c.workspace)
+        if self.has_terminal:
+            ocp.set_bounds("terminal", 0.0, 0.0)
 
-        def stage_bounds(stage: int) -> tuple[np.ndarray, np.ndarray]:
-            names = ["fov", "depth"] + (["workspace"] if self.has_workspace else [])
-            if self.has_terminal and stage == self.horizon:
-                names.append("terminal")
-            lows, highs = [], []
-            for name in names:
-                lo, hi = group[name]
-                if name in self.soft:
-                    lows += [lo, np.full(lo.size, -math.inf)]
-                    highs += [np.full(hi.size, math.inf), hi]
-                else:
-                    lows.append(lo)
-                    highs.append(hi)
-            return np.concatenate(lows), np.concatenate(highs)
+    def bounds(self, task: ServoTask) -> dict[str, np.ndarray]:
+        """Numeric bounds of the rows and of the controls for this task.
 
-        path_lo, path_hi = stage_bounds(1)
-        last_lo, last_hi = stage_bounds(self.horizon)
-        du = c.twist_change_bound
-        ub = c.twist_bound
+        Returns the lower/upper bounds of the state rows of a middle step (``path_*``) and of the
+        last step (``terminal_*``), of the rate rows (``rate_*``) and of one control (``w_*``).
+        """
+        self._set_bounds(task)
+        ocp = self.ocp
+        path_lo, path_hi = ocp.row_bounds(1, exclude=("rate",))
+        last_lo, last_hi = ocp.row_bounds(self.horizon, exclude=("rate",))
+        rate_lo, rate_hi = ocp.row_bounds(0, exclude=[n for n in ocp.names() if n != "rate"])
+        w_lo, w_hi = ocp.control_bounds()
         return {"path_lo": path_lo, "path_hi": path_hi, "terminal_lo": last_lo, "terminal_hi": last_hi,
-                "rate_lo": -du if self.has_rate else np.zeros(0), "rate_hi": du if self.has_rate else np.zeros(0),
-                "w_lo": np.concatenate([-ub, np.zeros(self.nsig)]),
-                "w_hi": np.concatenate([ub, np.full(self.nsig, math.inf)])}
+                "rate_lo": rate_lo, "rate_hi": rate_hi, "w_lo": w_lo, "w_hi": w_hi}
 
     # ------------------------------------------------------------------ multiple shooting
     def nlp_layout(self) -> dict[str, Any]:
-        """The multiple-shooting NLP in stage order (built once, then cached).
+        """The multiple-shooting NLP in stage order (:meth:`OptimalControlProblem.nlp`, cached).
 
         Returns a dict with ``x`` (variables), ``p``, ``f``, ``g`` (for ``casadi.nlpsol``), the
         stacked least-squares ``residual`` (``f`` is its squared norm plus the slack penalty),
@@ -280,121 +326,35 @@ class PredictiveProblem:
         stage order), and ``shift_x``, ``shift_g``: functions
         that shift a vector over the variables or the rows by one stage (last stage repeated),
         for warm starts. Rows of stage k (Fatrop's order): the dynamics rows
-        :math:`z_{k+1} - F(z_k, w_k)`, the rate rows, then the path rows of :math:`z_k`
-        (k >= 1); the last block holds the path rows of :math:`z_N`.
+        :math:`z_{k+1} - F(z_k, w_k)`, the rate rows, then the state rows of :math:`z_k`
+        (k >= 1; extensions' rows last); ``groups[k]`` names them ``"dynamics"``, ``"rate"`` and
+        ``"path"`` (the rows by constraint are in ``self.ocp.nlp()["groups"]``).
         """
         if self._layout is not None:
             return self._layout
-        n_stage = self.horizon
-        zs = [ca.SX.sym(f"z{k}", self.nz) for k in range(n_stage + 1)]
-        ws = [ca.SX.sym(f"w{k}", self.nw) for k in range(n_stage)]
-        variables, rows, equality, residuals = [], [], [], []
-        z_index, w_index = [], []
-        groups: list[dict[str, np.ndarray]] = []
-        cost = ca.SX(0)
-        counters = {"x": 0, "g": 0}
-
-        def take(kind: str, count: int) -> np.ndarray:
-            idx = np.arange(counters[kind], counters[kind] + count)
-            counters[kind] += count
-            return idx
-
-        for k in range(n_stage + 1):
-            variables.append(zs[k])
-            z_index.append(take("x", self.nz))
+        layout = self.ocp.nlp()
+        groups = []
+        for k, by_name in enumerate(layout["groups"]):
             group: dict[str, np.ndarray] = {}
-            if k < n_stage:
-                variables.append(ws[k])
-                w_index.append(take("x", self.nw))
-                rows.append(zs[k + 1] - self.dynamics(zs[k], ws[k]))
-                group["dynamics"] = take("g", self.nz)
-                equality += [True] * self.nz
-                rate = self.rate_rows(zs[k], ws[k])
-                rows.append(rate)
-                group["rate"] = take("g", rate.numel())
-                equality += [False] * rate.numel()
-                residuals.append(self.residual(zs[k], ws[k], k))
-                cost += self.linear_cost(ws[k])
-            else:
-                residuals.append(self.residual(zs[k], ca.SX.zeros(self.nw), k))
-            if k >= 1:
-                path = self.path_rows(zs[k], k)
-                rows.append(path)
-                group["path"] = take("g", path.numel())
-                equality += [False] * path.numel()
+            if k < self.horizon:
+                group["dynamics"] = by_name["dynamics"]
+                group["rate"] = by_name.get("rate", np.zeros(0, dtype=np.int64))
+            rest = [idx for name, idx in by_name.items() if name not in ("dynamics", "rate")]
+            if k >= 1 or rest:
+                group["path"] = np.concatenate(rest) if rest else np.zeros(0, dtype=np.int64)
             groups.append(group)
-
-        perm_x = np.concatenate([z_index[min(k + 1, n_stage)] for k in range(n_stage + 1)]
-                                + [w_index[min(k + 1, n_stage - 1)] for k in range(n_stage)])
-        order_x = np.concatenate(z_index + w_index)
-        shift_x_index = np.empty(counters["x"], dtype=np.int64)
-        shift_x_index[order_x] = perm_x
-        shift_g_index = np.arange(counters["g"])
-        for k, group in enumerate(groups):
-            source = groups[min(k + 1, n_stage - 1)] if k < n_stage else group
-            for name, idx in group.items():
-                if name in source and source[name].size == idx.size:  # (terminal rows stay in place)
-                    shift_g_index[idx] = source[name]
-        residual = ca.vertcat(*residuals)
-        self._layout = {"x": ca.vertcat(*variables), "p": self.p, "f": cost + ca.sumsqr(residual),
-                        "g": ca.vertcat(*rows), "residual": residual, "equality": equality,
-                        "z_index": z_index, "w_index": w_index, "groups": groups,
-                        "z_all": np.concatenate(z_index), "w_all": np.concatenate(w_index),
-                        "shift_x": lambda v: v[shift_x_index], "shift_g": lambda v: v[shift_g_index]}
+        self._layout = {**layout, "groups": groups}
         return self._layout
-
-    def _stage_row_bounds(self, b: dict[str, np.ndarray], stage: int) -> tuple[list[np.ndarray], list[np.ndarray]]:
-        """Bounds of the inequality rows of ``stage``: its rate rows (stages 0..N-1), then the
-        path rows of its state (stages 1..N, the terminal rows at N)."""
-        lo, hi = [], []
-        if stage < self.horizon:
-            lo.append(b["rate_lo"])
-            hi.append(b["rate_hi"])
-        if stage >= 1:
-            last = stage == self.horizon
-            lo.append(b["terminal_lo"] if last else b["path_lo"])
-            hi.append(b["terminal_hi"] if last else b["path_hi"])
-        return lo, hi
 
     def nlp_bounds(self, task: ServoTask, z0: np.ndarray) -> dict[str, np.ndarray]:
         """``lbx, ubx, lbg, ubg`` of :meth:`nlp_layout` for this task and initial state."""
-        b = self.bounds(task)
-        free = np.full(self.nz, math.inf)
-        lbx, ubx, lbg, ubg = [], [], [], []
-        for k in range(self.horizon + 1):
-            lbx.append(z0 if k == 0 else -free)
-            ubx.append(z0 if k == 0 else free)
-            if k < self.horizon:
-                lbx.append(b["w_lo"])
-                ubx.append(b["w_hi"])
-                lbg.append(np.zeros(self.nz))  # dynamics rows come first in a stage
-                ubg.append(np.zeros(self.nz))
-            lo, hi = self._stage_row_bounds(b, k)
-            lbg += lo
-            ubg += hi
-        return {"lbx": np.concatenate(lbx), "ubx": np.concatenate(ubx),
-                "lbg": np.concatenate(lbg), "ubg": np.concatenate(ubg)}
+        self._set_bounds(task)
+        return self.ocp.nlp_bounds(z0)
 
     # ------------------------------------------------------------------ single shooting
-    def rollout(self, z0: ca.SX, controls: list[ca.SX]) -> list[ca.SX]:
-        """States :math:`z_0..z_N` obtained by applying ``controls`` (N of them) from ``z0``."""
-        states = [z0]
-        dyn = ca.Function("dyn", [self.z, self.w, self.p], [self.dynamics(self.z, self.w)])
-        for w in controls:
-            states.append(dyn(states[-1], w, self.p))
-        return states
-
-    def expand_controls(self, plan: ca.SX, control_horizon: int) -> list[ca.SX]:
-        """N controls from ``control_horizon`` distinct ones (the last is held)."""
-        distinct = [plan[i * self.nw:(i + 1) * self.nw] for i in range(control_horizon)]
-        return [distinct[min(k, control_horizon - 1)] for k in range(self.horizon)]
-
     def rollout_function(self) -> ca.Function:
         """``(z0, plan (N controls), p) -> states (nz x (N+1))``, for warm starts."""
-        z0 = ca.SX.sym("z0", self.nz)
-        plan = ca.SX.sym("plan", self.nw * self.horizon)
-        states = self.rollout(z0, self.expand_controls(plan, self.horizon))
-        return ca.Function("mpc_rollout", [z0, plan, self.p], [ca.horzcat(*states)], ["z0", "plan", "p"], ["states"])
+        return self.ocp.rollout_function("mpc_rollout")
 
     def condensed_qp(self, control_horizon: int | None = None) -> ca.Function:
         """The QP of the single-shooting problem linearized at a reference plan ``W_ref``.
@@ -404,36 +364,15 @@ class PredictiveProblem:
         ``P`` is the upper triangle of :math:`2 J_r^T J_r` (Gauss-Newton), ``q`` the matching
         gradient, ``A`` stacks the linearized constraint rows and the identity (the bounds of the
         controls), and ``offset = g(W_ref) - J W_ref`` (zero on the identity rows) is what the
-        caller subtracts from the row bounds of :meth:`qp_row_bounds`.
+        caller subtracts from the row bounds of :meth:`qp_row_bounds`
+        (:meth:`OptimalControlProblem.condensed_qp`, from the observation).
         """
         m = control_horizon or self.horizon
         require(1 <= m <= self.horizon, "control_horizon", m, f"must be in 1..{self.horizon}")
         sym = self.sym
-        plan = ca.SX.sym("plan", self.nw * m)
-        initial = self.initial_function()
-        z0, theta = initial(sym.observation, sym.task)
-        controls = self.expand_controls(plan, m)
-        states = self.rollout(self.z, controls)
-        residuals, rows, linear = [], [], ca.SX(0)
-        for k in range(self.horizon + 1):
-            if k < self.horizon:
-                residuals.append(self.residual(states[k], controls[k], k))
-                rows.append(self.rate_rows(states[k], controls[k]))
-                linear += self.linear_cost(controls[k])
-            else:
-                residuals.append(self.residual(states[k], ca.SX.zeros(self.nw), k))
-            if k >= 1:
-                rows.append(self.path_rows(states[k], k))
-        r = ca.vertcat(*residuals)
-        g = ca.vertcat(*rows)
-        j_r = ca.jacobian(r, plan)
-        j_g = ca.vertcat(ca.jacobian(g, plan), ca.SX.eye(plan.numel()))
-        hess = 2 * (j_r.T @ j_r)
-        grad = 2 * (j_r.T @ (r - j_r @ plan)) + ca.gradient(linear, plan)
-        offset = ca.vertcat(g, ca.SX.zeros(plan.numel())) - j_g @ plan
-        substitute = ca.Function("qp_at_z", [self.z, self.theta, plan, sym.task, self.weights],
-                                 [ca.triu(hess), grad, j_g, offset])
-        p_upper, grad, a, offset = ca.cse(substitute(z0, theta, plan, sym.task, self.weights))
+        z0, theta = self.initial_function()(sym.observation, sym.task)
+        plan, (p_upper, grad, a, offset) = self.ocp.condensed_qp_expressions(
+            z0, ca.vertcat(sym.task, theta, self.weights), m)
         # only P and A keep their sparsity (OSQP's pattern); the vectors are dense
         return ca.Function("mpc_condensed_qp", [sym.observation, plan, sym.task, self.weights],
                            [p_upper, ca.densify(grad), a, ca.densify(offset), ca.densify(z0), ca.densify(theta)],
@@ -442,13 +381,5 @@ class PredictiveProblem:
     def qp_row_bounds(self, task: ServoTask, control_horizon: int | None = None) -> tuple[np.ndarray, np.ndarray]:
         """Lower and upper bounds of the rows of :meth:`condensed_qp` (before the offset),
         the bounds of the controls last."""
-        b = self.bounds(task)
-        m = control_horizon or self.horizon
-        lo, hi = [], []
-        for k in range(self.horizon + 1):
-            stage_lo, stage_hi = self._stage_row_bounds(b, k)
-            lo += stage_lo
-            hi += stage_hi
-        lo += [b["w_lo"]] * m
-        hi += [b["w_hi"]] * m
-        return np.concatenate(lo), np.concatenate(hi)
+        self._set_bounds(task)
+        return self.ocp.qp_row_bounds(control_horizon)
