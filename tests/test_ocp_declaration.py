@@ -182,6 +182,19 @@ def test_control_horizon_holds_the_last_control():
         ocp.condensed_qp(control_horizon=N + 1)
 
 
+def test_condensed_qp_of_a_linear_problem_does_not_depend_on_the_reference():
+    """Linear dynamics, quadratic cost: the QP is the problem at any reference plan, so the
+    control bounds (the identity rows, zero offset) hold whatever the reference."""
+    ocp = double_integrator(vmax=0.35, amax=0.8, jerk=0.3)
+    p = np.array([1.0])
+    at_zero = solve_qp(ocp, X0, p, np.zeros((N, 1)))
+    at_bound = solve_qp(ocp, X0, p, np.full((N, 1), 0.8))
+    np.testing.assert_allclose(at_bound, at_zero, atol=1e-7)
+    out = ocp.condensed_qp()(X0, np.full(N, 0.8), p)
+    np.testing.assert_array_equal(np.asarray(out[3]).ravel()[-N:], np.zeros(N))
+    assert np.abs(at_bound).max() <= 0.8 + 1e-9
+
+
 # --------------------------------------------------------------------------- bad declarations
 
 def declared() -> tuple[OptimalControlProblem, ca.SX, ca.SX]:
@@ -286,6 +299,17 @@ def test_an_extension_adds_an_active_constraint_and_a_cost_term(seed002_camera):
     assert float(f_ext(x, params) - f_plain(x, params)) == pytest.approx(0.25 * (vz**2).sum(), rel=1e-10)
     lo, hi = extended.qp_row_bounds(task)
     assert (hi == HEIGHT).sum() == 10
+    # the condensed QP linearized at the NLP solution gives it back (a Gauss-Newton SQP fixed point)
+    qp = extended.condensed_qp()
+    out = qp(observation_vector(obs), plan.ravel(), task_vector(task), weights)
+    solver = osqp.OSQP()
+    solver.setup(P=sparse.csc_matrix(np.asarray(ca.DM(out[0]))), q=np.asarray(out[1]).ravel(),
+                 A=sparse.csc_matrix(np.asarray(ca.DM(out[2]))), l=lo - np.asarray(out[3]).ravel(),
+                 u=hi - np.asarray(out[3]).ravel(), verbose=False, eps_abs=1e-9, eps_rel=1e-9, polishing=True,
+                 max_iter=200000)
+    result = solver.solve(raise_error=False)
+    assert result.info.status_val == osqp.SolverStatus.OSQP_SOLVED
+    np.testing.assert_allclose(result.x.reshape(plan.shape), plan, atol=1e-5)
 
 
 def test_extensions_are_part_of_the_structure_key(seed002_camera):

@@ -542,10 +542,12 @@ class OptimalControlProblem:
             rows += [expr for _, expr in constraint_rows]
         r, g = ca.vertcat(*residuals), ca.vertcat(*rows)
         j_r = ca.jacobian(r, plan)
-        j_g = ca.vertcat(ca.jacobian(g, plan), ca.SX.eye(plan.numel()))
+        j_c = ca.jacobian(g, plan)
+        j_g = ca.vertcat(j_c, ca.SX.eye(plan.numel()))
         hess = 2 * (j_r.T @ j_r)
         grad = 2 * (j_r.T @ (r - j_r @ plan)) + ca.gradient(linear, plan)
-        offset = ca.vertcat(g, ca.SX.zeros(plan.numel())) - j_g @ plan
+        # the identity rows bound the plan itself: no offset there
+        offset = ca.vertcat(g - j_c @ plan, ca.SX.zeros(plan.numel()))
         at = ca.Function("qp_at_z", [z, params, plan], [ca.triu(hess), grad, j_g, offset])
         return plan, list(ca.cse(at(z0, p, plan)))
 
