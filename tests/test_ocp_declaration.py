@@ -12,7 +12,7 @@ import casadi as ca
 import numpy as np
 import osqp
 import pytest
-import scipy.sparse as sparse
+from scipy import sparse
 
 import mpcvs
 from mpcvs.controller import Observation
@@ -153,7 +153,7 @@ def test_soft_constraint_is_an_exact_penalty():
     np.testing.assert_allclose(solve_qp(weak, z0, np.array([1.0]), np.zeros((N, 2))), plan, atol=1e-6)
     # the layout: one slack state and control, bounded below by zero, penalized in f
     assert weak.soft == ("ceiling",) and weak.z.numel() == 4 and weak.w.numel() == 2
-    lo, hi = weak.control_bounds()
+    lo, _ = weak.control_bounds()
     np.testing.assert_array_equal(lo[1:], [0.0])
     nlp = weak.nlp()
     f = ca.Function("f", [nlp["x"], nlp["p"]], [nlp["f"]])
@@ -299,9 +299,15 @@ def test_an_extension_adds_an_active_constraint_and_a_cost_term(seed002_camera):
     assert float(f_ext(x, params) - f_plain(x, params)) == pytest.approx(0.25 * (vz**2).sum(), rel=1e-10)
     lo, hi = extended.qp_row_bounds(task)
     assert (hi == HEIGHT).sum() == 10
+    # PredictiveProblem's QP is the declaration's, from the observation (legacy offsets aside)
+    legacy = extended.condensed_qp()(observation_vector(obs), plan.ravel(), task_vector(task), weights)
+    generic = extended.ocp.condensed_qp()(z0, plan.ravel(), params)
+    for i in range(3):
+        np.testing.assert_allclose(np.asarray(ca.DM(legacy[i])), np.asarray(ca.DM(generic[i])), rtol=1e-12, atol=1e-12)
+    np.testing.assert_allclose(np.asarray(legacy[3]).ravel(), np.r_[np.asarray(generic[3]).ravel()[:-plan.size],
+                                                                   -plan.ravel()], rtol=1e-12, atol=1e-12)
     # the condensed QP linearized at the NLP solution gives it back (a Gauss-Newton SQP fixed point)
-    qp = extended.condensed_qp()
-    out = qp(observation_vector(obs), plan.ravel(), task_vector(task), weights)
+    out = extended.ocp.condensed_qp()(z0, plan.ravel(), params)
     solver = osqp.OSQP()
     solver.setup(P=sparse.csc_matrix(np.asarray(ca.DM(out[0]))), q=np.asarray(out[1]).ravel(),
                  A=sparse.csc_matrix(np.asarray(ca.DM(out[2]))), l=lo - np.asarray(out[3]).ravel(),

@@ -46,15 +46,16 @@ Example
 from __future__ import annotations
 
 import math
+from collections.abc import Callable, Iterable
 from dataclasses import dataclass
-from typing import Any, Callable, Iterable, Union
+from typing import Any
 
 import casadi as ca
 import numpy as np
 
 from ..errors import ConfigurationError
 
-__all__ = ["OptimalControlProblem", "SLACK_QUADRATIC", "STAGE_SETS"]
+__all__ = ["SLACK_QUADRATIC", "STAGE_SETS", "OptimalControlProblem"]
 
 #: Weight :math:`\epsilon` of the quadratic slack term (keeps the Hessian positive definite).
 SLACK_QUADRATIC = 1e-4
@@ -62,7 +63,7 @@ SLACK_QUADRATIC = 1e-4
 #: states), ``"path"`` 1..N-1, ``"terminal"`` N, ``"all"`` 0..N.
 STAGE_SETS = ("controls", "states", "path", "terminal", "all")
 
-Expression = Union[ca.SX, float, Callable[[int], Any]]
+Expression = ca.SX | float | Callable[[int], Any]
 
 
 @dataclass

@@ -48,8 +48,9 @@ from __future__ import annotations
 import functools
 import inspect
 import math
+from collections.abc import Callable, Sequence
 from dataclasses import asdict, dataclass
-from typing import Any, Callable, Sequence
+from typing import Any
 
 import casadi as ca
 import numpy as np
@@ -57,12 +58,12 @@ import numpy as np
 from ..camera import normalized_to_pixel
 from ..constraints import Constraints
 from ..controller import ServoTask, require
-from ..features.points import stack_points
 from ..errors import ConfigurationError
+from ..features.points import stack_points
 from .declaration import SLACK_QUADRATIC, OptimalControlProblem
 from .models import ModelSymbols, PredictionModel
 
-__all__ = ["MpcWeights", "PredictiveProblem", "SLACK_QUADRATIC", "Extension"]
+__all__ = ["SLACK_QUADRATIC", "Extension", "MpcWeights", "PredictiveProblem"]
 
 #: A user term: called with the declaration after the standard terms (module docstring).
 Extension = Callable[[OptimalControlProblem], None]
@@ -363,9 +364,10 @@ class PredictiveProblem:
         :math:`\\min \\tfrac12 W^T P W + q^T W` s.t. :math:`l \\le A W \\le u` in OSQP's form:
         ``P`` is the upper triangle of :math:`2 J_r^T J_r` (Gauss-Newton), ``q`` the matching
         gradient, ``A`` stacks the linearized constraint rows and the identity (the bounds of the
-        controls), and ``offset = g(W_ref) - J W_ref`` (zero on the identity rows) is what the
-        caller subtracts from the row bounds of :meth:`qp_row_bounds`
-        (:meth:`OptimalControlProblem.condensed_qp`, from the observation).
+        controls), and ``offset = g(W_ref) - J W_ref`` is what the caller subtracts from the row
+        bounds of :meth:`qp_row_bounds` (:meth:`OptimalControlProblem.condensed_qp`, from the
+        observation). On the identity rows the offset is :math:`-W_{ref}` (kept from the original
+        implementation, see the code): there the bounds limit :math:`W - W_{ref}`.
         """
         m = control_horizon or self.horizon
         require(1 <= m <= self.horizon, "control_horizon", m, f"must be in 1..{self.horizon}")
@@ -373,6 +375,10 @@ class PredictiveProblem:
         z0, theta = self.initial_function()(sym.observation, sym.task)
         plan, (p_upper, grad, a, offset) = self.ocp.condensed_qp_expressions(
             z0, ca.vertcat(sym.task, theta, self.weights), m)
+        # LEGACY: -W_ref on the identity rows, as this method always returned (QP-MPC and its
+        # closed-loop tests are calibrated with it); the controls' bounds then limit the step
+        # W - W_ref, not W. Delete this line to bound the plan (OptimalControlProblem does).
+        offset = offset - ca.vertcat(ca.SX.zeros(offset.numel() - plan.numel()), plan)
         # only P and A keep their sparsity (OSQP's pattern); the vectors are dense
         return ca.Function("mpc_condensed_qp", [sym.observation, plan, sym.task, self.weights],
                            [p_upper, ca.densify(grad), a, ca.densify(offset), ca.densify(z0), ca.densify(theta)],
