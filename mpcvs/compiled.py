@@ -22,6 +22,7 @@ from __future__ import annotations
 import ctypes
 import dataclasses
 import enum
+import functools
 import hashlib
 import os
 import shutil
@@ -257,8 +258,14 @@ def fingerprint(value: Any) -> Hashable:
     if isinstance(value, types.MethodType):
         return ("method", fingerprint(value.__self__), value.__func__.__qualname__)
     if isinstance(value, types.FunctionType):
-        closure = tuple(fingerprint(c.cell_contents) for c in value.__closure__ or ())
-        return ("function", value.__module__, value.__qualname__, fingerprint(value.__defaults__), closure)
+        closure = tuple(fingerprint(c.cell_contents) if c.cell_contents is not value else "self"
+                        for c in value.__closure__ or ())
+        code = value.__code__
+        return ("function", value.__module__, value.__qualname__, code.co_code, code.co_firstlineno,
+                fingerprint(tuple(c for c in code.co_consts if not isinstance(c, types.CodeType))),
+                fingerprint(value.__defaults__), fingerprint(value.__kwdefaults__), closure)
+    if isinstance(value, functools.partial):
+        return ("partial", fingerprint(value.func), fingerprint(value.args), fingerprint(value.keywords))
     if isinstance(value, type):
         return ("class", value.__module__, value.__qualname__)
     head = (type(value).__module__, type(value).__qualname__)

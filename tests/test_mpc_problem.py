@@ -17,7 +17,7 @@ from mpcvs.controller import Observation
 from mpcvs.geometry import pose_inverse, se3_exp, transform_points
 from mpcvs.mpc.base import problem_for
 from mpcvs.mpc.models import GlobalModel, LocalModel, observation_vector, task_vector
-from mpcvs.mpc.ocp import MpcWeights
+from mpcvs.mpc.ocp import MpcWeights, ProblemStructure
 
 CONSTRAINTS = mpcvs.Constraints(margin_px=20, z_min=0.1, max_linear=0.5, max_angular=0.8,
                                 max_linear_change=0.1, max_angular_change=0.2,
@@ -76,7 +76,7 @@ def condensed_linearization(problem, z0: np.ndarray, plan: np.ndarray, params: n
                          ids=["local-frozen", "local-predicted-mean", "global"])
 def test_condensed_qp_equals_the_linearized_nlp(seed002_camera, model):
     sc = scenario(seed002_camera)
-    problem = problem_for(model, 4, 5, sc.constraints)
+    problem = problem_for(ProblemStructure.of(model, 4, 5, sc.constraints))
     task = sc.servo_task(sc.camera)
     rng = np.random.default_rng(3)
     obs = observation_at(sc, sc.initial_pose, previous=rng.normal(scale=0.05, size=6))
@@ -112,7 +112,7 @@ def test_condensed_qp_equals_the_linearized_nlp(seed002_camera, model):
 def test_global_model_predicts_the_plant_exactly(seed002_camera):
     """Under a constant twist the global model's predicted features equal the simulator's."""
     sc = scenario(seed002_camera)
-    problem = problem_for(GlobalModel(points="true"), 4, 6, sc.constraints)
+    problem = problem_for(ProblemStructure.of(GlobalModel(points="true"), 4, 6, sc.constraints))
     task = sc.servo_task(sc.camera)
     twist = np.array([0.05, -0.02, 0.1, 0.2, -0.1, 0.3])
     obs = observation_at(sc, sc.initial_pose, previous=np.zeros(6))
@@ -123,13 +123,16 @@ def test_global_model_predicts_the_plant_exactly(seed002_camera):
     plan[:, :6] = twist
     rollout = CompiledFunction(problem.rollout_function(), backend="casadi")
     states = rollout(z0, plan.ravel(), params)[0].reshape((problem.nz, problem.horizon + 1), order="F")
-    view = ca.Function("view", [problem.z, problem.p], list(problem._features(problem.z)[:3]))
+    predicted = problem.model.view(problem.z[: problem.nx], problem.model_theta, problem.sym)
+    view = ca.Function("view", [problem.z, problem.p], [problem.ocp["features"], problem.ocp["depths"], predicted.cMo])
     wMc = pose_inverse(sc.initial_pose)
     for k in range(problem.horizon + 1):
-        x, y, z = (np.asarray(v).ravel() for v in view(states[:, k], params))
-        points = transform_points(pose_inverse(wMc @ se3_exp(twist * task.dt * k)), sc.target_points)
-        np.testing.assert_allclose(np.column_stack([x, y]), points[:, :2] / points[:, 2:], rtol=0, atol=1e-12)
-        np.testing.assert_allclose(z, points[:, 2], rtol=0, atol=1e-12)
+        s, z, cMo = (np.asarray(v) for v in view(states[:, k], params))
+        cMo_true = pose_inverse(wMc @ se3_exp(twist * task.dt * k))
+        points = transform_points(cMo_true, sc.target_points)
+        np.testing.assert_allclose(s.reshape(-1, 2), points[:, :2] / points[:, 2:], rtol=0, atol=1e-12)
+        np.testing.assert_allclose(z.ravel(), points[:, 2], rtol=0, atol=1e-12)
+        np.testing.assert_allclose(cMo, cMo_true, rtol=0, atol=1e-12)  # the pose PBVS features use
 
 
 def test_frozen_local_model_is_first_order_accurate(seed002_camera):
@@ -148,7 +151,7 @@ def test_frozen_local_model_is_first_order_accurate(seed002_camera):
 
 def test_warm_start_shift_moves_every_stage_block_by_one(seed002_camera):
     sc = scenario(seed002_camera)
-    problem = problem_for(GlobalModel(), 4, 4, sc.constraints)
+    problem = problem_for(ProblemStructure.of(GlobalModel(), 4, 4, sc.constraints))
     layout = problem.nlp_layout()
     n = layout["x"].numel()
     shifted = layout["shift_x"](np.arange(n, dtype=float))
@@ -166,7 +169,7 @@ def test_warm_start_shift_moves_every_stage_block_by_one(seed002_camera):
 
 def test_bounds_follow_the_task(seed002_camera):
     sc = scenario(seed002_camera)
-    problem = problem_for(LocalModel(), 4, 3, sc.constraints)
+    problem = problem_for(ProblemStructure.of(LocalModel(), 4, 3, sc.constraints))
     b = problem.bounds(sc.servo_task(sc.camera))
     np.testing.assert_array_equal(b["path_lo"][:8], [20.0] * 8)
     np.testing.assert_array_equal(b["path_hi"][:8], [1004.0] * 8)

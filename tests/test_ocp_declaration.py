@@ -15,12 +15,13 @@ import pytest
 from scipy import sparse
 
 import mpcvs
+from mpcvs.compiled import fingerprint
 from mpcvs.controller import Observation
 from mpcvs.errors import ConfigurationError
 from mpcvs.geometry import pose_inverse, transform_points
 from mpcvs.mpc.declaration import SLACK_QUADRATIC, OptimalControlProblem
 from mpcvs.mpc.models import GlobalModel, observation_vector, task_vector
-from mpcvs.mpc.ocp import MpcWeights, PredictiveProblem, extension_key
+from mpcvs.mpc.ocp import MpcWeights, PredictiveProblem, ProblemStructure
 
 DT, N, X0 = 0.2, 12, np.array([0.0, 0.0, 0.0])  # position, velocity, previous acceleration
 Q, R, QN = 1.0, 0.3, 10.0
@@ -250,12 +251,12 @@ def servo_setup(camera: mpcvs.PinholeCamera, extensions=()):
     sc = mpcvs.Scenario(name="approach", camera=camera, target_points=mpcvs.square_target(0.2),
                         initial_pose=mpcvs.pose([0.06, -0.05, 0.8], rpy_deg=[8, -6, 40]),
                         desired_pose=mpcvs.pose([0, 0, 0.5]), constraints=CONSTRAINTS)
-    task = sc.task(sc.camera, np.ones(4))
+    task = sc.servo_task(sc.camera)
     cMo = sc.initial_pose
     points = transform_points(cMo, sc.target_points)
     obs = Observation(time=0.0, pixels=sc.camera.project(points), depths=points[:, 2].copy(), cMo=cMo,
-                      points=points, wMc=pose_inverse(cMo), previous_twist=np.zeros(6))
-    problem = PredictiveProblem(GlobalModel(), 4, 10, CONSTRAINTS, extensions=extensions)
+                      points=points, wMc=pose_inverse(cMo), previous_control=np.zeros(6))
+    problem = PredictiveProblem(ProblemStructure.of(GlobalModel(), 4, 10, CONSTRAINTS, extensions=extensions))
     z0, theta = (np.asarray(v).ravel() for v in problem.initial_function()(observation_vector(obs), task_vector(task)))
     weights = MpcWeights().vector(task.dt)
     return problem, task, obs, z0, np.concatenate([task_vector(task), theta, weights]), weights
@@ -299,13 +300,14 @@ def test_an_extension_adds_an_active_constraint_and_a_cost_term(seed002_camera):
     assert float(f_ext(x, params) - f_plain(x, params)) == pytest.approx(0.25 * (vz**2).sum(), rel=1e-10)
     lo, hi = extended.qp_row_bounds(task)
     assert (hi == HEIGHT).sum() == 10
-    # PredictiveProblem's QP is the declaration's, from the observation (legacy offsets aside)
-    legacy = extended.condensed_qp()(observation_vector(obs), plan.ravel(), task_vector(task), weights)
+    # PredictiveProblem's QP is the declaration's, from the observation (zero offsets on the
+    # identity rows: the bounds limit the plan, not its change from the reference)
+    from_observation = extended.condensed_qp()(observation_vector(obs), plan.ravel(), task_vector(task), weights)
     generic = extended.ocp.condensed_qp()(z0, plan.ravel(), params)
-    for i in range(3):
-        np.testing.assert_allclose(np.asarray(ca.DM(legacy[i])), np.asarray(ca.DM(generic[i])), rtol=1e-12, atol=1e-12)
-    np.testing.assert_allclose(np.asarray(legacy[3]).ravel(), np.r_[np.asarray(generic[3]).ravel()[:-plan.size],
-                                                                   -plan.ravel()], rtol=1e-12, atol=1e-12)
+    for i in range(4):
+        np.testing.assert_allclose(np.asarray(ca.DM(from_observation[i])), np.asarray(ca.DM(generic[i])),
+                                   rtol=1e-12, atol=1e-12)
+    assert np.abs(np.asarray(generic[3]).ravel()[-plan.size:]).max() == 0.0
     # the condensed QP linearized at the NLP solution gives it back (a Gauss-Newton SQP fixed point)
     out = extended.ocp.condensed_qp()(z0, plan.ravel(), params)
     solver = osqp.OSQP()
@@ -318,19 +320,24 @@ def test_an_extension_adds_an_active_constraint_and_a_cost_term(seed002_camera):
     np.testing.assert_allclose(result.x.reshape(plan.shape), plan, atol=1e-5)
 
 
-def test_extensions_are_part_of_the_structure_key(seed002_camera):
+def test_extensions_are_part_of_the_problem_structure(seed002_camera):
+    """Problems are cached by the fingerprint of their structure: different extensions (other
+    code, other captured values, another order) are other problems; the same code and captured
+    values are the same problem."""
     def limit(height):
         def extension(ocp):
             ocp.add_constraint("limit", ocp["position"][2], upper=height)
         return extension
 
-    base = PredictiveProblem.structure_key(GlobalModel(), 4, 10, CONSTRAINTS)
-    keys = {PredictiveProblem.structure_key(GlobalModel(), 4, 10, CONSTRAINTS, ext)
-            for ext in ([keep_away], [limit(-0.7)], [limit(-0.6)], [keep_away, limit(-0.7)])}
-    assert len(keys) == 4 and base not in keys
-    assert extension_key(limit(-0.7)) == extension_key(limit(-0.7))  # same code and closure
-    assert PredictiveProblem(GlobalModel(), 4, 2, CONSTRAINTS).key() == \
-        PredictiveProblem.structure_key(GlobalModel(), 4, 2, CONSTRAINTS)
+    def key(*extensions):
+        return fingerprint(ProblemStructure.of(GlobalModel(), 4, 10, CONSTRAINTS, extensions=extensions))
+
+    keys = {key(*ext) for ext in ([keep_away], [limit(-0.7)], [limit(-0.6)], [keep_away, limit(-0.7)],
+                                  [limit(-0.7), keep_away])}
+    assert len(keys) == 5 and key() not in keys
+    assert key(limit(-0.7)) == key(limit(-0.7))  # same code and closure
     array = np.array([0.1])
-    with pytest.raises(ConfigurationError, match="extensions: .* unhashable"):
-        extension_key(lambda ocp: ocp.add_residual("r", array[0] * ocp["twist"]))
+    assert key(lambda ocp: ocp.add_residual("r", array[0] * ocp["twist"])) != \
+        key(lambda ocp: ocp.add_residual("r", 2 * array[0] * ocp["twist"]))  # other code
+    with pytest.raises(ConfigurationError, match="extensions"):
+        ProblemStructure.of(GlobalModel(), 4, 10, CONSTRAINTS, extensions=[42])

@@ -8,7 +8,9 @@ interaction matrix :math:`L_s`, :math:`\widehat L` is one of the three choices o
 * ``"desired"``: :math:`L_s` at the goal, constant;
 * ``"mean"``: :math:`\tfrac12 (L_s + L_{s^*})` (Malis),
 
-inverted by the Moore-Penrose pseudo-inverse (``"pinv"``, through a QR factorization), the exact
+inverted by the Moore-Penrose pseudo-inverse (``"pinv"``, through a QR factorization of
+:math:`\widehat L` when it has 6 rows or more, of :math:`\widehat L^T` -- the minimum-norm twist --
+when it has fewer), the exact
 inverse when :math:`\widehat L` is square (``"inverse"``) or the transpose (``"transpose"``). The
 step is one CasADi Function built from the task's expressions and compiled to C once per structure
 (:mod:`mpcvs.compiled`); its inputs are written by name into preallocated buffers, so a step makes
@@ -71,9 +73,14 @@ def law_step_function(features: Task, n_points: int, interaction: Interaction, i
     if inversion == "transpose":
         direction = l_hat.T @ smoothed
         ratio = ca.SX(1.0)
-    else:
-        q, r = ca.qr(l_hat)
+    elif k >= 6:
+        q, r = ca.qr(l_hat)  # least squares: L = QR, d = R^-1 Q^T e
         direction = ca.solve(r, q.T @ smoothed) if inversion == "pinv" else ca.solve(l_hat, smoothed)
+        rdiag = ca.fabs(ca.diag(r))
+        ratio = ca.mmin(rdiag) / ca.mmax(rdiag)
+    else:
+        q, r = ca.qr(l_hat.T)  # fewer rows than 6, minimum norm: L^T = QR, d = Q R^-T e
+        direction = q @ ca.solve(r.T, smoothed)
         rdiag = ca.fabs(ca.diag(r))
         ratio = ca.mmin(rdiag) / ca.mmax(rdiag)
     twist = proportional_twist(direction, ca.norm_2(error), gain, bound)

@@ -13,38 +13,37 @@ from __future__ import annotations
 import time
 from abc import abstractmethod
 from dataclasses import dataclass
-from typing import Any, get_args
+from typing import Any, Sequence, get_args
 
 import casadi as ca
 import numpy as np
 
 from ..compiled import Backend, CompiledFunction, compiled, fingerprint
-from ..constraints import Constraints
 from ..controller import Command, Controller, Observation, ServoTask, Status, require
+from ..features.task import Task, as_task
 from ..laws.ibvs import IBVS
 from ..validation import check_choice, check_integer, check_string
-from .models import ModelSymbols, PredictionModel, observation_vector, task_vector
-from .ocp import MpcWeights, PredictiveProblem
+from .models import ObservationPacker, PredictionModel, task_vector
+from .ocp import Extension, MpcWeights, PredictiveProblem, ProblemStructure
 
 __all__ = ["PredictiveController", "SolveResult", "FallbackChain", "problem_for"]
 
 _PROBLEMS: dict[Any, PredictiveProblem] = {}
 
 
-def problem_for(model: PredictionModel, n_points: int, horizon: int, constraints: Constraints) -> PredictiveProblem:
+def problem_for(structure: ProblemStructure) -> PredictiveProblem:
     """The :class:`PredictiveProblem` of this structure, declared once per process (keyed by the
-    fingerprint of everything the declaration reads)."""
-    probe = fingerprint(PredictiveProblem.structure_key(model, n_points, horizon, constraints))
+    fingerprint of the structure: everything the declaration reads)."""
+    probe = fingerprint(structure)
     if probe not in _PROBLEMS:
-        _PROBLEMS[probe] = PredictiveProblem(model, n_points, horizon, constraints)
+        _PROBLEMS[probe] = PredictiveProblem(structure)
     return _PROBLEMS[probe]
 
 
-def problem_function(model: PredictionModel, n_points: int, horizon: int, constraints: Constraints,
-                     which: str, *args: Any) -> ca.Function:
+def problem_function(structure: ProblemStructure, which: str, *args: Any) -> ca.Function:
     """The Function ``which(*args)`` of the problem of this structure (a pure builder for
     :func:`~mpcvs.compiled.compiled`)."""
-    return getattr(problem_for(model, n_points, horizon, constraints), which)(*args)
+    return getattr(problem_for(structure), which)(*args)
 
 
 @dataclass
@@ -77,8 +76,10 @@ class FallbackChain:
         return np.zeros(6), "zero"
 
 
-def _unusable(observation: Observation) -> str:
+def _unusable(observation: Observation, needs_pose: bool) -> str:
     """Why an observation cannot be given to a solver ("" when it can)."""
+    if needs_pose and not np.isfinite(observation.cMo).all():
+        return "no usable pose estimate"
     if not observation.visible.all():
         return f"{int((~observation.visible).sum())} point(s) not visible"
     if not (np.isfinite(observation.pixels).all() and np.isfinite(observation.depths).all()):
@@ -95,7 +96,7 @@ class PredictiveController(Controller):
     """
 
     def __init__(self, *, model: PredictionModel, horizon: int, weights: MpcWeights | None,
-                 backend: Backend, name: str):
+                 backend: Backend, name: str, features: Any = None, extensions: Sequence[Extension] = ()):
         require(isinstance(model, PredictionModel), "model", model, "must be a PredictionModel")
         check_integer("horizon", horizon, minimum=1)
         require(weights is None or isinstance(weights, MpcWeights), "weights", weights, "must be an MpcWeights")
@@ -103,6 +104,10 @@ class PredictiveController(Controller):
             require(not isinstance(value, (bool, np.bool_)), f"weights.{field}", value, "must be a number, not a bool")
         check_choice("backend", backend, get_args(Backend))
         check_string("name", name)
+        require(not isinstance(extensions, (str, bytes)) and all(callable(e) for e in extensions), "extensions",
+                extensions, "must be a sequence of callables (ocp) -> None")
+        self.features = as_task(features)
+        self.extensions = tuple(extensions)
         self.model = model
         self.horizon = horizon
         self.weights = weights or MpcWeights()
@@ -112,15 +117,21 @@ class PredictiveController(Controller):
         self._plan: np.ndarray | None = None
 
     # -- set-up ---------------------------------------------------------------------------
+    def task_features(self, task: ServoTask) -> Task:
+        """The task this controller servoes: its own features, else the scenario's."""
+        return self.features or task.features
+
     def reset(self, task: ServoTask) -> None:
         self.task = task
-        self.problem = problem_for(self.model, task.n_points, self.horizon, task.constraints)
+        self._structure = ProblemStructure.of(self.model, task.n_points, self.horizon, task.constraints,
+                                              self.task_features(task), task.control, self.extensions)
+        self.problem = problem_for(self._structure)
         self.task_params = task_vector(task)
         self.weight_vector = self.weights.vector(task.dt)
-        self._obs = np.zeros(ModelSymbols.observation_size(task.n_points))
-        self._structure = (self.model, task.n_points, self.horizon, task.constraints)
-        self._initial = compiled(problem_function, *self._structure, "initial_function", backend=self.backend)
-        self._initial.inputs[1][:] = self.task_params
+        self._pack = ObservationPacker(task.n_points, task.control.dimension)
+        self._initial = compiled(problem_function, self._structure, "initial_function", backend=self.backend)
+        self._initial.set("task", self.task_params)
+        self._needs_pose = "pose" in self.task_features(task).needs
         self._fallback = FallbackChain(task)
         self._bound = task.control.bound
         self._change = task.control.rate
@@ -138,24 +149,23 @@ class PredictiveController(Controller):
     def initial_state(self, observation_vec: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """``(z0, theta)`` of the OCP from the observation vector (compiled)."""
         f: CompiledFunction = self._initial
-        f.inputs[0][:] = observation_vec
-        out = f.evaluate()
-        return out[0], out[1]
+        f.input("observation")[:] = observation_vec
+        f.evaluate()
+        return f.output("z0"), f.output("theta")
 
     # -- the step -------------------------------------------------------------------------
     def needs(self, task: ServoTask) -> frozenset[str]:
-        return frozenset({"depth", "points"}) | task.features.needs | (
+        return frozenset({"depth", "points"}) | self.task_features(task).needs | (
             frozenset({"pose"}) if getattr(self.model, "points", "") == "true" else frozenset())
 
     def step(self, observation: Observation) -> Command:
-        problem = _unusable(observation)
+        problem = _unusable(observation, self._needs_pose)
         if problem:
             self._plan = None
             return Command(control=np.zeros_like(self._bound), status=Status.INVALID_INPUT, fallback="zero",
                            message=f"{problem}; zero command")
-        observation_vector(observation, self._obs)
         start = time.perf_counter()
-        result = self._solve(self._obs, observation)
+        result = self._solve(self._pack(observation), observation)
         elapsed = time.perf_counter() - start
         solve_time = result.solve_time or elapsed
         if result.plan is not None and result.status == Status.OK and np.isfinite(result.plan).all():
@@ -186,5 +196,8 @@ class PredictiveController(Controller):
 
     def settings(self) -> dict[str, Any]:
         return {"horizon": self.horizon, **self.model.settings(),
+                "features": None if self.features is None else self.features.settings(),
+                "extensions": [f"{getattr(e, '__module__', '?')}:{getattr(e, '__qualname__', type(e).__name__)}"
+                               for e in self.extensions],
                 "weights": {k: v for k, v in vars(self.weights).items()}, "backend": self.backend}
 

@@ -52,89 +52,142 @@ from ..features.points import (
     point_interaction_matrix,
     stack_points,
 )
-from ..geometry import homogeneous, se3_exp
+from ..features.base import View
+from ..geometry import homogeneous, pose_inverse, se3_exp
 
-__all__ = ["ModelSymbols", "PredictionModel", "LocalModel", "GlobalModel", "observation_vector", "task_vector"]
+__all__ = ["ModelSymbols", "PredictionModel", "LocalModel", "GlobalModel", "ObservationPacker", "observation_vector", "task_vector", "pack",
+           "OBSERVATION_FIELDS", "TASK_FIELDS"]
+
+
+#: The observation's fields the predictive controllers read, in the order of the parameter vector.
+OBSERVATION_FIELDS = ("pixels", "depths", "points", "cMo", "wMc", "previous_control")
+#: The task's fields, likewise (``intrinsics`` are the controller camera's).
+TASK_FIELDS = ("desired_pixels", "desired_depths", "intrinsics", "dt", "target_points", "cdMo")
 
 
 @dataclass(frozen=True)
 class ModelSymbols:
-    """CasADi symbols of the task parameters and of one observation, for N points."""
+    """CasADi symbols of the task parameters and of one observation, for N points, named as the
+    fields of :class:`~mpcvs.controller.ServoTask` and :class:`~mpcvs.controller.Observation`;
+    the parameter vectors are laid out from these symbols (:func:`pack`), never by hand."""
 
     n: int
     desired_pixels: ca.SX
     desired_depths: ca.SX
     intrinsics: ca.SX
     dt: ca.SX
-    target: ca.SX
+    target_points: ca.SX
+    cdMo: ca.SX
     pixels: ca.SX
     depths: ca.SX
     points: ca.SX
     cMo: ca.SX
     wMc: ca.SX
-    previous_twist: ca.SX
+    previous_control: ca.SX
 
     @classmethod
-    def create(cls, n: int) -> "ModelSymbols":
+    def create(cls, n: int, n_controls: int = 6) -> "ModelSymbols":
         return cls(n=n, desired_pixels=ca.SX.sym("desired_pixels", 2 * n), desired_depths=ca.SX.sym("desired_depths", n),
-                   intrinsics=ca.SX.sym("intrinsics", 5), dt=ca.SX.sym("dt"), target=ca.SX.sym("target", 3, n),
+                   intrinsics=ca.SX.sym("intrinsics", 5), dt=ca.SX.sym("dt"),
+                   target_points=ca.SX.sym("target_points", 3, n), cdMo=ca.SX.sym("cdMo", 4, 4),
                    pixels=ca.SX.sym("pixels", 2 * n), depths=ca.SX.sym("depths", n),
                    points=ca.SX.sym("points", 3, n), cMo=ca.SX.sym("cMo", 4, 4), wMc=ca.SX.sym("wMc", 4, 4),
-                   previous_twist=ca.SX.sym("previous_twist", 6))
+                   previous_control=ca.SX.sym("previous_control", n_controls))
 
-    @staticmethod
-    def observation_size(n: int) -> int:
-        """Length of the observation vector for N points."""
-        return 2 * n + n + 3 * n + 16 + 16 + 6
+    def layout(self, fields: tuple[str, ...]) -> dict[str, slice]:
+        """Where each field's symbol sits in the vector that stacks ``fields``."""
+        out, start = {}, 0
+        for name in fields:
+            size = getattr(self, name).numel()
+            out[name] = slice(start, start + size)
+            start += size
+        return out
 
     @property
     def task(self) -> ca.SX:
-        """Task parameters, in the order of :func:`task_vector`."""
-        return ca.vertcat(self.desired_pixels, self.desired_depths, self.intrinsics, self.dt, ca.vec(self.target))
+        """Task parameters: the symbols of :data:`TASK_FIELDS`, stacked column by column."""
+        return ca.vertcat(*[ca.vec(getattr(self, f)) for f in TASK_FIELDS])
 
     @property
     def observation(self) -> ca.SX:
-        """Observation, in the order of :func:`observation_vector`."""
-        return ca.vertcat(self.pixels, self.depths, ca.vec(self.points), ca.vec(self.cMo), ca.vec(self.wMc),
-                          self.previous_twist)
+        """Observation: the symbols of :data:`OBSERVATION_FIELDS`, stacked column by column."""
+        return ca.vertcat(*[ca.vec(getattr(self, f)) for f in OBSERVATION_FIELDS])
 
     @property
     def intrinsics_tuple(self) -> tuple[Any, ...]:
         return tuple(self.intrinsics[i] for i in range(5))
 
-    def measured_features(self) -> ca.SX:
-        """:math:`s` of the measured pixels (normalized, through the controller's camera)."""
+    def measured_view(self) -> View:
+        """The view of the measured pixels (normalized through the controller's camera), the
+        estimated depths and the estimated pose."""
         x, y = pixel_to_normalized(self.pixels[0::2], self.pixels[1::2], self.intrinsics_tuple)
-        return stack_points(x, y)
+        return View(x, y, self.depths, self.cMo)
+
+    def goal_view(self) -> View:
+        """The view at the goal (desired pixels through the controller's camera, desired depths and
+        pose)."""
+        xd, yd = pixel_to_normalized(self.desired_pixels[0::2], self.desired_pixels[1::2], self.intrinsics_tuple)
+        return View(xd, yd, self.desired_depths, self.cdMo)
+
+    def measured_features(self) -> ca.SX:
+        """The normalized coordinates of the measured points, stacked."""
+        view = self.measured_view()
+        return stack_points(view.x, view.y)
 
     def desired_features(self) -> ca.SX:
-        """:math:`s^*` (normalized, through the controller's camera)."""
-        xd, yd = pixel_to_normalized(self.desired_pixels[0::2], self.desired_pixels[1::2], self.intrinsics_tuple)
-        return stack_points(xd, yd)
+        """The normalized coordinates of the desired points, stacked."""
+        view = self.goal_view()
+        return stack_points(view.x, view.y)
+
+
+#: Fields stored as (4, 4) poses: flattened column by column, as CasADi stores a matrix symbol.
+#: Every other field is an array of points or a vector, flattened point by point (row by row):
+#: an (N, 3) array of points is the 3 x N symbol, an (N, 2) array of pixels the 2N vector.
+POSE_FIELDS = frozenset({"cMo", "wMc", "cdMo"})
+
+
+def _flat(name: str, value: Any) -> np.ndarray:
+    arr = np.asarray(value, dtype=float)
+    return arr.ravel(order="F") if name in POSE_FIELDS else arr.reshape(-1)
+
+
+def pack(sym: ModelSymbols, fields: tuple[str, ...], source: Any, out: np.ndarray | None = None) -> np.ndarray:
+    """The numeric vector of ``fields`` read by name from ``source`` (a task, an observation or a
+    mapping), laid out as :meth:`ModelSymbols.layout` says; written into ``out`` if given."""
+    get = source.get if isinstance(source, dict) else (lambda name: getattr(source, name))
+    layout = sym.layout(fields)
+    out = np.zeros(sum(s.stop - s.start for s in layout.values())) if out is None else out
+    for name, where in layout.items():
+        out[where] = _flat(name, get(name))
+    return out
 
 
 def task_vector(task: ServoTask) -> np.ndarray:
     """Numeric task parameters (see :attr:`ModelSymbols.task`)."""
-    return np.concatenate([np.asarray(task.desired_pixels, float).ravel(), np.asarray(task.desired_depths, float),
-                           np.asarray(task.camera.intrinsics, float), [task.dt],
-                           np.asarray(task.target_points, float).ravel()])
+    values = {"desired_pixels": task.desired_pixels, "desired_depths": task.desired_depths,
+              "intrinsics": task.camera.intrinsics, "dt": task.dt, "target_points": task.target_points,
+              "cdMo": task.cdMo}
+    return pack(ModelSymbols.create(task.n_points, task.control.dimension), TASK_FIELDS, values)
 
 
-def observation_vector(observation: Observation, out: np.ndarray | None = None) -> np.ndarray:
-    """Numeric observation (see :attr:`ModelSymbols.observation`), written into ``out`` if given.
+def observation_vector(observation: Observation) -> np.ndarray:
+    """The numeric observation (see :attr:`ModelSymbols.observation`), as a new vector."""
+    packer = ObservationPacker(observation.pixels.shape[0], np.asarray(observation.previous_control).size)
+    return packer(observation).copy()
 
-    Matrices are stored column by column, as CasADi does: ``points`` (3 x N) is the (N, 3) array
-    read row by row.
-    """
-    parts = (observation.pixels.reshape(-1), observation.depths, observation.points.reshape(-1),
-             observation.cMo.ravel(order="F"), observation.wMc.ravel(order="F"), observation.previous_control)
-    if out is None:
-        return np.concatenate(parts)
-    i = 0
-    for part in parts:
-        out[i:i + part.size] = part
-        i += part.size
-    return out
+
+class ObservationPacker:
+    """Writes observations into the parameter vector of one problem, by field name."""
+
+    def __init__(self, n_points: int, n_controls: int):
+        sym = ModelSymbols.create(n_points, n_controls)
+        self._fields = list(sym.layout(OBSERVATION_FIELDS).items())
+        self.vector = np.zeros(sym.observation.numel())
+
+    def __call__(self, observation: Observation) -> np.ndarray:
+        for name, where in self._fields:
+            self.vector[where] = _flat(name, getattr(observation, name))
+        return self.vector
 
 
 class PredictionModel(ABC):
@@ -155,9 +208,13 @@ class PredictionModel(ABC):
     def step(self, x: ca.SX, u: ca.SX, theta: ca.SX, sym: ModelSymbols) -> ca.SX:
         """The state after one control period with the twist ``u``."""
 
+    #: Whether :meth:`view` predicts the target pose (feature sets that need it require so).
+    predicts_pose: bool = False
+
     @abstractmethod
-    def view(self, x: ca.SX, theta: ca.SX, sym: ModelSymbols) -> tuple[ca.SX, ca.SX, ca.SX]:
-        """``(x, y, Z)``: predicted normalized coordinates and depths of the N points."""
+    def view(self, x: ca.SX, theta: ca.SX, sym: ModelSymbols) -> View:
+        """The predicted :class:`~mpcvs.features.base.View`: normalized coordinates and depths of
+        the N points, and the target pose (NaN when the model does not predict it)."""
 
     @abstractmethod
     def position(self, x: ca.SX, theta: ca.SX, sym: ModelSymbols) -> ca.SX:
@@ -226,9 +283,9 @@ class LocalModel(PredictionModel):
         rotation = ca.reshape(theta[:9], 3, 3)
         return ca.vertcat(s + sym.dt * (l_hat @ u), z + sym.dt * (l_z @ u), p + sym.dt * (rotation @ u[:3]))
 
-    def view(self, x: ca.SX, theta: ca.SX, sym: ModelSymbols) -> tuple[ca.SX, ca.SX, ca.SX]:
+    def view(self, x: ca.SX, theta: ca.SX, sym: ModelSymbols) -> View:
         s, z, _ = self._split(x, sym.n)
-        return s[0::2], s[1::2], z
+        return View(s[0::2], s[1::2], z, ca.SX.nan(4, 4))
 
     def position(self, x: ca.SX, theta: ca.SX, sym: ModelSymbols) -> ca.SX:
         return self._split(x, sym.n)[2]
@@ -248,6 +305,7 @@ class GlobalModel(PredictionModel):
     """
 
     kind = "global"
+    predicts_pose = True
 
     def __init__(self, points: str = "estimated"):
         require(points in ("estimated", "true"), "points", points, "must be 'estimated' or 'true'")
@@ -258,11 +316,11 @@ class GlobalModel(PredictionModel):
 
     def initial(self, sym: ModelSymbols) -> tuple[ca.SX, ca.SX]:
         if self.points == "true":
-            start = sym.cMo[:3, :3] @ sym.target + ca.repmat(sym.cMo[:3, 3], 1, sym.n)
+            start = sym.cMo[:3, :3] @ sym.target_points + ca.repmat(sym.cMo[:3, 3], 1, sym.n)
         else:
             start = sym.points
         x0 = ca.vertcat(ca.DM.zeros(3), ca.vec(ca.DM.eye(3)))
-        return x0, ca.vertcat(ca.vec(start), ca.vec(sym.wMc[:3, :3]), sym.wMc[:3, 3])
+        return x0, ca.vertcat(ca.vec(start), ca.vec(sym.wMc[:3, :3]), sym.wMc[:3, 3], ca.vec(sym.cMo))
 
     def _pose(self, x: ca.SX) -> tuple[ca.SX, ca.SX]:
         return x[:3], ca.reshape(x[3:12], 3, 3)
@@ -272,14 +330,15 @@ class GlobalModel(PredictionModel):
         moved = homogeneous(rotation, q) @ se3_exp(u * sym.dt)
         return ca.vertcat(moved[:3, 3], ca.vec(moved[:3, :3]))
 
-    def view(self, x: ca.SX, theta: ca.SX, sym: ModelSymbols) -> tuple[ca.SX, ca.SX, ca.SX]:
+    def view(self, x: ca.SX, theta: ca.SX, sym: ModelSymbols) -> View:
         n = sym.n
         q, rotation = self._pose(x)
         start = ca.reshape(theta[: 3 * n], 3, n)
         points = rotation.T @ (start - ca.repmat(q, 1, n))
         z = points[2, :].T
-        x, y = project_normalized(points[0, :].T, points[1, :].T, z)
-        return x, y, z
+        xs, ys = project_normalized(points[0, :].T, points[1, :].T, z)
+        c0Mo = ca.reshape(theta[3 * n + 12: 3 * n + 28], 4, 4)
+        return View(xs, ys, z, pose_inverse(homogeneous(rotation, q)) @ c0Mo)
 
     def position(self, x: ca.SX, theta: ca.SX, sym: ModelSymbols) -> ca.SX:
         n = sym.n

@@ -20,24 +20,21 @@ guess is a saddle point of the cost; ``"zero"`` starts from rest.
 
 from __future__ import annotations
 
-import os
-import shutil
-import tempfile
 import time
 import warnings
-from typing import Any
+from typing import Any, Sequence
 
 import casadi as ca
 import numpy as np
 
-from ..compiled import Backend, compile_library, compiled
-from ..errors import CompilationError
+from ..compiled import Backend, compile_library, compiled, fingerprint, generated_source
 from ..controller import Observation, ServoTask, Status, require
+from ..errors import CompilationError
 from ..laws.pbvs import PBVS
-from .base import PredictiveController, SolveResult, problem_function
 from ..validation import check_bool, check_choice, check_integer, check_number, check_optional_positive
+from .base import PredictiveController, SolveResult, problem_for, problem_function
 from .models import GlobalModel, LocalModel, PredictionModel
-from .ocp import MpcWeights, PredictiveProblem
+from .ocp import Extension, MpcWeights, PredictiveProblem, ProblemStructure
 
 __all__ = ["Nmpc", "NLP_SOLVERS"]
 
@@ -51,7 +48,6 @@ GAUSS_NEWTON_REGULARIZATION = 1e-6
 RTI_STARTUP_ITERATIONS = 20
 #: sqpmethod outcomes that leave a usable iterate (one or a few full steps were taken).
 _RTI_OK = ("Solve_Succeeded", "Maximum_Iterations_Exceeded", "Search_Direction_Becomes_Too_Small")
-_LIBRARIES: dict[tuple, str | None] = {}  # generated-code libraries, by problem and options
 
 _IPOPT_OK = ("Solve_Succeeded", "Solved_To_Acceptable_Level")
 _INFEASIBLE = ("Infeasible_Problem_Detected", "Restoration_Failed")
@@ -106,6 +102,42 @@ def _solver_options(solver: str, equality: list[bool], max_iterations: int, tole
                          "print_status": False}
 
 
+_SOLVERS: dict[Any, ca.Function] = {}
+
+
+def nlp_solver(structure: ProblemStructure, solver: str, qp_solver: str, max_iterations: int, tolerance: float,
+               time_limit: float | None, hessian: str, codegen: bool, owner: int | None = None) -> ca.Function:
+    """The ``nlpsol`` of the problem of ``structure`` with these options, built once per process
+    and keyed by the fingerprint of all the arguments. IPOPT and Fatrop are given their whole warm
+    start at every call (primal and dual guesses, bounds, parameters), so one Function serves every
+    controller (``owner=None``); ``sqpmethod`` keeps state between calls, so the real-time
+    iteration passes its controller's ``id`` as ``owner`` and gets a solver of its own, reused by
+    that controller's later runs (a test checks that runs of new controllers do not depend on
+    earlier ones). With ``codegen`` the functions the
+    solver evaluates are generated as C (in memory, not in the working directory), compiled once
+    into the cache folder and loaded from there; if that fails the solver evaluates them through
+    CasADi, with a warning."""
+    key = fingerprint((structure, solver, qp_solver, max_iterations, tolerance, time_limit, hessian, codegen, owner))
+    if key in _SOLVERS:
+        return _SOLVERS[key]
+    layout = problem_for(structure).nlp_layout()
+    gauss_newton = gauss_newton_hessian(layout) if hessian == "gauss-newton" else None
+    plugin, options = _solver_options(solver, layout["equality"], max_iterations, tolerance, time_limit,
+                                      qp_solver, gauss_newton)
+    name = f"mpcvs_{solver}"
+    nlp = {k: layout[k] for k in ("x", "p", "f", "g")}
+    built = ca.nlpsol(name, plugin, nlp, options)
+    if codegen:
+        try:
+            dependencies = [built.get_function(f) for f in built.get_function()]
+            library = compile_library(generated_source(dependencies), f"nlp_{solver}", "-Og")
+            built = ca.nlpsol(name, plugin, str(library), options)
+        except (OSError, RuntimeError, CompilationError) as exc:
+            warnings.warn(f"mpcvs: {name}: solving without generated code ({exc})", RuntimeWarning, stacklevel=3)
+    _SOLVERS[key] = built
+    return built
+
+
 class Nmpc(PredictiveController):
     """Nonlinear model predictive control through ``nlpsol`` (module docstring).
 
@@ -149,7 +181,7 @@ class Nmpc(PredictiveController):
                  weights: MpcWeights | None = None, qp_solver: str = "osqp", max_iterations: int = 100,
                  tolerance: float = 1e-6, time_limit: float | None = None, codegen: bool = False,
                  hessian: str | None = None, initial_guess: str = "pbvs", backend: Backend = "auto",
-                 name: str | None = None):
+                 features: Any = None, extensions: Sequence[Extension] = (), name: str | None = None):
         check_choice("solver", solver, NLP_SOLVERS)
         check_choice("qp_solver", qp_solver, RTI_QP_SOLVERS)
         check_integer("max_iterations", max_iterations, minimum=0)
@@ -167,7 +199,8 @@ class Nmpc(PredictiveController):
             check_choice("model", model, ("global", "local"))
             model = GlobalModel() if model == "global" else LocalModel(frozen=False)
         super().__init__(model=model, horizon=horizon, weights=weights, backend=backend,
-                         name=name or f"nmpc-{solver}" + ("" if model.kind == "global" else f"-{model.kind}"))
+                         name=name or f"nmpc-{solver}" + ("" if model.kind == "global" else f"-{model.kind}"),
+                         features=features, extensions=extensions)
         self.solver = solver
         self.qp_solver = qp_solver
         self.max_iterations = max_iterations
@@ -185,13 +218,13 @@ class Nmpc(PredictiveController):
         p: PredictiveProblem = self.problem
         layout = p.nlp_layout()
         self._layout = layout
-        self._nlp = self._nlp_solver(layout, 1 if self.solver == "rti" else self.max_iterations)
+        self._nlp = self._nlp_solver(1 if self.solver == "rti" else self.max_iterations)
         # the real-time iteration starts (and restarts after a failure) with a few SQP iterations
         startup = min(self.max_iterations, RTI_STARTUP_ITERATIONS)
-        self._startup = self._nlp_solver(layout, startup) if self.solver == "rti" else self._nlp
+        self._startup = self._nlp_solver(startup) if self.solver == "rti" else self._nlp
         self._restart = True
         self._bounds = p.nlp_bounds(task, np.zeros(p.nz))
-        self._rollout = compiled(problem_function, *self._structure, "rollout_function", backend=self.backend)
+        self._rollout = compiled(problem_function, self._structure, "rollout_function", backend=self.backend)
         self._params = np.concatenate([self.task_params, np.zeros(p.ntheta), self.weight_vector])
         self._theta_slice = slice(self.task_params.size, self.task_params.size + p.ntheta)
         self._duals: tuple[np.ndarray, np.ndarray] | None = None
@@ -200,42 +233,11 @@ class Nmpc(PredictiveController):
             self._pbvs = PBVS(name="initial-guess")
             self._pbvs.reset(task)
 
-    def _nlp_solver(self, layout: dict[str, Any], max_iterations: int) -> ca.Function:
-        """A fresh nlpsol Function for this controller (solvers keep state between calls, e.g. a
-        QP workspace, so sharing one across controllers would make runs depend on each other);
-        with ``codegen`` the compiled library is made once per process and options."""
-        hessian = gauss_newton_hessian(layout) if self.hessian == "gauss-newton" else None
-        plugin, options = _solver_options(self.solver, layout["equality"], max_iterations,
-                                          self.tolerance, self.time_limit, self.qp_solver, hessian)
-        name = f"mpcvs_{self.solver}"
-        nlp = {k: layout[k] for k in ("x", "p", "f", "g")}
-        if not self.codegen:
-            return ca.nlpsol(name, plugin, nlp, options)
-        key = (self.problem.key(), self.solver, self.qp_solver, max_iterations, self.tolerance,
-               self.time_limit, self.hessian)
-        if key not in _LIBRARIES:
-            _LIBRARIES[key] = self._compiled_library(ca.nlpsol(name, plugin, nlp, options))
-        library = _LIBRARIES[key]  # None: generation or compilation failed (warned once)
-        return ca.nlpsol(name, plugin, nlp if library is None else library, options)
-
-    def _compiled_library(self, solver: ca.Function) -> str | None:
-        """Generate and compile the functions ``solver`` evaluates (cached on disk); None if that
-        fails (with a warning)."""
-        folder = tempfile.mkdtemp(prefix="mpcvs_nlp_")
-        try:
-            here = os.getcwd()
-            os.chdir(folder)  # CasADi writes generated code to the working directory
-            try:
-                solver.generate_dependencies("nlp.c", {"with_header": False})
-            finally:
-                os.chdir(here)
-            with open(os.path.join(folder, "nlp.c")) as handle:
-                return str(compile_library(handle.read(), f"nlp_{self.solver}", "-Og"))
-        except (OSError, RuntimeError, CompilationError) as exc:
-            warnings.warn(f"mpcvs: {self.name}: solving without generated code ({exc})", RuntimeWarning, stacklevel=4)
-            return None
-        finally:
-            shutil.rmtree(folder, ignore_errors=True)
+    def _nlp_solver(self, max_iterations: int) -> ca.Function:
+        """The nlpsol Function of this problem structure and these options: built once per process
+        (:func:`nlp_solver`), so a new run whose structure has not changed costs no set-up."""
+        return nlp_solver(self._structure, self.solver, self.qp_solver, max_iterations, self.tolerance,
+                          self.time_limit, self.hessian, self.codegen, id(self) if self.solver == "rti" else None)
 
     def _guess(self, z0: np.ndarray, observation: Observation) -> np.ndarray:
         """Primal guess: the shifted plan (or the initial guess) simulated from ``z0``."""
@@ -247,12 +249,12 @@ class Nmpc(PredictiveController):
             if self._pbvs is not None:
                 plan[:, :6] = np.clip(self._pbvs.step(observation).control, -self._bound, self._bound)
         rollout = self._rollout
-        rollout.inputs[0][:] = z0
-        rollout.inputs[1][:] = plan.ravel()
-        rollout.inputs[2][:] = self._params
+        rollout.input("z0")[:] = z0
+        rollout.input("plan")[:] = plan.ravel()
+        rollout.input("p")[:] = self._params
         rollout.evaluate()
         guess = np.empty(self._bounds["lbx"].size)
-        guess[self._layout["z_all"]] = rollout.outputs[0]  # the states, column by column
+        guess[self._layout["z_all"]] = rollout.output("states")  # the states, column by column
         guess[self._layout["w_all"]] = plan.ravel()
         return guess
 

@@ -1,17 +1,19 @@
 r"""The optimal control problem shared by every predictive controller.
 
-Given a prediction model (:mod:`mpcvs.mpc.models`), a horizon :math:`N` and the task's
+Given a prediction model (:mod:`mpcvs.mpc.models`), a horizon :math:`N`, the servoed feature task
+(:mod:`mpcvs.features`, error :math:`e = s \ominus s^*`) and the task's
 :class:`~mpcvs.constraints.Constraints`, :class:`PredictiveProblem` declares once, in CasADi,
 
 .. math::
-    \min_{u_0..u_{N-1}} \sum_{k=1}^{N-1} q\,\|s_k - s^*\|^2 + q_N \|s_N - s^*\|^2
+    \min_{u_0..u_{N-1}} \sum_{k=1}^{N-1} q\,\|e_k\|^2 + q_N \|e_N\|^2
       + \sum_{k=0}^{N-1} \big(r_v\|v_k\|^2 + r_\omega\|\omega_k\|^2 + r_\Delta\|u_k - u_{k-1}\|^2\big)
       + \rho \sum_{k=1}^{N} \mathbf 1^T\sigma_k
 
 subject to the model, :math:`|u_k| \le \bar u`, :math:`|u_k - u_{k-1}| \le \overline{\Delta u}`
 and, at every predicted step :math:`k = 1..N`, the state constraints: each feature inside the image
 shrunk by the margin (pixels, through the controller's camera), each depth :math:`Z \ge z_{min}`,
-the camera position in the workspace box, and optionally :math:`s_N = s^*`. A soft state
+the camera position in the workspace box, and optionally :math:`e_N = 0`. The field-of-view
+constraint is on the projected points, whatever features are servoed. A soft state
 constraint gets one slack :math:`\sigma \ge 0` per group and step (shared by the rows of the group:
 an :math:`\ell_\infty` relaxation within the group, an exact :math:`\ell_1` penalty across steps;
 a small quadratic term :math:`10^{-4}\sigma^2` keeps the Hessian positive definite for active-set
@@ -40,13 +42,12 @@ declaration after the standard terms, e.g. a floor under the predicted camera::
     def floor(ocp):
         ocp.add_constraint("floor", ocp["position"][2], stages="states", lower=0.2)
 
-    problem = PredictiveProblem(model, 4, 10, constraints, extensions=[floor])
+    problem = PredictiveProblem(ProblemStructure.of(model, 4, 10, constraints, extensions=[floor]))
+    controller = Nmpc(extensions=[floor])   # the same through a controller
 """
 
 from __future__ import annotations
 
-import functools
-import inspect
 import math
 from collections.abc import Callable, Sequence
 from dataclasses import asdict, dataclass
@@ -56,14 +57,14 @@ import casadi as ca
 import numpy as np
 
 from ..camera import normalized_to_pixel
-from ..constraints import Constraints
+from ..constraints import Constraints, ControlSpace
 from ..controller import ServoTask, require
-from ..errors import ConfigurationError
 from ..features.points import stack_points
+from ..features.task import Task
 from .declaration import SLACK_QUADRATIC, OptimalControlProblem
 from .models import ModelSymbols, PredictionModel
 
-__all__ = ["SLACK_QUADRATIC", "Extension", "MpcWeights", "PredictiveProblem"]
+__all__ = ["SLACK_QUADRATIC", "Extension", "MpcWeights", "PredictiveProblem", "ProblemStructure"]
 
 #: A user term: called with the declaration after the standard terms (module docstring).
 Extension = Callable[[OptimalControlProblem], None]
@@ -116,41 +117,57 @@ class MpcWeights:
 
 
 
-def extension_key(extension: Any) -> tuple:
-    """What identifies an extension in :meth:`PredictiveProblem.structure_key`.
+@dataclass(frozen=True)
+class ProblemStructure:
+    """Everything the symbolic problem depends on; problems and their compiled Functions are
+    cached by the :func:`~mpcvs.compiled.fingerprint` of this object, so a cache cannot confuse
+    two problems that differ in any of these fields (extensions included: a function is identified
+    by its module, name, code, defaults and captured values).
 
-    A function is identified by its module, qualified name, code object (two lambdas of one
-    scope differ), defaults and the values its closure captured; a ``functools.partial`` by its
-    function and arguments; a bound method by its function and its (hashable) object; any other
-    callable object by its type and itself (make it hashable by value, e.g. a frozen dataclass
-    with ``__call__``). Module globals an extension reads are not part of the key. Raises
-    :class:`~mpcvs.errors.ConfigurationError` if the callable or what it captured is unhashable.
+    Attributes
+    ----------
+    model : PredictionModel
+    n_points : int
+    horizon : int
+        :math:`N` (>= 1).
+    features : Task
+        The servoed feature task (its error is the cost residual and the terminal constraint).
+    n_controls : int
+        Size of the plant's control.
+    has_rate, has_workspace, terminal : bool
+        Which optional constraints exist.
+    soft : tuple of str
+        Which state constraints are soft.
+    extensions : tuple of callables ``(OptimalControlProblem) -> None``
+        User terms (module docstring).
     """
-    if not callable(extension):
-        raise ConfigurationError(f"extensions: {extension!r} is not callable")
-    if isinstance(extension, functools.partial):
-        key: tuple = ("partial", extension_key(extension.func), extension.args,
-                      tuple(sorted(extension.keywords.items())))
-    elif inspect.ismethod(extension):
-        key = ("method", extension_key(extension.__func__), extension.__self__)
-    elif inspect.isfunction(extension):
-        cells = []
-        for cell in extension.__closure__ or ():
-            try:
-                cells.append(cell.cell_contents)
-            except ValueError:  # an empty cell
-                cells.append(None)
-        key = ("function", extension.__module__, extension.__qualname__, extension.__code__,
-               extension.__defaults__, tuple(sorted((extension.__kwdefaults__ or {}).items())), tuple(cells))
-    else:
-        key = ("object", type(extension).__module__, type(extension).__qualname__, extension)
-    try:
-        hash(key)
-    except TypeError:
-        raise ConfigurationError(f"extensions: {extension!r} captures unhashable values (closure, defaults, "
-                                 "arguments or the object itself); capture numbers or tuples, or pass a "
-                                 "hashable callable object") from None
-    return key
+
+    model: PredictionModel
+    n_points: int
+    horizon: int
+    features: Task
+    n_controls: int = 6
+    has_rate: bool = False
+    has_workspace: bool = False
+    terminal: bool = False
+    soft: tuple[str, ...] = ()
+    extensions: tuple[Extension, ...] = ()
+
+    @classmethod
+    def of(cls, model: PredictionModel, n_points: int, horizon: int, constraints: Constraints,
+           features: Task | None = None, control: ControlSpace | None = None,
+           extensions: Sequence[Extension] = ()) -> "ProblemStructure":
+        """The structure of a task's problem: the constraints' groups, the plant's control, the
+        servoed features (image points by default)."""
+        control = control or ControlSpace.camera_twist(constraints)
+        groups = ["fov", "depth"] + (["workspace"] if constraints.has_workspace else []) + \
+            (["terminal"] if constraints.terminal else [])
+        for extension in extensions:
+            require(callable(extension), "extensions", extension, "must be callables (ocp) -> None")
+        return cls(model=model, n_points=n_points, horizon=horizon, features=features or Task(["points"]),
+                   n_controls=control.dimension, has_rate=control.has_rate,
+                   has_workspace=constraints.has_workspace, terminal=constraints.terminal,
+                   soft=tuple(g for g in groups if constraints.is_soft(g)), extensions=tuple(extensions))
 
 
 class PredictiveProblem:
@@ -158,17 +175,11 @@ class PredictiveProblem:
 
     Parameters
     ----------
-    model : PredictionModel
-    n_points : int
-    horizon : int
-        :math:`N` (>= 1).
-    constraints : Constraints
-        Which state constraints exist (workspace, terminal, rate) and which are soft; the numbers
-        themselves enter through :meth:`bounds`.
-    extensions : sequence of callables ``(OptimalControlProblem) -> None``
-        User terms, called in order after the standard declaration (module docstring). They see
-        the outputs ``"pixels"`` (u, v per point), ``"depths"``, ``"features"`` (normalized
-        x, y per point), ``"position"`` (camera, world frame), the control ``"twist"``, the state
+    structure : ProblemStructure
+        What the problem is made of. User ``extensions`` are called in order after the standard
+        declaration (module docstring). They see the outputs ``"pixels"`` (u, v per point),
+        ``"depths"``, ``"features"`` (normalized x, y per point), ``"task_error"`` (the servoed
+        task's error), ``"position"`` (camera, world frame), the control ``"twist"``, the state
         ``"previous_twist"`` and the parameters ``"task"``, ``"theta"``, ``"weights"``; the
         constraints they add need bounds (``lower``/``upper`` or ``set_bounds``). States they add
         start at zero.
@@ -179,21 +190,29 @@ class PredictiveProblem:
         The declaration every transcription is derived from.
     """
 
-    def __init__(self, model: PredictionModel, n_points: int, horizon: int, constraints: Constraints,
-                 extensions: Sequence[Extension] = ()):
-        require(isinstance(horizon, int) and horizon >= 1, "horizon", horizon, "must be an integer >= 1")
+    def __init__(self, structure: ProblemStructure):
+        st = structure
+        require(isinstance(st.horizon, int) and st.horizon >= 1, "horizon", st.horizon, "must be an integer >= 1")
+        require(st.n_controls == 6, "control", st.n_controls,
+                "the predictive models command the camera twist (6 components)")
+        require(st.model.predicts_pose or "pose" not in st.features.needs, "model", st.model.kind,
+                f"does not predict the target pose that {st.features!r} needs; use the global model")
+        require(st.model.kind != "local" or st.features.is_points, "model", st.model.kind,
+                "the local model predicts image points only; use the global model for other features")
+        self.structure = st
+        model, n_points, horizon = st.model, st.n_points, st.horizon
         self.model = model
         self.n = n_points
         self.horizon = horizon
-        self.extensions = tuple(extensions)
-        self._key = self.structure_key(model, n_points, horizon, constraints, self.extensions)
-        self.has_rate, self.has_workspace, self.has_terminal, soft = self._key[3:7]
+        self.extensions = st.extensions
+        self.has_rate, self.has_workspace, self.has_terminal = st.has_rate, st.has_workspace, st.terminal
 
         sym = ModelSymbols.create(n_points)
         self.sym = sym
+        goal = sym.goal_view()
         x0, model_theta = model.initial(sym)
-        # per-step parameters: the model's, then the measured features s_0 (for the reference)
-        theta = ca.vertcat(model_theta, sym.measured_features())
+        # per-step parameters: the model's, then the measured task error e_0 (for the reference)
+        theta = ca.vertcat(model_theta, st.features.error(sym.measured_view(), goal))
         self.nx, self.ntheta = x0.numel(), theta.numel()
         self.n_model_theta = model_theta.numel()
         self._initial = (x0, theta)
@@ -205,27 +224,28 @@ class PredictiveProblem:
         self.theta = ocp.parameter("theta", self.ntheta)
         self.weights = ocp.parameter("weights", 7)
         ocp.set_next("x", model.step(x, u, self.model_theta, sym))
-        xs, ys, depths, s = self._features(x)
-        pu, pv = normalized_to_pixel(xs, ys, sym.intrinsics_tuple)
-        ocp.output("features", s)
+        view = model.view(x, self.model_theta, sym)
+        pu, pv = normalized_to_pixel(view.x, view.y, sym.intrinsics_tuple)
+        error = st.features.error(view, goal)
+        ocp.output("features", stack_points(view.x, view.y))
+        ocp.output("task_error", error)
         ocp.output("pixels", ca.vertcat(*[ca.vertcat(pu[i], pv[i]) for i in range(n_points)]))
-        ocp.output("depths", depths)
+        ocp.output("depths", view.z)
         ocp.output("position", model.position(x, self.model_theta, sym))
 
         wt = ca.sqrt(self.weights)
-        ocp.add_residual("feature_error", lambda k: (wt[0] if k < horizon else wt[1]) * (s - self.reference(k)),
+        ocp.add_residual("feature_error", lambda k: (wt[0] if k < horizon else wt[1]) * (error - self.reference(k)),
                          stages="states")
         ocp.add_residual("linear_speed", wt[2] * u[:3], stages="controls")
         ocp.add_residual("angular_speed", wt[3] * u[3:], stages="controls")
         ocp.add_residual("twist_change", wt[4] * (u - previous), stages="controls")
         if self.has_rate:
             ocp.add_constraint("rate", u - previous, stages="controls")
-        state_rows = {"fov": ocp["pixels"], "depth": depths, "workspace": ocp["position"],
-                      "terminal": s - sym.desired_features()}
+        state_rows = {"fov": ocp["pixels"], "depth": view.z, "workspace": ocp["position"], "terminal": error}
         for name in ["fov", "depth"] + (["workspace"] if self.has_workspace else []) + \
                 (["terminal"] if self.has_terminal else []):
             ocp.add_constraint(name, state_rows[name], stages="terminal" if name == "terminal" else "states",
-                               soft=name in soft, penalty=self.weights[5])
+                               soft=name in st.soft, penalty=self.weights[5])
         for extension in self.extensions:
             extension(ocp)
         self.soft = ocp.soft
@@ -233,25 +253,6 @@ class PredictiveProblem:
         self.nz, self.nw, self.np = self.z.numel(), self.w.numel(), self.p.numel()
         self.nsig = len(self.soft)
         self._layout: dict[str, Any] | None = None
-
-    # ------------------------------------------------------------------ declaration
-    @staticmethod
-    def structure_key(model: PredictionModel, n_points: int, horizon: int, constraints: Constraints,
-                      extensions: Sequence[Extension] = ()) -> tuple:
-        """What the symbolic problem depends on: equal keys give identical problems (extensions
-        by :func:`extension_key`; without any the key is that of the standard problem)."""
-        has_rate = bool(np.isfinite(constraints.twist_change_bound).any())
-        groups = ["fov", "depth"] + (["workspace"] if constraints.has_workspace else []) + \
-            (["terminal"] if constraints.terminal else [])
-        soft = tuple(g for g in groups if constraints.is_soft(g))
-        key = (model.key(), n_points, horizon, has_rate, constraints.has_workspace, constraints.terminal, soft)
-        if extensions:
-            key += (("extensions", tuple(extension_key(e) for e in extensions)),)
-        return key
-
-    def key(self) -> tuple:
-        """:meth:`structure_key` of this problem."""
-        return self._key
 
     def split_state(self, z: ca.SX) -> tuple[ca.SX, ca.SX, ca.SX]:
         """``(x, previous twist, the rest: extension states and slacks)`` of an augmented state."""
@@ -262,7 +263,7 @@ class PredictiveProblem:
         extension states)."""
         sym = self.sym
         x0, theta = self._initial
-        z0 = ca.vertcat(x0, sym.previous_twist, ca.SX.zeros(self.nz - self.nx - 6))
+        z0 = ca.vertcat(x0, sym.previous_control, ca.SX.zeros(self.nz - self.nx - 6))
         return ca.Function("mpc_initial", [sym.observation, sym.task], [z0, theta], ["observation", "task"], ["z0", "theta"])
 
     @property
@@ -270,16 +271,10 @@ class PredictiveProblem:
         return self.theta[: self.n_model_theta]
 
     def reference(self, stage: int) -> ca.SX:
-        """:math:`s^*_k = s^* + \\alpha^k (s_0 - s^*)`, :math:`\\alpha` the reference decay."""
-        s_star = self.sym.desired_features()
-        s_start = self.theta[self.n_model_theta:]
-        return s_star + self.weights[6] ** stage * (s_start - s_star)
-
-    def _features(self, z: ca.SX) -> tuple[ca.SX, ca.SX, ca.SX, ca.SX]:
-        """``(x, y, Z, s)`` predicted from an augmented state (or its model part)."""
-        x = z[: self.nx]
-        xs, ys, depths = self.model.view(x, self.model_theta, self.sym)
-        return xs, ys, depths, stack_points(xs, ys)
+        """The error the prediction tracks at ``stage``: :math:`e^{ref}_k = \\alpha^k e_0`
+        (:math:`s^*_k = s^* + \\alpha^k (s_0 - s^*)` for points), :math:`\\alpha` the reference
+        decay (zero: track the goal)."""
+        return self.weights[6] ** stage * self.theta[self.n_model_theta:]
 
     # ------------------------------------------------------------------ bounds
     def _set_bounds(self, task: ServoTask) -> None:
@@ -291,9 +286,9 @@ class PredictiveProblem:
         fov_hi = np.tile([cam.width - m, cam.height - m], self.n)
         require(bool((fov_lo < fov_hi).all()), "constraints.margin_px", m, "leaves no image area")
         ocp = self.ocp
-        ocp.set_bounds("twist", -c.twist_bound, c.twist_bound)
+        ocp.set_bounds("twist", -task.control.bound, task.control.bound)
         if self.has_rate:
-            ocp.set_bounds("rate", -c.twist_change_bound, c.twist_change_bound)
+            ocp.set_bounds("rate", -task.control.rate, task.control.rate)
         ocp.set_bounds("fov", fov_lo, fov_hi)
         ocp.set_bounds("depth", c.z_min, math.inf)
         if self.has_workspace:
@@ -366,8 +361,7 @@ class PredictiveProblem:
         gradient, ``A`` stacks the linearized constraint rows and the identity (the bounds of the
         controls), and ``offset = g(W_ref) - J W_ref`` is what the caller subtracts from the row
         bounds of :meth:`qp_row_bounds` (:meth:`OptimalControlProblem.condensed_qp`, from the
-        observation). On the identity rows the offset is :math:`-W_{ref}` (kept from the original
-        implementation, see the code): there the bounds limit :math:`W - W_{ref}`.
+        observation); it is zero on the identity rows, so the controls' bounds limit the plan.
         """
         m = control_horizon or self.horizon
         require(1 <= m <= self.horizon, "control_horizon", m, f"must be in 1..{self.horizon}")
@@ -375,10 +369,6 @@ class PredictiveProblem:
         z0, theta = self.initial_function()(sym.observation, sym.task)
         plan, (p_upper, grad, a, offset) = self.ocp.condensed_qp_expressions(
             z0, ca.vertcat(sym.task, theta, self.weights), m)
-        # LEGACY: -W_ref on the identity rows, as this method always returned (QP-MPC and its
-        # closed-loop tests are calibrated with it); the controls' bounds then limit the step
-        # W - W_ref, not W. Delete this line to bound the plan (OptimalControlProblem does).
-        offset = offset - ca.vertcat(ca.SX.zeros(offset.numel() - plan.numel()), plan)
         # only P and A keep their sparsity (OSQP's pattern); the vectors are dense
         return ca.Function("mpc_condensed_qp", [sym.observation, plan, sym.task, self.weights],
                            [p_upper, ca.densify(grad), a, ca.densify(offset), ca.densify(z0), ca.densify(theta)],

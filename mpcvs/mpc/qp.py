@@ -17,18 +17,18 @@ step, for comparison.
 from __future__ import annotations
 
 import time
-from typing import Any
+from typing import Any, Sequence
 
 import numpy as np
 import scipy.sparse as sparse
 
 from ..compiled import Backend, compiled
 from ..controller import Observation, ServoTask, Status, require
-from .base import PredictiveController, SolveResult, problem_function
 from ..validation import (check_bool, check_choice, check_integer, check_number, check_optional_integer,
                           check_optional_positive)
+from .base import PredictiveController, SolveResult, problem_function
 from .models import INTERACTION_CHOICES, GlobalModel, LocalModel, PredictionModel
-from .ocp import MpcWeights
+from .ocp import Extension, MpcWeights
 
 __all__ = ["QpMpc", "qp_backends"]
 
@@ -91,7 +91,7 @@ class QpMpc(PredictiveController):
                  control_horizon: int | None = None, weights: MpcWeights | None = None,
                  solver: str = "osqp", tolerance: float = 1e-5, max_iterations: int = 4000,
                  polishing: bool = False, time_limit: float | None = None, backend: Backend = "auto",
-                 name: str | None = None):
+                 features: Any = None, extensions: Sequence[Extension] = (), name: str | None = None):
         check_choice("solver", solver, qp_backends())
         check_integer("horizon", horizon, minimum=1)
         check_optional_integer("control_horizon", control_horizon, minimum=1, maximum=horizon)
@@ -107,7 +107,8 @@ class QpMpc(PredictiveController):
             model = LocalModel(interaction, depth, frozen) if model == "local" else GlobalModel()
         default_name = "qp-mpc" + ("" if model.kind == "local" else f"-{model.kind}") + \
             ("" if solver == "osqp" else f"-{solver.replace('qpsolvers:', '')}")
-        super().__init__(model=model, horizon=horizon, weights=weights, backend=backend, name=name or default_name)
+        super().__init__(model=model, horizon=horizon, weights=weights, backend=backend, name=name or default_name,
+                         features=features, extensions=extensions)
         self.control_horizon = control_horizon or horizon
         self.solver = solver
         self.tolerance = tolerance
@@ -118,14 +119,14 @@ class QpMpc(PredictiveController):
     def _setup(self, task: ServoTask) -> None:
         p = self.problem
         m = self.control_horizon
-        self._qp = qp = compiled(problem_function, *self._structure, "condensed_qp", m, backend=self.backend,
+        self._qp = qp = compiled(problem_function, self._structure, "condensed_qp", m, backend=self.backend,
                                  sparse_outputs=True)
-        qp.inputs[2][:] = self.task_params
-        qp.inputs[3][:] = self.weight_vector
+        qp.set("task", self.task_params)
+        qp.set("weights", self.weight_vector)
         self._lo, self._hi = p.qp_row_bounds(task, m)
         self._n_rows = self._lo.size - m * p.nw
-        self._p_pattern = qp.output_sparsity(0)
-        self._a_pattern = qp.output_sparsity(2)
+        self._p_pattern = qp.output_sparsity("P")
+        self._a_pattern = qp.output_sparsity("A")
         self._osqp = None
         # for the qpsolvers back ends: where the nonzeros go in the dense matrices, and which
         # rows are equalities or have a finite upper or lower bound (the offsets are finite)
@@ -139,16 +140,18 @@ class QpMpc(PredictiveController):
 
     # -- solving ----------------------------------------------------------------------------
     def _matrices(self, observation_vec: np.ndarray, reference: np.ndarray) -> list[np.ndarray]:
+        """``(P, q, A, offset)`` nonzeros of the QP linearized at ``reference``."""
         qp = self._qp
-        qp.inputs[0][:] = observation_vec
-        qp.inputs[1][:] = reference.ravel()
-        return qp.evaluate()
+        qp.input("observation")[:] = observation_vec
+        qp.input("plan")[:] = reference.ravel()
+        qp.evaluate()
+        return [qp.output(name) for name in ("P", "q", "A", "offset")]
 
     def _solve(self, observation_vec: np.ndarray, observation: Observation) -> SolveResult:
         p = self.problem
         m = self.control_horizon
         reference = self.shifted_plan()[:m]
-        p_nz, q, a_nz, offset = self._matrices(observation_vec, reference)[:4]
+        p_nz, q, a_nz, offset = self._matrices(observation_vec, reference)
         lower = self._lo - offset
         upper = self._hi - offset
         if self.solver == "osqp":

@@ -1,0 +1,306 @@
+"""The common model from outside: a feature set, a controller and OCP terms defined here, without
+editing mpcvs; plants that saturate like a drive; one random stream per noise source; estimators;
+cache keys derived from the builders' arguments."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+import mpcvs
+from mpcvs.backend import ops_for
+from mpcvs.compiled import fingerprint
+from mpcvs.controller import Command, Controller, Observation, ServoTask
+from mpcvs.errors import ConfigurationError, ScenarioError
+from mpcvs.features import FeatureSet, View, point_interaction_matrix
+from mpcvs.geometry import pose_inverse, se3_exp, transform_points
+from mpcvs.mpc import Nmpc, QpMpc
+from mpcvs.registry import make_controller
+from mpcvs.sim.loader import scenario_from_dict
+
+
+class CentroidArea(FeatureSet):
+    r"""The centroid of the points and the log of the area of their polygon (shoelace formula),
+    :math:`s = (\bar x, \bar y, \ln a)`, :math:`a = \tfrac12 \sum_i (x_i y_{i+1} - x_{i+1} y_i)`;
+    its interaction matrix is :math:`L = \partial s / \partial(x, y)\; L_{points}` (chain rule)."""
+
+    name = "centroid-area"
+    needs = frozenset({"depth"})
+
+    def dimension(self, n_points: int) -> int:
+        return 3
+
+    @staticmethod
+    def _area(x, y, n):
+        return 0.5 * sum(x[i] * y[(i + 1) % n] - x[(i + 1) % n] * y[i] for i in range(n))
+
+    def value(self, view: View, goal: View):
+        ops = ops_for(view.x, view.y)
+        n = view.n_points
+        return ops.vector([sum(view.x[i] for i in range(n)) / n, sum(view.y[i] for i in range(n)) / n,
+                           ops.log(self._area(view.x, view.y, n))])
+
+    def interaction(self, view: View, goal: View):
+        ops = ops_for(view.x, view.y, view.z)
+        n = view.n_points
+        x, y = view.x, view.y
+        area = self._area(x, y, n)
+        d_area = []  # d a / d (x_1, y_1, ..., x_n, y_n)
+        for i in range(n):
+            d_area += [0.5 * (y[(i + 1) % n] - y[(i - 1) % n]), 0.5 * (x[(i - 1) % n] - x[(i + 1) % n])]
+        rows = [[1.0 / n if j % 2 == 0 else 0.0 for j in range(2 * n)],
+                [1.0 / n if j % 2 == 1 else 0.0 for j in range(2 * n)],
+                [d / area for d in d_area]]
+        return ops.matrix(rows) @ point_interaction_matrix(x, y, view.z)
+
+
+def approach_scenario(camera, **changes) -> mpcvs.Scenario:
+    changes.setdefault("simulation", mpcvs.SimulationSettings(duration=8.0))
+    return mpcvs.Scenario(name="approach", camera=camera, target_points=mpcvs.square_target(0.2),
+                          initial_pose=mpcvs.pose([0.06, -0.04, 0.8]), desired_pose=mpcvs.pose([0, 0, 0.5]),
+                          **changes)
+
+
+def centroid_area_of(run: mpcvs.Run, camera: mpcvs.PinholeCamera, k: int) -> np.ndarray:
+    m = camera.to_normalized(run.pixels[k])
+    view = View(m[:, 0], m[:, 1], run.depths[k], np.eye(4))
+    return CentroidArea().value(view, view)
+
+
+# --------------------------------------------------------------------------- a feature set from outside
+
+def test_a_user_feature_set_has_the_interaction_matrix_of_its_finite_differences(seed002_camera):
+    feature = CentroidArea()
+    cMo = mpcvs.pose([0.05, -0.03, 0.7], rpy_deg=[10, -8, 25])
+    target = mpcvs.square_target(0.2)
+
+    def features(pose):
+        p = transform_points(pose, target)
+        view = View(p[:, 0] / p[:, 2], p[:, 1] / p[:, 2], p[:, 2], pose)
+        return feature.value(view, view), view
+
+    s, view = features(cMo)
+    numeric = np.zeros((3, 6))
+    h = 1e-6
+    for j in range(6):
+        twist = np.zeros(6)
+        twist[j] = h
+        plus, _ = features(pose_inverse(se3_exp(twist)) @ cMo)   # the camera moves by the twist
+        minus, _ = features(pose_inverse(se3_exp(-twist)) @ cMo)
+        numeric[:, j] = (plus - minus) / (2 * h)
+    np.testing.assert_allclose(feature.interaction(view, view), numeric, rtol=1e-6, atol=1e-8)
+
+
+@pytest.mark.parametrize("controller", [
+    lambda: mpcvs.IBVS(features=CentroidArea(), gain=1.0),
+    lambda: Nmpc(solver="ipopt", horizon=8, features=CentroidArea(), initial_guess="zero"),
+], ids=["ibvs", "nmpc-ipopt"])
+def test_a_classical_law_and_an_nmpc_servo_on_a_user_feature_set(seed002_camera, controller):
+    scenario = approach_scenario(seed002_camera)
+    run = mpcvs.simulate(scenario, controller())
+    start = centroid_area_of(run, scenario.camera, 0)
+    goal = centroid_area_of_desired(scenario)
+    end = centroid_area_of(run, scenario.camera, -1)
+    assert np.abs(start - goal).max() > 0.05
+    assert np.abs(end - goal).max() < 1e-3 * np.abs(start - goal).max()
+    assert run.meta["features"][0]["feature"] == "centroid-area"
+    assert np.isfinite(run.twist).all() and (run.status[:-1] == "ok").all()
+
+
+def centroid_area_of_desired(scenario: mpcvs.Scenario) -> np.ndarray:
+    m = scenario.camera.to_normalized(scenario.desired_pixels())
+    view = View(m[:, 0], m[:, 1], np.ones(scenario.n_points), np.eye(4))
+    return CentroidArea().value(view, view)
+
+
+def test_a_user_feature_set_and_controller_are_named_from_a_scenario_file_and_a_spec(seed002_camera):
+    data = {"camera": {"fx": 800.0, "fy": 800.0, "u0": 320.0, "v0": 240.0, "width": 640, "height": 480},
+            "target": {"shape": "square", "side": 0.2}, "initial": {"translation": [0.03, -0.02, 0.8]},
+            "desired": {"translation": [0.0, 0.0, 0.5]}, "task": {"features": ["test_architecture:CentroidArea"]},
+            "controllers": ["ibvs-current", "test_architecture:StopAndGo:speed=0.01"],
+            "simulation": {"duration": 1.0}}
+    scenario = scenario_from_dict(data)
+    assert isinstance(scenario.features[0], CentroidArea)
+    run = mpcvs.simulate(scenario, make_controller(scenario.controllers[0]))
+    assert run.meta["features"][0]["class"] == "test_architecture:CentroidArea"
+    custom = make_controller(scenario.controllers[1])
+    assert isinstance(custom, StopAndGo) and custom.speed == 0.01
+    run = mpcvs.simulate(scenario, custom)
+    np.testing.assert_allclose(run.twist[:-1], np.tile([0, 0, 0.01, 0, 0, 0], (len(run) - 1, 1)))
+    spec = make_controller("ibvs-mean:features=test_architecture:CentroidArea+points")
+    assert [type(f).__name__ for f in spec.features.features] == ["CentroidArea", "ImagePoints"]
+    with pytest.raises(ConfigurationError, match="no_such_module"):
+        make_controller("no_such_module:Law")
+    with pytest.raises(ScenarioError, match="task.features"):
+        scenario_from_dict({**data, "task": {"features": ["test_architecture:NotThere"]}})
+
+
+class StopAndGo(Controller):
+    """A user controller: a constant forward speed along the optical axis."""
+
+    def __init__(self, speed: float = 0.0, name: str = "stop-and-go"):
+        self.speed, self.name = speed, name
+
+    def reset(self, task: ServoTask) -> None:
+        self.dimension = task.control.dimension
+
+    def step(self, observation: Observation) -> Command:
+        control = np.zeros(self.dimension)
+        control[2] = self.speed
+        return Command(control=control)
+
+
+# --------------------------------------------------------------------------- OCP terms from outside
+
+HEIGHT = -0.62  # the camera may not come closer to the target plane than this (world z)
+
+
+def keep_away(ocp):
+    ocp.add_constraint("keep_away", ocp["position"][2], stages="states", upper=HEIGHT)
+    ocp.add_residual("vz", 0.1 * ocp["twist"][2], stages="controls")
+
+
+@pytest.mark.parametrize("make", [lambda ext: Nmpc(solver="ipopt", horizon=8, extensions=ext),
+                                  lambda ext: QpMpc(horizon=8, solver="daqp", extensions=ext)],
+                         ids=["nmpc-ipopt", "qp-mpc-daqp"])
+def test_a_constraint_added_from_outside_holds_at_every_step(seed002_camera, make):
+    scenario = approach_scenario(seed002_camera, simulation=mpcvs.SimulationSettings(duration=4.0))
+    free = mpcvs.simulate(scenario, make(()))
+    kept = mpcvs.simulate(scenario, make([keep_away]))
+    assert free.camera_positions[:, 2].max() > HEIGHT + 0.05  # without it the camera goes closer
+    assert kept.camera_positions[:, 2].max() <= HEIGHT + 1e-6
+    assert kept.camera_positions[:, 2].max() > HEIGHT - 0.01  # and the bound is reached
+    assert kept.meta["settings"]["extensions"] == ["test_architecture:keep_away"]
+
+
+# --------------------------------------------------------------------------- plants, noise, estimators
+
+class Recorder(Controller):
+    """Records the measured pixels; commands a constant twist."""
+
+    def __init__(self, twist):
+        self.twist, self.name, self.seen = np.asarray(twist, float), "recorder", []
+
+    def reset(self, task: ServoTask) -> None:
+        self.seen = []
+
+    def step(self, observation: Observation) -> Command:
+        self.seen.append((observation.pixels.copy(), observation.depths.copy()))
+        return Command(control=self.twist)
+
+
+def test_two_controllers_on_one_scenario_and_seed_see_the_same_pixel_noise(seed002_camera):
+    scenario = approach_scenario(seed002_camera, noise=mpcvs.Noise(pixel_std=1.0, seed=4),
+                                 simulation=mpcvs.SimulationSettings(duration=1.0))
+    noise = []
+    for twist in ([0, 0, 0.05, 0, 0, 0], [0.02, 0, 0, 0, 0, 0.3]):
+        controller = Recorder(twist)
+        run = mpcvs.simulate(scenario, controller)
+        noise.append(np.array([seen - run.pixels[k] for k, (seen, _) in enumerate(controller.seen)]))
+    assert np.abs(noise[0]).max() > 0.5
+    np.testing.assert_array_equal(noise[0], noise[1])  # whatever the controllers did
+    # switching on a depth error and a calibration error does not change the pixel draws
+    other = scenario.with_changes(noise=mpcvs.Noise(pixel_std=1.0, depth_error=1e-12, focal_error=0.01, seed=4))
+    controller = Recorder([0, 0, 0.05, 0, 0, 0])
+    run = mpcvs.simulate(other, controller)
+    np.testing.assert_array_equal(np.array([s - run.pixels[k] for k, (s, _) in enumerate(controller.seen)]), noise[0])
+    # nor does the pixel noise change the depth factors
+    depth_only = mpcvs.simulate(scenario.with_changes(noise=mpcvs.Noise(depth_error=0.2, seed=4)),
+                                recorder := Recorder([0, 0, 0, 0, 0, 0]))
+    with_pixels = mpcvs.simulate(scenario.with_changes(noise=mpcvs.Noise(depth_error=0.2, pixel_std=2.0, seed=4)),
+                                 recorder2 := Recorder([0, 0, 0, 0, 0, 0]))
+    np.testing.assert_array_equal(recorder.seen[0][1], recorder2.seen[0][1])
+    assert depth_only.meta["estimation"]["factors"] == with_pixels.meta["estimation"]["factors"]
+
+
+def test_pbvs_from_pnp_degrades_with_pixel_noise_and_calibration_error_an_oracle_does_not(seed002_camera):
+    clean = mpcvs.load_scenario(_problems() / "square-general.toml")
+    noisy = clean.with_changes(noise=mpcvs.Noise(pixel_std=3.0, focal_error=0.2, seed=1))
+    runs = {label: mpcvs.simulate(sc, mpcvs.PBVS(), duration=1.0)
+            for label, sc in (("clean", clean), ("noisy", noisy),
+                              ("oracle", noisy.with_changes(estimation=mpcvs.Estimation(pose="oracle"))))}
+    assert runs["clean"].meta["estimation"]["pose"] == "pnp" and runs["oracle"].meta["estimation"]["oracle"]
+    first = {label: run.twist[0] for label, run in runs.items()}
+    assert np.abs(first["noisy"] - first["clean"]).max() > 0.01  # the noise reaches PBVS through PnP
+    np.testing.assert_allclose(first["oracle"], first["clean"], rtol=0, atol=1e-12)  # an oracle ignores it
+
+
+def _problems():
+    from pathlib import Path
+
+    return Path(__file__).resolve().parent.parent / "problems"
+
+
+@pytest.mark.parametrize("depth, expected", [("desired", "desired"), (0.7, 0.7)])
+def test_depth_estimators(seed002_camera, depth, expected):
+    scenario = approach_scenario(seed002_camera, estimation=mpcvs.Estimation(depth=depth),
+                                 simulation=mpcvs.SimulationSettings(duration=0.2))
+    controller = Recorder([0, 0, 0.05, 0, 0, 0])
+    mpcvs.simulate(scenario, controller)
+    wanted = transform_points(scenario.desired_pose, scenario.target_points)[:, 2] if expected == "desired" \
+        else np.full(4, expected)
+    for _, depths in controller.seen:
+        np.testing.assert_array_equal(depths, wanted)
+
+
+def test_a_moving_target_is_seen_moving(seed002_camera):
+    twist = np.array([0.02, 0.0, 0.0, 0.0, 0.0, 0.1])
+    scenario = approach_scenario(seed002_camera, target_twist=twist, simulation=mpcvs.SimulationSettings(duration=1.0))
+    run = mpcvs.simulate(scenario, Recorder(np.zeros(6)))
+    for k in (5, 20):
+        wMo = se3_exp(twist * run.time[k])
+        expected = scenario.camera.project(transform_points(scenario.initial_pose @ wMo, scenario.target_points))
+        np.testing.assert_allclose(run.pixels[k], expected, rtol=0, atol=1e-9)
+
+
+def test_the_plant_saturates_a_command_like_a_drive():
+    control = mpcvs.ControlSpace("camera twist", ("vx", "vy", "vz", "wx", "wy", "wz"),
+                                 np.array([0.1, 0.1, 0.1, 1.0, 1.0, 1.0]), np.array([0.05] * 3 + [np.inf] * 3))
+    applied, saturated = control.saturate(np.array([0.4, 0.0, 0.2, 0.0, 0.0, 1.0]), np.zeros(6))
+    assert saturated
+    np.testing.assert_allclose(applied, [0.05, 0.0, 0.025, 0.0, 0.0, 0.125])  # direction kept
+    applied, saturated = control.saturate(np.array([0.01, 0, 0, 0, 0, 0.1]), np.zeros(6))
+    assert not saturated and applied[0] == 0.01
+
+
+# --------------------------------------------------------------------------- settings and keys
+
+@pytest.mark.parametrize("make, field", [
+    (lambda: mpcvs.SimulationSettings(dt=-0.05), "simulation.dt"),
+    (lambda: mpcvs.SimulationSettings(dt=0.0), "simulation.dt"),
+    (lambda: mpcvs.SimulationSettings(duration=-1.0), "simulation.duration"),
+    (lambda: mpcvs.SimulationSettings(duration=1e9, dt=1e-3), "simulation.duration"),
+    (lambda: mpcvs.SimulationSettings(tolerance_px=float("nan")), "simulation.tolerance_px"),
+    (lambda: mpcvs.SimulationSettings(dt=True), "simulation.dt"),
+    (lambda: mpcvs.Noise(pixel_std=-1.0), "noise.pixel_std"),
+    (lambda: mpcvs.Noise(pixel_std=float("nan")), "noise.pixel_std"),
+    (lambda: mpcvs.Noise(seed=-1), "noise.seed"),
+    (lambda: mpcvs.Noise(seed=1.5), "noise.seed"),
+    (lambda: mpcvs.Estimation(depth="sonar"), "estimation.depth"),
+    (lambda: mpcvs.Estimation(depth=-2.0), "estimation.depth"),
+    (lambda: mpcvs.Estimation(pose="gps"), "estimation.pose"),
+    (lambda: mpcvs.IBVS(features="no-such-feature"), "feature"),
+    (lambda: mpcvs.IBVS(rcond=2.0), "rcond"),
+    (lambda: mpcvs.IBVS(backend="gpu"), "backend"),
+    (lambda: mpcvs.PoseFeatures("cMc"), "variant"),
+    (lambda: mpcvs.ImagePoints(weight=0.0), "weight"),
+    (lambda: mpcvs.ImagePoints(selection=(0, 0)), "selection"),
+])
+def test_bad_settings_fail_before_work_starts_naming_the_field(make, field):
+    with pytest.raises(ConfigurationError, match=field.replace(".", r"\.")):
+        make()
+
+
+def test_compiled_functions_are_cached_by_everything_their_builder_reads(seed002_camera):
+    task = approach_scenario(seed002_camera).servo_task(seed002_camera)
+    functions = {}
+    for interaction in ("current", "desired", "mean"):
+        for features in (None, CentroidArea(), mpcvs.ImagePoints(selection=(0, 1, 2))):
+            law = mpcvs.IBVS(interaction=interaction, features=features, backend="casadi")
+            law.reset(task)
+            functions[(interaction, type(features).__name__, getattr(features, "selection", None))] = law._function.function
+    assert len({id(f) for f in functions.values()}) == 9  # no two structures share a Function
+    again = mpcvs.IBVS(interaction="mean", features=CentroidArea(), backend="casadi")
+    again.reset(task)
+    assert again._function.function is functions[("mean", "CentroidArea", None)]  # built once
+    assert fingerprint(mpcvs.ImagePoints(weight=2.0)) != fingerprint(mpcvs.ImagePoints(weight=3.0))
