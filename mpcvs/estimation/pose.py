@@ -42,8 +42,11 @@ class PnpPose(PoseEstimator):
     """PnP from the measured pixels with the controller's camera model."""
 
     def __init__(self, camera: PinholeCamera, target_points: np.ndarray):
+        from ..vision.pose import is_planar
+
         self.camera = camera
         self.target = np.asarray(target_points, dtype=float)
+        self._planar = is_planar(self.target)
         self._failed = np.full((4, 4), np.nan)
 
     def estimate(self, measured: np.ndarray, visible: np.ndarray, true_cMo: np.ndarray) -> np.ndarray:
@@ -52,7 +55,7 @@ class PnpPose(PoseEstimator):
         if not visible.all() or not np.isfinite(measured).all():
             return self._failed
         try:
-            cMo, _ = estimate_pose(self.target, measured, self.camera)
+            cMo, _ = estimate_pose(self.target, measured, self.camera, planar=self._planar)
         except GeometryError:
             return self._failed
         return cMo if np.isfinite(cMo).all() else self._failed

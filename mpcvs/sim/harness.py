@@ -19,6 +19,7 @@ controller raised) and ``time_limit``.
 from __future__ import annotations
 
 import datetime
+import math
 import time
 import traceback
 from typing import Any
@@ -185,7 +186,7 @@ def simulate(scenario: Scenario, controller: Controller, *, duration: float | No
         rec["solve_time"][k] = command.solve_time
         rec["iterations"][k] = command.iterations
         interactions.append(command.interaction)
-        if control.shape != (nu,) or not np.isfinite(control).all():
+        if control.shape != (nu,) or not math.isfinite(control.sum()):
             outcome, message = "non_finite", f"non-finite or misshaped command {control} at t = {t:.2f} s"
             break
         rec["control"][k] = control

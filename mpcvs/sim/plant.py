@@ -48,10 +48,14 @@ class Plant(ABC):
     def advance(self, control: np.ndarray, dt: float) -> None:
         """Hold ``control`` (already within the limits) for ``dt`` seconds."""
 
+    def camera_twist(self, control: np.ndarray) -> np.ndarray:
+        r"""The camera twist this control produces now, :math:`\xi = J u`."""
+        return self.camera_jacobian() @ control
+
     def apply(self, command: np.ndarray, previous: np.ndarray, dt: float) -> tuple[np.ndarray, np.ndarray, bool]:
         """Saturate ``command`` like a drive, move, and return ``(applied, camera twist, saturated)``."""
         applied, saturated = self.control.saturate(command, previous)
-        twist = self.camera_jacobian() @ applied
+        twist = self.camera_twist(applied)
         self.advance(applied, dt)
         return applied, twist, saturated
 
@@ -83,16 +87,18 @@ class FreeCamera(Plant):
         self.wMo = np.eye(4) if wMo is None else np.array(wMo, dtype=float)
         self.target_twist = np.zeros(6) if target_twist is None else np.asarray(target_twist, float)
         self.control = control
-        self._step = compiled(_pose_step_function)
+        self._step = f = compiled(_pose_step_function)
+        self._pose, self._twist, self._dt = f.input("pose"), f.input("twist"), f.input("dt")
+        self._moved = f.output_matrix("moved")
+        self._moving_target = bool(self.target_twist.any())
         self._identity = np.eye(6)
 
     def _move(self, pose: np.ndarray, twist: np.ndarray, dt: float) -> np.ndarray:
-        f = self._step
-        f.set("pose", pose)
-        f.input("twist")[:] = twist
-        f.input("dt")[0] = dt
-        f.evaluate()
-        return f.output_matrix("moved").copy()
+        self._pose[:] = pose.ravel(order="F")
+        self._twist[:] = twist
+        self._dt[0] = dt
+        self._step.evaluate()
+        return self._moved.copy()
 
     def camera_pose(self) -> np.ndarray:
         return self.wMc
@@ -103,7 +109,10 @@ class FreeCamera(Plant):
     def camera_jacobian(self) -> np.ndarray:
         return self._identity
 
+    def camera_twist(self, control: np.ndarray) -> np.ndarray:
+        return control
+
     def advance(self, control: np.ndarray, dt: float) -> None:
         self.wMc = self._move(self.wMc, control, dt)
-        if self.target_twist.any():
+        if self._moving_target:
             self.wMo = self._move(self.wMo, self.target_twist, dt)

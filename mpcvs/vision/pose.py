@@ -12,19 +12,20 @@ import numpy as np
 
 from ..camera import PinholeCamera
 from ..errors import GeometryError
-from ..geometry import homogeneous, rotation_from_thetau, transform_points
 
-__all__ = ["estimate_pose"]
+__all__ = ["estimate_pose", "is_planar"]
 
 
-def _is_planar(points: np.ndarray, tol: float = 1e-9) -> bool:
+def is_planar(points: np.ndarray, tol: float = 1e-9) -> bool:
+    """Whether the (N, 3) points lie in one plane (smallest singular value of the centred points
+    below ``tol`` times the largest)."""
     centred = points - points.mean(axis=0)
     singular = np.linalg.svd(centred, compute_uv=False)
     return singular[-1] <= tol * max(singular[0], 1e-300)
 
 
-def estimate_pose(target_points: np.ndarray, pixels: np.ndarray,
-                  camera: PinholeCamera) -> tuple[np.ndarray, float]:
+def estimate_pose(target_points: np.ndarray, pixels: np.ndarray, camera: PinholeCamera,
+                  planar: bool | None = None) -> tuple[np.ndarray, float]:
     """Pose ``cMo`` of the target seen at ``pixels``, and the largest reprojection error (px).
 
     Parameters
@@ -35,6 +36,8 @@ def estimate_pose(target_points: np.ndarray, pixels: np.ndarray,
         Where the points are seen.
     camera : PinholeCamera
         The camera that sees them.
+    planar : bool or None
+        Whether the target is planar (IPPE first); None tests it (pass it when calling often).
     """
     import cv2
 
@@ -44,22 +47,27 @@ def estimate_pose(target_points: np.ndarray, pixels: np.ndarray,
         raise GeometryError(f"pose estimation needs N >= 4 matching points, got {obj.shape[0]} and {img.shape[0]}")
     if not (np.isfinite(obj).all() and np.isfinite(img).all()):
         raise GeometryError("pose estimation needs finite target points and pixels")
-    first = cv2.SOLVEPNP_IPPE if _is_planar(obj) else cv2.SOLVEPNP_ITERATIVE
+    first = cv2.SOLVEPNP_IPPE if (is_planar(obj) if planar is None else planar) else cv2.SOLVEPNP_ITERATIVE
+    matrix = camera.matrix
     best: tuple[float, np.ndarray] | None = None
     for flag in (first, cv2.SOLVEPNP_SQPNP, cv2.SOLVEPNP_ITERATIVE):
         try:
-            ok, rvec, tvec = cv2.solvePnP(obj, img, camera.matrix, None, flags=flag)
+            ok, rvec, tvec = cv2.solvePnP(obj, img, matrix, None, flags=flag)
             if ok and np.isfinite(rvec).all() and np.isfinite(tvec).all():
-                rvec, tvec = cv2.solvePnPRefineLM(obj, img, camera.matrix, None, rvec, tvec)
+                rvec, tvec = cv2.solvePnPRefineLM(obj, img, matrix, None, rvec, tvec)
         except cv2.error:
             continue
         if not (ok and np.isfinite(rvec).all() and np.isfinite(tvec).all()):
             continue
-        cMo = homogeneous(rotation_from_thetau(rvec.ravel()), tvec.ravel())
-        points = transform_points(cMo, obj)
+        rotation = cv2.Rodrigues(rvec)[0]  # the theta-u vector's rotation, as rotation_from_thetau
+        points = obj @ rotation.T + tvec.reshape(1, 3)
         if (points[:, 2] <= 0).any():
             continue
-        residual = float(np.max(np.linalg.norm(camera.project(points) - img, axis=1)))
+        projected = points[:, :2] / points[:, 2:]
+        projected = projected @ matrix[:2, :2].T + matrix[:2, 2]
+        residual = float(np.sqrt(np.max(np.sum((projected - img) ** 2, axis=1))))
+        cMo = np.eye(4)
+        cMo[:3, :3], cMo[:3, 3] = rotation, tvec.ravel()
         if best is None or residual < best[0]:
             best = (residual, cMo)
         if residual < 1e-6:
