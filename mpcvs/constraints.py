@@ -83,6 +83,9 @@ class Constraints:
                 raise ConfigurationError(
                     f"workspace_lower = {self.workspace_lower!r} must be below workspace_upper = "
                     f"{self.workspace_upper!r} on every axis")
+        if isinstance(self.soft, str) or not isinstance(self.soft, (tuple, list)):
+            raise ConfigurationError(f"soft = {self.soft!r}: must be a tuple of names from {SOFTENABLE}")
+        object.__setattr__(self, "soft", tuple(self.soft))
         for name in self.soft:
             if name not in SOFTENABLE:
                 raise ConfigurationError(f"soft = {self.soft!r}: {name!r} is not one of {SOFTENABLE}")

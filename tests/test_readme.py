@@ -11,10 +11,15 @@ ROOT = Path(__file__).resolve().parents[1]
 README = (ROOT / "README.md").read_text()
 
 
-def test_python_example_runs_and_prints_a_table(tmp_path, monkeypatch, capsys):
-    block = re.search(r"```python\n(.*?)```", README, re.S).group(1)
+def test_python_examples_run_and_print_a_table(tmp_path, monkeypatch, capsys):
+    """Every Python block of the README, in order, in one namespace (the extension example uses the
+    first block's scenario)."""
+    blocks = re.findall(r"```python\n(.*?)```", README, re.S)
+    assert len(blocks) == 2
     monkeypatch.chdir(tmp_path)
-    exec(compile(block, "README.md", "exec"), {})
+    namespace: dict = {}
+    for block in blocks:
+        exec(compile(block, "README.md", "exec"), namespace)
     table = capsys.readouterr().out
     for name in ("ibvs-mean", "pbvs", "qp-mpc"):
         assert name in table

@@ -84,7 +84,10 @@ def law_step_function(features: Task, n_points: int, interaction: Interaction, i
         rdiag = ca.fabs(ca.diag(r))
         ratio = ca.mmin(rdiag) / ca.mmax(rdiag)
     twist = proportional_twist(direction, ca.norm_2(error), gain, bound)
-    check = ca.vertcat(ca.mmin(current_depths), ratio, ca.sum1(error) + ca.sum1(twist))
+    # the smallest depth, NaN when any depth is NaN or infinite: an unusable estimate
+    finite_depths = ca.mmin(ca.fabs(current_depths) < ca.inf)
+    check = ca.vertcat(ca.if_else(finite_depths, ca.mmin(current_depths), math.nan), ratio,
+                       ca.sum1(error) + ca.sum1(twist))
     return ca.Function(
         f"law_{interaction}_{inversion}_{depth}_{n}_{k}",
         [gain, bound, e0, decay, pixels, depths, cMo, desired_pixels, desired_depths, cdMo, intr],
@@ -196,7 +199,8 @@ class ProportionalLaw(Controller):
         min_depth, ratio, finite = self._check.tolist()
         if self._check_depth and not min_depth > 0.0:
             return Command(control=np.zeros(6), status=Status.INVALID_INPUT,
-                           message=f"a point is estimated at depth {min_depth:.3g} <= 0; zero twist")
+                           message=f"a point is estimated at depth {min_depth:.3g} (not a finite depth > 0); "
+                                   "zero twist")
         if not math.isfinite(finite) and not np.isfinite(self._error).all():
             return Command(control=np.zeros(6), status=Status.INVALID_INPUT,
                            message="non-finite features (a point not visible, or an unusable pose estimate); "

@@ -168,6 +168,11 @@ class PredictiveController(Controller):
         result = self._solve(self._pack(observation), observation)
         elapsed = time.perf_counter() - start
         solve_time = result.solve_time or elapsed
+        limit = getattr(self, "time_limit", None)
+        if limit is not None and elapsed > limit and result.status == Status.OK:
+            # back ends that ignore the limit (Fatrop, daqp): the late answer is not applied
+            result = SolveResult(None, Status.TIMEOUT, result.iterations, solve_time,
+                                 f"the solve took {elapsed * 1e3:.1f} ms, over time_limit = {limit * 1e3:.1f} ms")
         if result.plan is not None and result.status == Status.OK and np.isfinite(result.plan).all():
             self._plan = result.plan
             twist, fallback = result.plan[0, :6].copy(), ""

@@ -129,7 +129,8 @@ def nlp_solver(structure: ProblemStructure, solver: str, qp_solver: str, max_ite
     built = ca.nlpsol(name, plugin, nlp, options)
     if codegen:
         try:
-            dependencies = [built.get_function(f) for f in built.get_function()]
+            # what generate_dependencies writes: the NLP oracle and the functions derived from it
+            dependencies = [built.oracle()] + [built.get_function(f) for f in built.get_function()]
             library = compile_library(generated_source(dependencies), f"nlp_{solver}", "-Og")
             built = ca.nlpsol(name, plugin, str(library), options)
         except (OSError, RuntimeError, CompilationError) as exc:
@@ -184,7 +185,7 @@ class Nmpc(PredictiveController):
                  features: Any = None, extensions: Sequence[Extension] = (), name: str | None = None):
         check_choice("solver", solver, NLP_SOLVERS)
         check_choice("qp_solver", qp_solver, RTI_QP_SOLVERS)
-        check_integer("max_iterations", max_iterations, minimum=0)
+        check_integer("max_iterations", max_iterations, minimum=1)
         check_number("tolerance", tolerance, positive=True)
         check_optional_positive("time_limit", time_limit)
         check_bool("codegen", codegen)

@@ -1,8 +1,9 @@
 """The camera sensor: projects the target into the true camera and returns what a camera returns.
 
 What the controller gets is only the measured pixels (true projection plus the scenario's pixel
-noise, drawn from the sensor's own random stream) and a visibility flag per point (inside the image
-and in front of the camera); the pixels of a point that is not visible are not given (NaN). The
+noise, drawn from the sensor's own random stream) and a visibility flag per point (in front of the
+camera, and both its true and its measured pixel inside the image: a camera measures nothing
+outside its image); the pixels of a point that is not visible are not given (NaN). The
 simulator's truth (points, pixels, depths, error, border distance) is kept beside, for the run
 record and the stopping rules. One compiled CasADi Function (:mod:`mpcvs.compiled`) does it all,
 so a simulated step costs a few microseconds besides the controller.
@@ -96,6 +97,7 @@ class CameraSensor:
         self.depths = f.output("depths")
         self._pixel_error, self._summary = f.output("pixel_error"), f.output("summary")
         self.measured = np.zeros((n, 2))
+        self._size = np.array([camera.width, camera.height], dtype=float)
         self._all_visible = np.ones(n, dtype=bool)
 
     def observe(self, wMc: np.ndarray, wMo: np.ndarray) -> None:
@@ -107,10 +109,15 @@ class CameraSensor:
         self.min_border, self.min_depth, self.max_depth, finite = self._summary.tolist()
         self.finite = math.isfinite(finite)
         np.copyto(self.measured, self.pixels)
-        if self.pixel_std > 0:
+        noisy = self.pixel_std > 0
+        if noisy:
             self.measured += self.pixel_std * self.rng.standard_normal((self.n, 2))
-        if self.min_border >= 0 and self.min_depth > self.camera_plane:
+        if self.min_border >= 0 and self.min_depth > self.camera_plane and not (
+                noisy and self._outside(self.measured).any()):
             self.visible = self._all_visible
-        else:
-            self.visible = (self.border >= 0) & (self.depths > self.camera_plane)
+        else:  # a camera measures nothing outside its image, or behind it
+            self.visible = (self.border >= 0) & (self.depths > self.camera_plane) & ~self._outside(self.measured)
             self.measured[~self.visible] = np.nan
+
+    def _outside(self, pixels: np.ndarray) -> np.ndarray:
+        return ((pixels < 0) | (pixels > self._size)).any(axis=1)

@@ -47,6 +47,10 @@ def estimate_pose(target_points: np.ndarray, pixels: np.ndarray, camera: Pinhole
         raise GeometryError(f"pose estimation needs N >= 4 matching points, got {obj.shape[0]} and {img.shape[0]}")
     if not (np.isfinite(obj).all() and np.isfinite(img).all()):
         raise GeometryError("pose estimation needs finite target points and pixels")
+    spread = np.linalg.svd(obj - obj.mean(axis=0), compute_uv=False)
+    if spread[1] <= 1e-9 * max(spread[0], 1e-300):
+        kind = "coincident" if spread[0] <= 1e-12 else "collinear"
+        raise GeometryError(f"the {obj.shape[0]} target points are {kind}: no pose can be recovered from them")
     first = cv2.SOLVEPNP_IPPE if (is_planar(obj) if planar is None else planar) else cv2.SOLVEPNP_ITERATIVE
     matrix = camera.matrix
     best: tuple[float, np.ndarray] | None = None
