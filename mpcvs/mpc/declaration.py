@@ -305,14 +305,15 @@ class OptimalControlProblem(SingleShooting):
         return tuple(name for name, _, _ in self._slacks)
 
     def index(self, name: str) -> slice:
-        """Where the state part ``name`` lies in :attr:`z`, or the control part in :attr:`w`."""
-        for table in (self._states, self._controls):
+        """Where the state part ``name`` lies in :attr:`z`, the control part in :attr:`w`, or the
+        parameter in :attr:`p`."""
+        for table in (self._states, self._controls, self._parameters):
             start = 0
             for key, sym in table.items():
                 if key == name:
                     return slice(start, start + sym.numel())
                 start += sym.numel()
-        raise ConfigurationError(f"unknown state or control '{name}'")
+        raise ConfigurationError(f"unknown state, control or parameter '{name}'")
 
     # ------------------------------------------------------------------ stage functions
     def _term_expr(self, term: _Term, stage: int) -> ca.SX:

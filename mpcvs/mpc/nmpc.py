@@ -226,8 +226,10 @@ class Nmpc(PredictiveController):
         self._restart = True
         self._bounds = p.nlp_bounds(task, np.zeros(p.nz))
         self._rollout = compiled(problem_function, self._structure, "rollout_function", backend=self.backend)
-        self._params = np.concatenate([self.task_params, np.zeros(p.ntheta), self.weight_vector])
-        self._theta_slice = slice(self.task_params.size, self.task_params.size + p.ntheta)
+        self._params = np.zeros(p.np)  # the NLP parameters, by name
+        self._params[p.ocp.index("task")] = self.task_params
+        self._params[p.ocp.index("weights")] = self.weight_vector
+        self._theta_slice = p.ocp.index("theta")
         self._duals: tuple[np.ndarray, np.ndarray] | None = None
         self._pbvs = None
         if self.initial_guess == "pbvs":
