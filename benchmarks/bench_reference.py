@@ -221,7 +221,7 @@ def build_dompc() -> Any:
     v_px = [FY * p[1] / p[2] + V0 for p in pts]
     s = model.set_expression("s", ca.vertcat(*[ca.vertcat(a, b) for a, b in zip(u_px, v_px)]))
     s_star = ca.DM(S_STAR.reshape(-1))
-    feature_cost = model.set_expression("feature_cost", ca.sumsqr(s - s_star) / FEATURE_SCALE)
+    model.set_expression("feature_cost", ca.sumsqr(s - s_star) / FEATURE_SCALE)
     model.setup()
 
     mpc = do_mpc.controller.MPC(model)

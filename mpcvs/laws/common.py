@@ -24,6 +24,7 @@ import numpy as np
 
 from ..backend import ops_for
 from ..controller import require
+from ..validation import check_number
 
 __all__ = ["AdaptiveGain", "gain_parameters", "gain_value", "saturation_bound", "proportional_twist", "LawOptions"]
 
@@ -71,8 +72,8 @@ def gain_parameters(gain: float | AdaptiveGain) -> np.ndarray:
 
 def saturation_bound(max_linear: float, max_angular: float) -> np.ndarray:
     """Per-component twist bound (6,) from the linear and angular limits, validated."""
-    require(max_linear > 0, "max_linear", max_linear, "must be > 0 (inf for none)")
-    require(max_angular > 0, "max_angular", max_angular, "must be > 0 (inf for none)")
+    check_number("max_linear", max_linear, positive=True, allow_inf=True)
+    check_number("max_angular", max_angular, positive=True, allow_inf=True)
     return np.array([max_linear] * 3 + [max_angular] * 3, dtype=float)
 
 
@@ -115,8 +116,7 @@ class LawOptions:
         gain_parameters(self.gain)
         saturation_bound(self.max_linear, self.max_angular)
         if self.smooth_start is not None:
-            require(self.smooth_start > 0 and math.isfinite(self.smooth_start), "smooth_start",
-                    self.smooth_start, "must be a finite number > 0 (1/s) or None")
+            check_number("smooth_start", self.smooth_start, positive=True)
 
     @property
     def gain_vector(self) -> np.ndarray:

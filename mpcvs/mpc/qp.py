@@ -23,7 +23,7 @@ import numpy as np
 import scipy.sparse as sparse
 
 from ..compiled import Backend, compiled
-from ..controller import Observation, ServoTask, Status, require
+from ..controller import Observation, ServoTask, Status
 from ..validation import (check_bool, check_choice, check_integer, check_number, check_optional_integer,
                           check_optional_positive)
 from .base import PredictiveController, SolveResult, problem_function

@@ -36,7 +36,6 @@ The TOML layout (every table but ``camera``, ``target``, ``initial`` and ``desir
 
 from __future__ import annotations
 
-import math
 import sys
 from pathlib import Path
 from typing import Any

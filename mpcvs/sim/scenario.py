@@ -12,7 +12,6 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field, replace
-from pathlib import Path
 from typing import Any, Sequence
 
 import numpy as np
@@ -20,7 +19,7 @@ import numpy as np
 from ..camera import PinholeCamera
 from ..constraints import Constraints, ControlSpace
 from ..controller import ServoTask, require
-from ..errors import ConfigurationError, GeometryError, MpcvsError, ScenarioError
+from ..errors import ConfigurationError, ScenarioError
 from ..estimation import (DEPTH_ESTIMATORS, POSE_ESTIMATORS, ConstantDepth, DepthEstimator, DesiredDepth,
                           OraclePose, PnpPose, PoseEstimator, TrueDepth)
 from ..features.task import Task
