@@ -321,3 +321,17 @@ def test_runs_do_not_depend_on_what_ran_before(problems_dir, spec):
         constraints=mpcvs.Constraints(max_linear=0.5, max_angular=1.0))
     first, second = (mpcvs.simulate(sc, make_controller(spec), duration=1.5) for _ in range(2))
     np.testing.assert_array_equal(first.twist, second.twist)
+
+
+@pytest.mark.parametrize("spec", ["nmpc-rti-condensed:feature=64,terminal=64", "nmpc-rti:feature=64,terminal=64"])
+def test_real_time_iterations_keep_the_margin_with_aggressive_weights(problems_dir, spec):
+    """The condensed real-time iteration used to leave the image at step 7 here: its QP bounded the
+    plan's change from the reference instead of the plan, so the applied (clipped) twist was not the
+    one whose prediction kept the features inside. Both variants now keep the margin at every step."""
+    sc = mpcvs.load_scenario(problems_dir / "reference-150.toml")
+    run = mpcvs.simulate(sc, make_controller(spec))
+    assert run.converged and len(run) <= 70, (run.outcome, len(run))
+    border = np.minimum(np.minimum(run.pixels[..., 0], 640 - run.pixels[..., 0]),
+                        np.minimum(run.pixels[..., 1], 480 - run.pixels[..., 1]))
+    assert border.min() >= sc.constraints.margin_px - 1e-6
+    assert (np.abs(run.twist) <= sc.constraints.twist_bound + 1e-12).all()
