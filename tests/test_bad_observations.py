@@ -101,3 +101,18 @@ def test_a_time_limit_bounds_the_step_where_the_back_end_ignores_it(scenario):
         assert (run.status[:-1] == Status.TIMEOUT).all(), controller.name
         assert (run.fallback[:-1] != "").all() and np.isfinite(run.twist).all()
         assert "time_limit" in next(iter(run.meta["step_messages"].values()))
+
+
+def test_a_plant_that_leaves_the_numbers_ends_the_run_with_finite_records(scenario):
+    """dt = duration = 1e300: the first period throws the camera to infinity; the run stops as
+    non_finite and records only the finite rows."""
+    far = scenario.with_changes(simulation=mpcvs.SimulationSettings(dt=1e300, duration=1e300))
+    run = mpcvs.simulate(far, mpcvs.IBVS())
+    assert run.outcome == "non_finite" and len(run) == 1
+    for name in ("wMc", "pixels", "depths", "error", "twist"):
+        assert np.isfinite(getattr(run, name)).all(), name
+
+
+def test_a_calibration_error_that_draws_an_impossible_camera_is_refused_at_construction(scenario):
+    with pytest.raises(mpcvs.ScenarioError, match="noise.focal_error"):
+        scenario.with_changes(noise=mpcvs.Noise(focal_error=5.0, seed=3))

@@ -141,8 +141,9 @@ def simulate(scenario: Scenario, controller: Controller, *, duration: float | No
         wMc = plant.camera_pose()
         sensor.observe(wMc, plant.target_pose())
         rec["time"][k] = t
-        if not sensor.finite:
-            outcome, message = "non_finite", f"the plant's pose is not finite at t = {t:.2f} s"
+        if not sensor.finite:  # the row is not recorded: the run ends with the last finite state
+            outcome, message = "non_finite", f"the plant's pose is not finite at t = {t:.3g} s"
+            k -= 1
             break
         rec["wMc"][k] = wMc
         rec["pixels"][k] = sensor.pixels

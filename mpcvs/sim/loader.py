@@ -89,11 +89,17 @@ def _read_target(t: Table) -> tuple[np.ndarray, np.ndarray]:
 
 
 def _built(t: Table, make: Any, **kwargs: Any) -> Any:
-    """``make(**kwargs)``, its ConfigurationError turned into a ScenarioError of table ``t``."""
+    """``make(**kwargs)``, its ConfigurationError turned into a ScenarioError of the field it names
+    (``"<field> = <value>: <reason>"``), or of table ``t``."""
     try:
         return make(**kwargs)
     except ConfigurationError as exc:
-        raise ScenarioError(t.path, t.data, str(exc), t.source) from None
+        text = str(exc)
+        name, _, rest = text.partition(" = ")
+        key = name.rpartition(".")[2]
+        if name.startswith(f"{t.path}.") and key in t.data and ": " in rest:
+            raise ScenarioError(name, t.data[key], rest.split(": ", 1)[1], t.source) from None
+        raise ScenarioError(t.path, t.data, text, t.source) from None
 
 
 def _read_estimation(t: Table) -> Estimation:

@@ -186,6 +186,7 @@ class Scenario:
                 raise ScenarioError(label, value, f"target point {i} is outside the image "
                                     f"({-border[i]:.3g} px beyond the border)", self.source)
             object.__setattr__(self, f"{label}_pose", m)
+        self.controller_camera(self.noise.streams())  # a calibration error that draws an impossible camera
         margin = self.constraints.margin_px
         if 2 * margin >= min(self.camera.width, self.camera.height):
             raise ScenarioError("constraints.margin_px", margin, f"leaves no image area in a {self.camera.width} x "
