@@ -576,13 +576,16 @@ def main() -> None:
     print("\n".join(reproduction(do, rows)) + "\n")
 
     progress("IBVS:")
-    ibvs_rows = [guarded("ibvs-current", lambda: run_mpcvs("ibvs-current", scenario, repeat, IBVS_DURATION),
+    # the comparison is of the unconstrained law: without twist bounds, so that mpcvs's plant does
+    # not saturate the twist (MVTB's loops have no drive)
+    unconstrained = scenario.with_changes(constraints=mpcvs.Constraints(margin_px=MARGIN_PX, z_min=Z_MIN))
+    ibvs_rows = [guarded("ibvs-current", lambda: run_mpcvs("ibvs-current", unconstrained, repeat, IBVS_DURATION),
                          args.timeout),
                  guarded("MVTB visjac_p + pinv", lambda: run_mvtb_law(repeat), args.timeout),
                  guarded("MVTB IBVS class", lambda: run_mvtb_class(repeat), args.timeout)]
     if "error" not in ibvs_rows[0]:
         ibvs_rows[0]["controller"] = "mpcvs ibvs-current (gain 0.5)"
-        ibvs_rows[0]["notes"] = "mpcvs.simulate; stop on max point error <= 0.5 px; ignores the twist bounds"
+        ibvs_rows[0]["notes"] = "mpcvs.simulate without twist bounds; stop on max point error <= 0.5 px"
     print(f"## Classical IBVS (current L, true depths, gain {IBVS_GAIN}/s; MVTB lmbda = {IBVS_GAIN * DT:g} per "
           f"iteration in its class; at most {IBVS_DURATION:g} s, unconstrained)\n")
     print(ibvs_table(ibvs_rows))
