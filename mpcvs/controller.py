@@ -181,6 +181,10 @@ class Controller(ABC):
     def step(self, observation: Observation) -> Command:
         """Compute the control to apply during the next control period."""
 
+    def task_features(self, task: ServoTask) -> Any:
+        """The feature task this controller servoes on ``task`` (the scenario's by default)."""
+        return task.features
+
     def needs(self, task: ServoTask) -> frozenset[str]:
         """The estimates this controller reads on ``task`` (``"depth"``, ``"pose"``, ``"points"``:
         the measured points back-projected at the estimated depths), so the harness computes only

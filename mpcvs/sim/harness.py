@@ -60,7 +60,7 @@ def _metadata(scenario: Scenario, controller: Controller, task_camera: Any, esti
                    "width": cam.width, "height": cam.height},
         "controller_camera": list(task_camera.intrinsics),
         "control": task.control.settings(),
-        "features": controller_features(controller, task),
+        "features": controller.task_features(task).settings(),
         "estimation": estimators,
         "target_twist": scenario.target_twist,
         "target_points": scenario.target_points,
@@ -78,12 +78,6 @@ def _metadata(scenario: Scenario, controller: Controller, task_camera: Any, esti
         "mpcvs_version": __version__,
         "created": datetime.datetime.now(datetime.timezone.utc).isoformat(timespec="seconds"),
     })
-
-
-def controller_features(controller: Controller, task: Any) -> Any:
-    """The feature task a controller servoes, for the metadata."""
-    chosen = getattr(controller, "task_features", None)
-    return (chosen(task) if chosen else task.features).settings()
 
 
 def simulate(scenario: Scenario, controller: Controller, *, duration: float | None = None) -> Run:
