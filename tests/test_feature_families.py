@@ -1,4 +1,4 @@
-"""Polar and spherical image-point features: interaction matrices against finite differences of
+"""Polar and spherical image-point features and lines through point pairs: interaction matrices against finite differences of
 the simulated feature (NumPy and CasADi paths), angle wrapping, and the closed-loop property of
 polar IBVS: a large rotation about the optical axis without the camera retreat of point IBVS."""
 
@@ -12,11 +12,12 @@ from hypothesis import strategies as st
 
 import mpcvs
 from mpcvs.features import FeatureSet, Task, View, resolve_feature
+from mpcvs.features.lines import Lines, line_interaction_rows, line_parameters
 from mpcvs.features.polar import PolarPoints, polar_interaction_matrix
 from mpcvs.features.sphere import SpherePoints
 from mpcvs.geometry import pose_inverse, se3_exp, transform_points
 
-FAMILIES = [PolarPoints, SpherePoints]
+FAMILIES = [PolarPoints, SpherePoints, Lines]
 TARGET = mpcvs.square_target(0.2)
 
 
@@ -51,6 +52,9 @@ def test_interaction_matrix_is_the_finite_difference_of_the_simulated_feature(fa
     if isinstance(feature, PolarPoints):  # theta jumps by 2 pi across the negative x axis
         assume(np.min(np.hypot(view.x, view.y)) > 1e-3)
         assume(np.min(np.abs(view.y[view.x < 0]), initial=1.0) > 1e-4)
+    if isinstance(feature, Lines):  # theta jumps by 2 pi where an edge points along +y
+        for i, j in feature.pairs_for(4):
+            assume(abs(view.x[j] - view.x[i]) > 1e-4 or view.y[j] < view.y[i])
     L = feature.interaction(view, view)
     assert L.shape == (feature.dimension(4), 6)
     np.testing.assert_allclose(L, finite_difference_interaction(feature, cMo), rtol=1e-6, atol=1e-6)
@@ -110,9 +114,36 @@ def test_the_polar_error_wraps_theta_not_rho():
     np.testing.assert_allclose(e, [2e-2], rtol=1e-3)  # (-pi + 0.01) - (pi - 0.01), not 0.02 - 2 pi
 
 
+def test_line_rows_equal_the_visp_closed_form_with_a_plane_through_the_3d_line():
+    P = transform_points(mpcvs.pose([0.05, -0.03, 0.7], rpy_deg=[10, -8, 25]), TARGET)
+    for a, b in ((0, 1), (1, 2), (3, 0)):
+        P1, P2 = P[a], P[b]
+        A, B, C = normal = np.cross(P2 - P1, [0.3, -0.2, 1.0])  # any plane A X + B Y + C Z + D = 0
+        D = -normal @ P1                                         # containing the 3D line, D != 0
+        x1, y1, x2, y2 = P1[0] / P1[2], P1[1] / P1[2], P2[0] / P2[2], P2[1] / P2[2]
+        rho, theta = line_parameters(x1, y1, x2, y2)
+        c, s = np.cos(theta), np.sin(theta)
+        l_rho, l_theta = (A * rho * c + B * rho * s + C) / D, (A * s - B * c) / D
+        visp = [[l_rho * c, l_rho * s, -l_rho * rho, (1 + rho**2) * s, -(1 + rho**2) * c, 0],
+                [l_theta * c, l_theta * s, -l_theta * rho, -rho * c, -rho * s, -1]]
+        np.testing.assert_allclose(line_interaction_rows(x1, y1, P1[2], x2, y2, P2[2]), visp, atol=1e-12)
+
+
+def test_lines_pairs_are_checked_and_two_coincident_points_stay_finite():
+    with pytest.raises(mpcvs.errors.ConfigurationError, match="pairs"):
+        Lines(pairs=[(0, 0)])
+    with pytest.raises(mpcvs.errors.ConfigurationError, match="out of range"):
+        Lines(pairs=[(0, 5)]).dimension(4)
+    assert Lines().pairs_for(4) == ((0, 1), (1, 2), (2, 3), (3, 0))
+    assert Lines(pairs=[(0, 2)]).dimension(4) == 2
+    s, L = symbolic_functions(Lines(), 2)(np.array([0.1, 0.1]), np.array([0.2, 0.2]), np.ones(2), np.eye(4))
+    assert np.isfinite(np.asarray(s)).all() and np.isfinite(np.asarray(L)).all()
+
+
 def test_the_families_are_registered_and_need_depth():
     assert isinstance(resolve_feature("polar"), PolarPoints)
     assert isinstance(resolve_feature("sphere"), SpherePoints)
+    assert isinstance(resolve_feature("lines"), Lines)
     assert PolarPoints.needs == SpherePoints.needs == frozenset({"depth"})
     assert SpherePoints().dimension(4) == 12 and PolarPoints().dimension(4) == 8
 
@@ -151,10 +182,12 @@ def test_nmpc_on_polar_features_converges_on_a_rotation_about_the_optical_axis(s
     assert np.isfinite(run.twist).all()
 
 
-def test_ibvs_on_sphere_points_converges(seed002_camera):
+@pytest.mark.parametrize("family", [SpherePoints, Lines], ids=lambda f: f.name)
+def test_ibvs_on_sphere_points_and_lines_converges(seed002_camera, family):
     scenario = mpcvs.Scenario(name="approach", camera=seed002_camera, target_points=mpcvs.square_target(0.2),
                               initial_pose=mpcvs.pose([0.06, -0.04, 0.8], rpy_deg=[5, -5, 30]),
                               desired_pose=mpcvs.pose([0, 0, 0.5]),
                               simulation=mpcvs.SimulationSettings(duration=10.0))
-    run = mpcvs.simulate(scenario, mpcvs.IBVS(features=SpherePoints(), gain=1.0))
+    run = mpcvs.simulate(scenario, mpcvs.IBVS(features=family(), gain=1.0))
     assert run.converged
+    assert run.meta["features"][0]["feature"] == family.name
