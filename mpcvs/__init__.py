@@ -22,7 +22,7 @@ from .errors import (
     ScenarioError,
     SolverError,
 )
-from .features import FeatureSet, ImagePoints, PoseFeatures, Task, View
+from .features import FeatureSet, ImagePoints, Lines, PolarPoints, PoseFeatures, SpherePoints, Task, View
 from .laws import IBVS, PBVS, AdaptiveGain, ProportionalLaw
 from .mpc import MpcWeights, Nmpc, QpMpc
 from .sim import (
@@ -50,6 +50,9 @@ __all__ = [
     "FeatureSet",
     "ImagePoints",
     "PoseFeatures",
+    "PolarPoints",
+    "SpherePoints",
+    "Lines",
     "Task",
     "View",
     "ProportionalLaw",

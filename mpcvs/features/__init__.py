@@ -1,4 +1,6 @@
-"""Visual features as feature sets (value, interaction matrix, error), and the task that stacks them."""
+"""Visual features as feature sets (value, interaction matrix, error): image points, in polar
+coordinates and on the unit sphere, lines through point pairs, PBVS poses; and the task that
+stacks them."""
 
 from .base import FEATURES, FeatureSet, View, register_feature, resolve_feature, wrap_angle
 from .points import (
@@ -11,7 +13,10 @@ from .points import (
     point_interaction_matrix,
     stack_points,
 )
+from .lines import Lines
+from .polar import PolarPoints
 from .pose import PBVS_VARIANTS, PoseFeatures, pose_features, pose_interaction, thetau_interaction
+from .sphere import SpherePoints
 from .task import Task, as_task
 
 __all__ = [
@@ -25,6 +30,9 @@ __all__ = [
     "as_task",
     "ImagePoints",
     "PoseFeatures",
+    "PolarPoints",
+    "SpherePoints",
+    "Lines",
     "INTERACTION_CHOICES",
     "PointFeatures",
     "depth_interaction_matrix",

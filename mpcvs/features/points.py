@@ -41,6 +41,7 @@ __all__ = [
     "INTERACTION_CHOICES",
     "interaction_estimate",
     "ImagePoints",
+    "stack_point_rows",
 ]
 
 Interaction = Literal["current", "desired", "mean"]
@@ -64,8 +65,9 @@ def depth_interaction_rows(x: Any, y: Any, z: Any) -> list[Any]:
     return [zero, zero, zero - 1.0, -y * z, x * z, zero]
 
 
-def _stack(rows_of: Any, x: Any, y: Any, z: Any) -> Any:
-    """Stack per-point rows into a (rows*N, 6) matrix, point by point."""
+def stack_point_rows(rows_of: Any, x: Any, y: Any, z: Any) -> Any:
+    """Stack per-point rows into a (rows*N, 6) matrix, point by point: ``rows_of(x_i, y_i, z_i)``
+    gives the rows of one point (entry-wise on NumPy arrays of N points, or on CasADi scalars)."""
     ops = ops_for(x, y, z)
     if not ops.symbolic:
         x, y, z = np.broadcast_arrays(*(np.atleast_1d(np.asarray(v, float)) for v in (x, y, z)))
@@ -86,7 +88,7 @@ def _stack(rows_of: Any, x: Any, y: Any, z: Any) -> Any:
 
 def point_interaction_matrix(x: Any, y: Any, z: Any) -> Any:
     """Stacked normalized interaction matrix (2N x 6) of N points ``x[i], y[i], z[i]``."""
-    return _stack(point_interaction_rows, x, y, z)
+    return stack_point_rows(point_interaction_rows, x, y, z)
 
 
 def pixel_interaction_matrix(x: Any, y: Any, z: Any, intrinsics: Intrinsics) -> Any:
@@ -97,7 +99,7 @@ def pixel_interaction_matrix(x: Any, y: Any, z: Any, intrinsics: Intrinsics) -> 
         rx, ry = point_interaction_rows(xi, yi, zi)
         return [[fx * a + skew * b for a, b in zip(rx, ry)], [fy * b for b in ry]]
 
-    return _stack(rows, x, y, z)
+    return stack_point_rows(rows, x, y, z)
 
 
 def stack_points(x: Any, y: Any) -> Any:
@@ -110,7 +112,7 @@ def stack_points(x: Any, y: Any) -> Any:
 
 def depth_interaction_matrix(x: Any, y: Any, z: Any) -> Any:
     """Stacked depth rows (N x 6), see :func:`depth_interaction_rows`."""
-    return _stack(depth_interaction_rows, x, y, z)
+    return stack_point_rows(depth_interaction_rows, x, y, z)
 
 
 def interaction_estimate(choice: str, current: Any, desired: Any) -> Any:

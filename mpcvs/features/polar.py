@@ -31,7 +31,7 @@ from typing import Any
 
 from ..backend import ops_for
 from .base import FeatureSet, View, register_feature, wrap_angle
-from .points import _stack, stack_points
+from .points import stack_point_rows, stack_points
 
 __all__ = ["RHO_FLOOR", "polar_coordinates", "polar_interaction_rows", "polar_interaction_matrix", "PolarPoints"]
 
@@ -60,7 +60,7 @@ def polar_interaction_rows(x: Any, y: Any, z: Any) -> list[list[Any]]:
 
 def polar_interaction_matrix(x: Any, y: Any, z: Any) -> Any:
     r"""Stacked interaction matrix (2N x 6) of N points in polar coordinates, point by point."""
-    return _stack(polar_interaction_rows, x, y, z)
+    return stack_point_rows(polar_interaction_rows, x, y, z)
 
 
 def _is_angle(i: int) -> bool:

@@ -21,7 +21,7 @@ from typing import Any
 
 from ..backend import ops_for
 from .base import FeatureSet, View, register_feature
-from .points import _stack
+from .points import stack_point_rows
 
 __all__ = ["sphere_coordinates", "sphere_interaction_rows", "sphere_interaction_matrix", "SpherePoints"]
 
@@ -46,7 +46,7 @@ def sphere_interaction_rows(x: Any, y: Any, z: Any) -> list[list[Any]]:
 
 def sphere_interaction_matrix(x: Any, y: Any, z: Any) -> Any:
     """Stacked interaction matrix (3N x 6) of N points on the unit sphere, point by point."""
-    return _stack(sphere_interaction_rows, x, y, z)
+    return stack_point_rows(sphere_interaction_rows, x, y, z)
 
 
 class SpherePoints(FeatureSet):
