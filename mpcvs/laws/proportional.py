@@ -189,7 +189,8 @@ class ProportionalLaw(Controller):
             self._cMo[:] = observation.cMo.ravel(order="F")
         if self._needs_e0:
             self._decay[0] = 0.0
-            self._e0[:] = f.evaluate()[1]
+            f.evaluate()
+            self._e0[:] = self._error
             self._needs_e0 = False
         self._decay[0] = self.options.decay(observation.time)
         f.evaluate()
