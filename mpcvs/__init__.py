@@ -22,7 +22,8 @@ from .errors import (
     ScenarioError,
     SolverError,
 )
-from .features import FeatureSet, ImagePoints, Lines, PolarPoints, PoseFeatures, SpherePoints, Task, View
+from .features import (FeatureSet, ImagePoints, Lines, PolarPoints, PolygonMoments, PoseFeatures, SpherePoints,
+                       Task, View)
 from .laws import IBVS, PBVS, AdaptiveGain, ProportionalLaw
 from .mpc import MpcWeights, Nmpc, QpMpc
 from .sim import (
@@ -53,6 +54,7 @@ __all__ = [
     "PolarPoints",
     "SpherePoints",
     "Lines",
+    "PolygonMoments",
     "Task",
     "View",
     "ProportionalLaw",
