@@ -335,3 +335,16 @@ def test_real_time_iterations_keep_the_margin_with_aggressive_weights(problems_d
                         np.minimum(run.pixels[..., 1], 480 - run.pixels[..., 1]))
     assert border.min() >= sc.constraints.margin_px - 1e-6
     assert (np.abs(run.twist) <= sc.constraints.twist_bound + 1e-12).all()
+
+
+def test_local_model_nmpc_and_generated_code_in_closed_loop(problems_dir):
+    """The NMPC on the local model (L re-evaluated along the prediction) converges, and Fatrop with
+    generated code converges on the same steps as without it."""
+    sc = mpcvs.load_scenario(problems_dir / "square-general.toml")
+    local = mpcvs.simulate(sc, Nmpc(solver="ipopt", model="local", horizon=8))
+    assert local.converged and (local.status[:-1] == Status.OK).all(), local.meta["message"]
+    assert local.meta["settings"]["model"] == "local"
+    plain = mpcvs.simulate(sc, make_controller("nmpc-fatrop:horizon=6"), duration=1.0)
+    generated = mpcvs.simulate(sc, make_controller("nmpc-fatrop:horizon=6,codegen=true"), duration=1.0)
+    assert (generated.status[:-1] == Status.OK).all()
+    np.testing.assert_allclose(generated.twist, plain.twist, rtol=0, atol=1e-6)
