@@ -21,10 +21,12 @@ from abc import ABC, abstractmethod
 from dataclasses import dataclass
 from typing import Any, Callable, ClassVar
 
+import numpy as np
+
 from ..backend import ops_for
 from ..errors import ConfigurationError
 
-__all__ = ["View", "FeatureSet", "resolve_feature", "FEATURES", "register_feature", "wrap_angle", "import_object"]
+__all__ = ["View", "FeatureSet", "resolve_feature", "FEATURES", "register_feature", "wrap_angle", "pair_angle_error", "import_object"]
 
 
 @dataclass(frozen=True)
@@ -133,6 +135,20 @@ def wrap_angle(angle: Any) -> Any:
     """``angle`` wrapped into (-pi, pi] (numbers or symbols): ``atan2(sin a, cos a)``."""
     ops = ops_for(angle)
     return ops.atan2(ops.sin(angle), ops.cos(angle))
+
+
+def pair_angle_error(s: Any, s_star: Any) -> Any:
+    r""":math:`e = s - s^*` of features stacked as (magnitude, angle) pairs -- polar points
+    :math:`(\rho_i, \theta_i)`, lines :math:`(\rho_i, \theta_i)` -- with every angle difference
+    (the odd components) wrapped into :math:`(-\pi, \pi]` (numbers or symbols)."""
+    ops = ops_for(s, s_star)
+    d = s - s_star
+    if not ops.symbolic:
+        d = np.array(d, dtype=float)
+        flat = d.reshape(-1)
+        flat[1::2] = wrap_angle(flat[1::2])
+        return d
+    return ops.vcat([wrap_angle(d[i]) if i % 2 else d[i] for i in range(d.numel())])
 
 
 #: Feature set factories by name, for scenario files and controller specs.

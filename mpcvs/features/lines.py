@@ -33,7 +33,7 @@ from typing import Any, Sequence
 
 from ..backend import ops_for
 from ..errors import ConfigurationError
-from .base import FeatureSet, View, register_feature, wrap_angle
+from .base import FeatureSet, View, pair_angle_error, register_feature
 from .points import point_interaction_rows
 
 __all__ = ["D_FLOOR", "line_parameters", "line_interaction_rows", "Lines"]
@@ -119,13 +119,7 @@ class Lines(FeatureSet):
 
     def error(self, s: Any, s_star: Any) -> Any:
         r""":math:`e = s - s^*` with the :math:`\theta` components wrapped into :math:`(-\pi, \pi]`."""
-        ops = ops_for(s, s_star)
-        d = s - s_star
-        if not ops.symbolic:
-            d = d.astype(float).copy()
-            d.reshape(-1)[1::2] = wrap_angle(d.reshape(-1)[1::2])
-            return d
-        return ops.vcat([wrap_angle(d[i]) if i % 2 else d[i] for i in range(d.numel())])
+        return pair_angle_error(s, s_star)
 
     def settings(self) -> dict[str, Any]:
         return {**super().settings(), "pairs": None if self.pairs is None else [list(p) for p in self.pairs]}

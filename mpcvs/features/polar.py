@@ -30,7 +30,7 @@ from __future__ import annotations
 from typing import Any
 
 from ..backend import ops_for
-from .base import FeatureSet, View, register_feature, wrap_angle
+from .base import FeatureSet, View, pair_angle_error, register_feature
 from .points import stack_point_rows, stack_points
 
 __all__ = ["RHO_FLOOR", "polar_coordinates", "polar_interaction_rows", "polar_interaction_matrix", "PolarPoints"]
@@ -63,10 +63,6 @@ def polar_interaction_matrix(x: Any, y: Any, z: Any) -> Any:
     return stack_point_rows(polar_interaction_rows, x, y, z)
 
 
-def _is_angle(i: int) -> bool:
-    return i % 2 == 1
-
-
 class PolarPoints(FeatureSet):
     r"""N image points in polar coordinates, :math:`s = (\rho_1, \theta_1, \dots, \rho_N, \theta_N)`,
     with the interaction matrix of the module docstring; the error wraps each
@@ -87,13 +83,7 @@ class PolarPoints(FeatureSet):
 
     def error(self, s: Any, s_star: Any) -> Any:
         r""":math:`e = s - s^*` with the :math:`\theta` components wrapped into :math:`(-\pi, \pi]`."""
-        ops = ops_for(s, s_star)
-        d = s - s_star
-        if not ops.symbolic:
-            d = d.astype(float).copy()
-            d.reshape(-1)[1::2] = wrap_angle(d.reshape(-1)[1::2])
-            return d
-        return ops.vcat([wrap_angle(d[i]) if _is_angle(i) else d[i] for i in range(d.numel())])
+        return pair_angle_error(s, s_star)
 
 
 register_feature("polar", PolarPoints)
