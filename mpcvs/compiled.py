@@ -19,6 +19,7 @@ the on-disk cache is keyed by the hash of the generated source.
 
 from __future__ import annotations
 
+import copy
 import ctypes
 import dataclasses
 import enum
@@ -31,6 +32,7 @@ import sysconfig
 import tempfile
 import types
 import warnings
+import weakref
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Callable, Hashable, Literal, Sequence
@@ -124,6 +126,14 @@ class NativeCode:
         return cls(symbol, library, function.sz_arg(), function.sz_res(), function.sz_iw(), function.sz_w())
 
 
+def _views(sizes: Sequence[int]) -> tuple[list[np.ndarray], list[int]]:
+    """Consecutive zero vectors of the given sizes in one block, and their addresses."""
+    block = np.zeros(max(sum(sizes), 1))
+    base, offsets = block.ctypes.data, np.concatenate([[0], np.cumsum(sizes)]).astype(int).tolist()
+    views = [block[start:start + size] for start, size in zip(offsets, sizes)]
+    return views, [base + 8 * start for start in offsets[:-1]]
+
+
 class CompiledFunction:
     """A CasADi Function with preallocated dense input and output buffers.
 
@@ -159,10 +169,9 @@ class CompiledFunction:
             if function.nnz_in(i) != rows * cols:
                 raise ValueError(f"input {function.name_in(i)} of {function.name()} must be dense")
         self.output_shapes = [function.size_out(i) for i in range(function.n_out())]
+        self._output_nonzeros = [function.nnz_out(i) for i in range(function.n_out())]
         self._in_index = {function.name_in(i): i for i in range(function.n_in())}
         self._out_index = {function.name_out(i): i for i in range(function.n_out())}
-        self.inputs = [np.zeros(r * c) for r, c in self.input_shapes]
-        self.outputs = [np.zeros(function.nnz_out(i)) for i in range(function.n_out())]
         self.native: NativeCode | None = None
         if backend != "casadi":
             try:
@@ -173,13 +182,29 @@ class CompiledFunction:
                 warnings.warn(f"mpcvs: evaluating {function.name()} through CasADi (slower): {exc}",
                               RuntimeWarning, stacklevel=2)
         self.backend = "c" if self.native is not None else "casadi"
+        self._allocate()
+
+    def _allocate(self) -> None:
+        """Fresh zero input and output buffers (and the C call's pointers to them).
+
+        The inputs are views into one block of memory and the outputs into another, so the
+        pointer arrays of the C call are computed from two base addresses."""
+        self.inputs, in_addresses = _views([r * c for r, c in self.input_shapes])
+        self.outputs, out_addresses = _views(self._output_nonzeros)
         if self.native is not None:
             n = self.native
-            self._arg = (_DOUBLE_P * max(n.sz_arg, 1))(*[a.ctypes.data_as(_DOUBLE_P) for a in self.inputs])
-            self._res = (_DOUBLE_P * max(n.sz_res, 1))(*[r.ctypes.data_as(_DOUBLE_P) for r in self.outputs])
+            self._arg = (ctypes.c_void_p * max(n.sz_arg, 1))(*in_addresses)
+            self._res = (ctypes.c_void_p * max(n.sz_res, 1))(*out_addresses)
             self._iw = (ctypes.c_longlong * max(n.sz_iw, 1))()
             self._w = np.zeros(max(n.sz_w, 1))
             self._w_ptr = self._w.ctypes.data_as(_DOUBLE_P)
+
+    def fresh(self) -> "CompiledFunction":
+        """Another instance of the same function and code with its own zero buffers (no CasADi
+        queries, no compilation: what :func:`compiled` returns for a structure it has built)."""
+        other = copy.copy(self)
+        other._allocate()
+        return other
 
     def _index(self, table: dict[str, int], name: str | int, kind: str) -> int:
         if isinstance(name, int):
@@ -192,6 +217,13 @@ class CompiledFunction:
     def input(self, name: str) -> np.ndarray:
         """The buffer of input ``name`` (write into it; column-major for matrices)."""
         return self.inputs[self._index(self._in_index, name, "input")]
+
+    def input_matrix(self, name: str) -> np.ndarray:
+        """The buffer of input ``name`` seen as its matrix (a column-major view: assigning a
+        matrix into it, ``view[:] = M``, fills the buffer without a temporary copy)."""
+        index = self._index(self._in_index, name, "input")
+        rows, cols = self.input_shapes[index]
+        return self.inputs[index].reshape((rows, cols), order="F")
 
     def output(self, name: str) -> np.ndarray:
         """The buffer of output ``name`` after :meth:`evaluate` (reused by the next call)."""
@@ -233,6 +265,16 @@ class CompiledFunction:
         return (sp.size1(), sp.size2()), np.array(sp.colind(), dtype=np.int64), np.array(sp.row(), dtype=np.int64)
 
 
+def _function_fingerprint(value: types.FunctionType) -> Hashable:
+    """The fingerprint of a function: module, name, code, constants, defaults and closure."""
+    closure = tuple(fingerprint(c.cell_contents) if c.cell_contents is not value else "self"
+                    for c in value.__closure__ or ())
+    code = value.__code__
+    return ("function", value.__module__, value.__qualname__, code.co_code, code.co_firstlineno,
+            fingerprint(tuple(c for c in code.co_consts if not isinstance(c, types.CodeType))),
+            fingerprint(value.__defaults__), fingerprint(value.__kwdefaults__), closure)
+
+
 def fingerprint(value: Any) -> Hashable:
     """A hashable description of the whole structure of ``value``.
 
@@ -258,12 +300,12 @@ def fingerprint(value: Any) -> Hashable:
     if isinstance(value, types.MethodType):
         return ("method", fingerprint(value.__self__), value.__func__.__qualname__)
     if isinstance(value, types.FunctionType):
-        closure = tuple(fingerprint(c.cell_contents) if c.cell_contents is not value else "self"
-                        for c in value.__closure__ or ())
-        code = value.__code__
-        return ("function", value.__module__, value.__qualname__, code.co_code, code.co_firstlineno,
-                fingerprint(tuple(c for c in code.co_consts if not isinstance(c, types.CodeType))),
-                fingerprint(value.__defaults__), fingerprint(value.__kwdefaults__), closure)
+        if value.__closure__ is None:  # a closure's cells may change; a plain function's code does not
+            known = _FUNCTION_FINGERPRINTS.get(value)
+            if known is None:
+                known = _FUNCTION_FINGERPRINTS[value] = _function_fingerprint(value)
+            return known
+        return _function_fingerprint(value)
     if isinstance(value, functools.partial):
         return ("partial", fingerprint(value.func), fingerprint(value.args), fingerprint(value.keywords))
     if isinstance(value, type):
@@ -276,7 +318,8 @@ def fingerprint(value: Any) -> Hashable:
     raise TypeError(f"cannot fingerprint a {type(value).__name__}")
 
 
-_BUILT: dict[Hashable, tuple[ca.Function, NativeCode | None]] = {}
+_BUILT: dict[Hashable, CompiledFunction] = {}
+_FUNCTION_FINGERPRINTS: "weakref.WeakKeyDictionary[types.FunctionType, Hashable]" = weakref.WeakKeyDictionary()
 
 
 def compiled(build: Callable[..., ca.Function], *args: Any, backend: Backend = "auto",
@@ -285,13 +328,10 @@ def compiled(build: Callable[..., ca.Function], *args: Any, backend: Backend = "
 
     ``build`` must be a pure function of its arguments. Later calls with arguments of the same
     :func:`fingerprint` (in this process) reuse the Function and its loaded library and only
-    allocate fresh buffers, so a controller's ``reset`` costs microseconds, not a compilation.
+    allocate fresh buffers (:meth:`CompiledFunction.fresh`), so a controller's ``reset`` costs
+    microseconds, not a compilation.
     """
     cache_key = (fingerprint(build), fingerprint(args), backend, sparse_outputs)
     if cache_key not in _BUILT:
-        first = CompiledFunction(build(*args), backend=backend, sparse_outputs=sparse_outputs)
-        _BUILT[cache_key] = (first.function, first.native)
-        return first
-    function, native = _BUILT[cache_key]
-    return CompiledFunction(function, backend="casadi" if native is None else backend, native=native,
-                            sparse_outputs=sparse_outputs)
+        _BUILT[cache_key] = CompiledFunction(build(*args), backend=backend, sparse_outputs=sparse_outputs)
+    return _BUILT[cache_key].fresh()

@@ -157,7 +157,7 @@ def run_chunk(scenario: Scenario, distribution: SweepDistribution, specs: tuple[
         head = {"sample": sample.index, "noise_seed": sample.noise_seed, "tries": sample.tries,
                 **dict(zip(SAMPLE_COLUMNS[4:], sample.offset))}
         for arm in arms:
-            row = run_row(simulate(run_scenario, controllers[arm], duration=duration))
+            row = run_row(simulate(run_scenario, controllers[arm], duration=duration, conditioning=False))
             rows.append({**head, "arm": arm, **row})
     return rows
 

@@ -168,9 +168,10 @@ class ProportionalLaw(Controller):
         f.input("desired_depths")[:] = task.desired_depths
         f.set("cdMo", task.cdMo)
         f.input("intrinsics")[:] = task.camera.intrinsics
-        self._pixels, self._depths, self._cMo = f.input("pixels"), f.input("depths"), f.input("cMo")
+        self._pixels, self._depths, self._cMo = f.input("pixels"), f.input("depths"), f.input_matrix("cMo")
         self._decay, self._e0 = f.input("decay"), f.input("e0")
         self._twist, self._error, self._check = f.output("twist"), f.output("error"), f.output("check")
+        self._interaction = f.output_matrix("interaction")
         self._check_depth = "depth" in features.needs and self.interaction != "desired"
         self._check_pose = "pose" in features.needs
         self._needs_e0 = self.options.smooth_start is not None
@@ -182,7 +183,7 @@ class ProportionalLaw(Controller):
         self._pixels[:] = observation.pixels.reshape(-1)
         self._depths[:] = observation.depths
         if self._check_pose:
-            self._cMo[:] = observation.cMo.ravel(order="F")
+            self._cMo[:] = observation.cMo
         if self._needs_e0:
             self._decay[0] = 0.0
             f.evaluate()
@@ -204,7 +205,7 @@ class ProportionalLaw(Controller):
                                    "zero twist")
         if not (ratio > self.rcond and math.isfinite(finite)):
             return self._least_squares_command(Status.SINGULAR, "rank-deficient interaction matrix")
-        return Command(control=self._twist.copy(), interaction=self._function.output_matrix("interaction").copy())
+        return Command(control=self._twist.copy(), interaction=self._interaction.copy())
 
     @property
     def last_error(self) -> np.ndarray:
@@ -213,7 +214,7 @@ class ProportionalLaw(Controller):
 
     def _least_squares_command(self, status: str, message: str) -> Command:
         """Minimum-norm twist by a truncated SVD pseudo-inverse, for a rank-deficient L_hat."""
-        interaction = self._function.output_matrix("interaction").copy()
+        interaction = self._interaction.copy()
         error = self._error - self._e0 * self._decay[0]
         if not (np.isfinite(interaction).all() and np.isfinite(error).all()):
             return Command(control=np.zeros(6), status=Status.INVALID_INPUT,

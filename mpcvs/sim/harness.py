@@ -80,7 +80,8 @@ def _metadata(scenario: Scenario, controller: Controller, task_camera: Any, esti
     })
 
 
-def simulate(scenario: Scenario, controller: Controller, *, duration: float | None = None) -> Run:
+def simulate(scenario: Scenario, controller: Controller, *, duration: float | None = None,
+             conditioning: bool = True) -> Run:
     """Run ``controller`` on ``scenario`` and return the recorded :class:`~mpcvs.sim.run.Run`.
 
     Parameters
@@ -91,6 +92,10 @@ def simulate(scenario: Scenario, controller: Controller, *, duration: float | No
         Any controller; ``reset`` is called here with the scenario's :class:`ServoTask`.
     duration : float, optional
         Overrides the scenario's time limit (s).
+    conditioning : bool
+        Record ``run.cond``, the condition number of the interaction matrix of every step (one
+        SVD per step, about a sixth of a classical run's time); sweeps, whose tables do not use
+        it, turn it off and ``run.cond`` stays NaN.
 
     Returns
     -------
@@ -123,7 +128,7 @@ def simulate(scenario: Scenario, controller: Controller, *, duration: float | No
     previous, last_twist = np.zeros(nu), np.zeros(6)
     no_pose, no_points = np.full((4, 4), np.nan), np.full((n, 3), np.nan)
     wants_pose, wants_points = "pose" in needs, "points" in needs
-    interactions: list[np.ndarray | None] = []
+    interactions: list[np.ndarray | None] | None = [] if conditioning else None
     outcome, message = "time_limit", ""
 
     messages: dict[str, str] = {}
@@ -187,8 +192,9 @@ def simulate(scenario: Scenario, controller: Controller, *, duration: float | No
         rec["fallback"][k] = command.fallback
         rec["solve_time"][k] = command.solve_time
         rec["iterations"][k] = command.iterations
-        interactions.append(command.interaction)
-        if control.shape != (nu,) or not math.isfinite(control.sum()):
+        if interactions is not None:
+            interactions.append(command.interaction)
+        if control.shape != (nu,) or not all(map(math.isfinite, control.tolist())):
             outcome, message = "non_finite", f"non-finite or misshaped command {control} at t = {t:.2f} s"
             break
         rec["control"][k] = control
@@ -201,7 +207,8 @@ def simulate(scenario: Scenario, controller: Controller, *, duration: float | No
         previous, last_twist = applied, twist
 
     run.truncate(k + 1)
-    _record_conditioning(run, interactions)
+    if interactions is not None:
+        _record_conditioning(run, interactions)
     run.meta["outcome"] = outcome
     run.meta["message"] = message
     run.meta["metrics"] = compute_metrics(run).as_dict()

@@ -98,13 +98,13 @@ class FreeCamera(Plant):
         self.target_twist = np.zeros(6) if target_twist is None else np.asarray(target_twist, float)
         self.control = control
         self._step = f = compiled(_pose_step_function)
-        self._pose, self._twist, self._dt = f.input("pose"), f.input("twist"), f.input("dt")
+        self._pose, self._twist, self._dt = f.input_matrix("pose"), f.input("twist"), f.input("dt")
         self._moved = f.output_matrix("moved")
         self._moving_target = bool(self.target_twist.any())
         self._identity = np.eye(6)
 
     def _move(self, pose: np.ndarray, twist: np.ndarray, dt: float) -> np.ndarray:
-        self._pose[:] = pose.ravel(order="F")
+        self._pose[:] = pose
         self._twist[:] = twist
         self._dt[0] = dt
         self._step.evaluate()

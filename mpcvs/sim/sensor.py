@@ -24,15 +24,18 @@ __all__ = ["CameraSensor"]
 
 
 def sensor_function(n: int) -> ca.Function:
-    """The true view of N target points from the camera and target poses ``wMc``, ``wMo``.
+    """The true view of N target points from the camera and target poses ``wMc``, ``wMo``, and
+    what the camera measures: the true pixels plus ``noise`` (2 x N, in pixels).
 
     Outputs ``cMo``, ``points``, ``pixels``, ``error``, ``pixel_error``, ``border`` and ``depths``
-    per point, and ``summary = (smallest border distance, smallest depth, largest depth, a sum of
-    cMo that is NaN or infinite when the pose is)``.
+    per point (the truth), ``measured`` and ``measured_border`` (the noisy pixels and their
+    distance to the image border), and ``summary = (smallest border distance, smallest depth,
+    largest depth, a sum of cMo that is NaN or infinite when the pose is, smallest measured border
+    distance)``.
     """
     wMc, wMo, target = ca.SX.sym("wMc", 4, 4), ca.SX.sym("wMo", 4, 4), ca.SX.sym("target", 3, n)
     intr, desired = ca.SX.sym("intrinsics", 5), ca.SX.sym("desired_pixels", 2, n)
-    size, plane = ca.SX.sym("image_size", 2), ca.SX.sym("camera_plane")
+    size, plane, noise = ca.SX.sym("image_size", 2), ca.SX.sym("camera_plane"), ca.SX.sym("noise", 2, n)
     intrinsics = tuple(intr[i] for i in range(5))
     cMo = pose_inverse(wMc) @ wMo
     points = cMo[:3, :3] @ target + ca.repmat(cMo[:3, 3], 1, n)
@@ -41,14 +44,21 @@ def sensor_function(n: int) -> ca.Function:
     u, v = normalized_to_pixel(x, y, intrinsics)
     xd, yd = pixel_to_normalized(desired[0, :], desired[1, :], intrinsics)
     du, dv = u - desired[0, :], v - desired[1, :]
-    border = ca.fmin(ca.fmin(u, size[0] - u), ca.fmin(v, size[1] - v))
-    summary = ca.vertcat(ca.mmin(border), ca.mmin(points[2, :]), ca.mmax(points[2, :]), ca.sum1(ca.vec(cMo)))
+
+    def border(u: ca.SX, v: ca.SX) -> ca.SX:
+        return ca.fmin(ca.fmin(u, size[0] - u), ca.fmin(v, size[1] - v))
+
+    measured = ca.vertcat(u, v) + noise
+    true_border, measured_border = border(u, v), border(measured[0, :], measured[1, :])
+    summary = ca.vertcat(ca.mmin(true_border), ca.mmin(points[2, :]), ca.mmax(points[2, :]), ca.sum1(ca.vec(cMo)),
+                         ca.mmin(measured_border))
     return ca.Function(
-        f"camera_sensor_{n}", [wMc, wMo, target, intr, desired, size, plane],
+        f"camera_sensor_{n}", [wMc, wMo, target, intr, desired, size, plane, noise],
         [cMo, points, ca.vertcat(u, v), ca.vertcat(x - xd, y - yd), ca.sqrt(ca.mmax(du * du + dv * dv)),
-         border, points[2, :], summary],
-        ["wMc", "wMo", "target", "intrinsics", "desired_pixels", "image_size", "camera_plane"],
-        ["cMo", "points", "pixels", "error", "pixel_error", "border", "depths", "summary"])
+         true_border, points[2, :], measured, measured_border, summary],
+        ["wMc", "wMo", "target", "intrinsics", "desired_pixels", "image_size", "camera_plane", "noise"],
+        ["cMo", "points", "pixels", "error", "pixel_error", "border", "depths", "measured", "measured_border",
+         "summary"])
 
 
 class CameraSensor:
@@ -88,7 +98,7 @@ class CameraSensor:
         f.set("desired_pixels", np.asarray(desired_pixels, float).T)
         f.input("image_size")[:] = (camera.width, camera.height)
         f.input("camera_plane")[0] = camera_plane
-        self._wMc, self._wMo = f.input("wMc"), f.input("wMo")
+        self._wMc, self._wMo = f.input_matrix("wMc"), f.input_matrix("wMo")
         self.cMo = f.output_matrix("cMo")
         self.points = f.output("points").reshape(n, 3)
         self.pixels = f.output("pixels").reshape(n, 2)
@@ -96,28 +106,24 @@ class CameraSensor:
         self.border = f.output("border")
         self.depths = f.output("depths")
         self._pixel_error, self._summary = f.output("pixel_error"), f.output("summary")
-        self.measured = np.zeros((n, 2))
-        self._size = np.array([camera.width, camera.height], dtype=float)
+        self.measured = f.output("measured").reshape(n, 2)
+        self._measured_border = f.output("measured_border")
+        self._noise = f.input("noise").reshape(n, 2)  # (N, 2) C order: the layout of the 2 x N input
         self._all_visible = np.ones(n, dtype=bool)
 
     def observe(self, wMc: np.ndarray, wMo: np.ndarray) -> None:
         """Look at the target from the camera pose ``wMc`` (draws this step's pixel noise)."""
-        self._wMc[:] = wMc.ravel(order="F")
-        self._wMo[:] = wMo.ravel(order="F")
+        self._wMc[:] = wMc
+        self._wMo[:] = wMo
+        if self.pixel_std > 0:  # one (N, 2) draw per step, scaled in place
+            self.rng.standard_normal(out=self._noise)
+            self._noise *= self.pixel_std
         self._f.evaluate()
         self.pixel_error = float(self._pixel_error[0])
-        self.min_border, self.min_depth, self.max_depth, finite = self._summary.tolist()
+        self.min_border, self.min_depth, self.max_depth, finite, min_measured = self._summary.tolist()
         self.finite = math.isfinite(finite)
-        np.copyto(self.measured, self.pixels)
-        noisy = self.pixel_std > 0
-        if noisy:
-            self.measured += self.pixel_std * self.rng.standard_normal((self.n, 2))
-        if self.min_border >= 0 and self.min_depth > self.camera_plane and not (
-                noisy and self._outside(self.measured).any()):
+        if self.min_border >= 0 and self.min_depth > self.camera_plane and min_measured >= 0:
             self.visible = self._all_visible
         else:  # a camera measures nothing outside its image, or behind it
-            self.visible = (self.border >= 0) & (self.depths > self.camera_plane) & ~self._outside(self.measured)
+            self.visible = (self.border >= 0) & (self.depths > self.camera_plane) & (self._measured_border >= 0)
             self.measured[~self.visible] = np.nan
-
-    def _outside(self, pixels: np.ndarray) -> np.ndarray:
-        return ((pixels < 0) | (pixels > self._size)).any(axis=1)
