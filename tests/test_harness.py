@@ -180,6 +180,16 @@ def test_pixel_noise_has_the_scenario_standard_deviation(square_scenario):
     assert abs(correlation) < 0.1
 
 
+def test_pixel_noise_is_the_pixel_streams_draws_one_per_step(square_scenario):
+    std, seed = 0.4, 9
+    controller = ConstantTwist([0.01, 0, 0, 0, 0, 0.01])
+    run = mpcvs.simulate(square_scenario(duration=1.0, noise=Noise(pixel_std=std, seed=seed)), controller)
+    measured = np.array([pixels for _, pixels, _, _ in controller.observations])
+    stream = Noise(pixel_std=std, seed=seed).streams()["pixel"]  # an independent copy of the stream
+    draws = np.array([std * stream.standard_normal((4, 2)) for _ in range(len(measured))])
+    np.testing.assert_allclose(measured, run.pixels[: len(measured)] + draws, rtol=0, atol=1e-12)
+
+
 def test_no_noise_means_exact_measurements(square_scenario):
     controller = ConstantTwist([0.01, 0, 0, 0, 0, 0])
     run = mpcvs.simulate(square_scenario(duration=0.5), controller)
@@ -236,6 +246,40 @@ def test_cond_column_is_the_condition_number_of_the_reported_interaction_matrix(
     assert len(set(np.round(expected, 6))) > 10  # it changes along the run
 
 
+def test_conditioning_off_leaves_cond_nan_and_changes_nothing_else(square_scenario):
+    scenario = square_scenario(initial=((0.05, -0.04, 0.7), (5, -5, 30)), duration=5.0, noise=Noise(pixel_std=0.2, seed=2))
+    full, quick = mpcvs.simulate(scenario, IBVS()), mpcvs.simulate(scenario, IBVS(), conditioning=False)
+    assert np.isfinite(full.cond[:-1]).all() and np.isnan(quick.cond).all()
+    for name in ("wMc", "twist", "pixels", "error", "control", "status"):
+        np.testing.assert_array_equal(getattr(full, name), getattr(quick, name))
+    assert full.meta["metrics"] == {**quick.meta["metrics"], "compute_median_ms": full.meta["metrics"]["compute_median_ms"],
+                                    "compute_p95_ms": full.meta["metrics"]["compute_p95_ms"]}
+
+
 def test_cond_column_is_nan_for_a_controller_without_interaction_matrix(square_scenario):
     run = mpcvs.simulate(square_scenario(duration=0.5), ConstantTwist())
     assert np.isnan(run.cond).all()
+
+
+def test_sensor_hides_points_whose_measured_pixel_is_outside_the_image(square_scenario):
+    """Visibility from the noisy pixels: computed independently from the stream's draws."""
+    from mpcvs.sim.sensor import CameraSensor
+
+    scenario = square_scenario()
+    camera, std = scenario.camera, 30.0
+    rng, reference = np.random.default_rng(4), np.random.default_rng(4)
+    sensor = CameraSensor(camera, scenario.target_points, scenario.desired_pixels(), std, 1e-3, rng)
+    wMo = np.eye(4)
+    hidden = 0
+    for k in range(200):  # poses that bring the square near the left border
+        wMc = pose_inverse(scenario.initial_pose) @ se3_exp(np.array([0.004 * k, 0, 0, 0, 0, 0]))
+        sensor.observe(wMc, wMo)
+        true = camera.project(transform_points(pose_inverse(wMc) @ wMo, scenario.target_points))
+        noisy = true + std * reference.standard_normal((4, 2))
+        inside = ((noisy >= 0) & (noisy <= (camera.width, camera.height))).all(axis=1)
+        inside &= ((true >= 0) & (true <= (camera.width, camera.height))).all(axis=1)
+        np.testing.assert_array_equal(sensor.visible, inside)
+        np.testing.assert_allclose(sensor.measured[inside], noisy[inside], rtol=0, atol=1e-9)
+        assert np.isnan(sensor.measured[~inside]).all()
+        hidden += int((~inside).sum())
+    assert hidden > 20  # the case was exercised
