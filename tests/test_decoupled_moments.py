@@ -14,6 +14,7 @@ from hypothesis import strategies as st
 import mpcvs
 from mpcvs.errors import ConfigurationError
 from mpcvs.features import View, resolve_feature
+from mpcvs.features.base import wrap_angle
 from mpcvs.features.decoupled import DecoupledMoments, object_plane, raw_moments
 from mpcvs.features.moments import PolygonMoments, polygon_moments
 from mpcvs.geometry import transform_points
@@ -56,14 +57,56 @@ poses = st.tuples(
 ).map(lambda v: mpcvs.pose(v[:3], rpy_deg=v[3:]))
 
 
+@pytest.mark.parametrize("orientation", ["complex", "axis"])
 @settings(max_examples=25, deadline=None)
 @given(cMo=poses)
-def test_interaction_matrix_is_the_finite_difference_of_the_simulated_features(cMo):
-    feature, goal = DecoupledMoments(), view_of(GOAL)
+def test_interaction_matrix_is_the_finite_difference_of_the_simulated_features(orientation, cMo):
+    feature, goal = DecoupledMoments(orientation=orientation), view_of(GOAL)
     view = view_of(cMo)
     L = feature.interaction(view, goal)
     assert L.shape == (6, 6)
     np.testing.assert_allclose(L, finite_difference_interaction(feature, cMo, goal, target=TARGET), rtol=1e-6, atol=1e-6)
+
+
+def complex_argument(cMo: np.ndarray) -> float:
+    r""":math:`\arg c` of :math:`c = \iint (z - z_g)^2 \overline{(z - z_g)}\,dA` computed independently:
+    the polygon fanned into triangles from its centroid, each integrated by a 7-point Gauss rule
+    (exact for cubics; Dunavant 1985)."""
+    v = view_of(cMo)
+    z = v.x + 1j * v.y
+    m00, m10, m01, *_ = polygon_moments(v.x, v.y)
+    zg = (m10 + 1j * m01) / m00
+    a, b = 0.0597158717, 0.4701420641
+    c, d = 0.7974269853, 0.1012865073
+    bary = [(1 / 3, 1 / 3, 1 / 3, 0.225)] + \
+        [(*np.roll([a, b, b], k), 0.1323941527) for k in range(3)] + \
+        [(*np.roll([c, d, d], k), 0.1259391805) for k in range(3)]
+    total = 0j
+    for i in range(len(z)):
+        p0, p1, p2 = zg, z[i], z[(i + 1) % len(z)]
+        area = ((p1 - p0).real * (p2 - p0).imag - (p1 - p0).imag * (p2 - p0).real) / 2
+        for l0, l1, l2, w in bary:
+            u = l0 * p0 + l1 * p1 + l2 * p2 - zg
+            total += area * w * u * u * np.conj(u)
+    return float(np.angle(total))
+
+
+def test_the_complex_orientation_is_the_argument_of_the_centred_complex_moment_and_turns_with_the_image():
+    feature, goal = DecoupledMoments(), view_of(GOAL)
+    rng = np.random.default_rng(7)
+    for _ in range(5):
+        cMo = mpcvs.pose(rng.uniform([-0.1, -0.1, 0.5], [0.1, 0.1, 1.0]), rpy_deg=rng.uniform(-30, 30, 3))
+        assert feature.value(view_of(cMo), goal)[5] == pytest.approx(complex_argument(cMo), abs=1e-7)
+    # the target turned by gamma about the optical axis (cMo = Rz(gamma)) turns the image by gamma:
+    # alpha - gamma is constant for both orientations (same sign; an object-dependent offset between them)
+    for orientation in ("complex", "axis"):
+        feature = DecoupledMoments(orientation=orientation)
+        alphas = [feature.value(view_of(mpcvs.pose([0, 0, 0.6], rpy_deg=[0, 0, g])), goal)[5]
+                  for g in (0, 50, 100, 170)]
+        turned = np.array([wrap_angle(a - np.radians(g) - alphas[0]) for a, g in zip(alphas, (0, 50, 100, 170))])
+        np.testing.assert_allclose(turned, 0.0, atol=1e-12)
+    with pytest.raises(ConfigurationError, match="orientation"):
+        DecoupledMoments(orientation="half-turn")
 
 
 def test_the_plane_is_fitted_from_the_depths():

@@ -31,12 +31,28 @@ The plane is fitted to the vertices from their depth estimates, least squares on
 servoing of planar objects", IEEE T-RO 21(6), non-symmetric objects):
 :math:`s = (x_n, y_n, a_n, P_x, P_y, \alpha)` with the centred moments :math:`\mu_{pq}`,
 :math:`a = m_{00}`, :math:`a_n = Z^*\sqrt{a^*/a}`, :math:`x_n = a_n x_g`, :math:`y_n = a_n y_g`,
-:math:`\alpha` the orientation of the principal axis
-:math:`\tfrac12\operatorname{atan2}(2\mu_{11}, \mu_{20} - \mu_{02})` turned by :math:`\pi` when the
-third-order moment along that axis, :math:`\mu'_{30} = \sum_k \binom 3k \cos^{3-k}\alpha\,
-\sin^k\alpha\; \mu_{3-k,k}`, is negative (Chaumette 2004, sec. V: the axis alone is defined modulo
-:math:`\pi`, so a rotation of more than :math:`\pi/2` about the optical axis would be servoed to the
-wrong half-turn), and the two
+:math:`\alpha` a full-turn orientation (``orientation``):
+
+* ``"complex"`` (the default): the argument of the centred complex moment
+  :math:`c_{21} = \iint (z - z_g)^2\,\overline{(z - z_g)}\,dA = (\mu_{30} + \mu_{12}) +
+  i(\mu_{21} + \mu_{03})` (:math:`z = x + iy`; complex moments: Y. S. Abu-Mostafa and D. Psaltis,
+  "Recognitive aspects of moment invariants", IEEE T-PAMI 6(6), 1984; J. Flusser, "On the
+  independence of rotation moment invariants", Pattern Recognition 33, 2000),
+  :math:`\alpha = \operatorname{atan2}(\mu_{21} + \mu_{03},\ \mu_{30} + \mu_{12})`: an image
+  turned by :math:`\gamma` multiplies :math:`c_{21}` by :math:`e^{i\gamma}`, so :math:`\alpha`
+  turns exactly with the image (the same sign as the principal axis; a constant, object-dependent
+  offset from it), and it is smooth wherever :math:`c_{21} \ne 0` (a non-symmetric object). The
+  ``atan2`` runs on :math:`c_{21}/(\mu_{20} + \mu_{02})^{3/2}` (the same argument, scale-free for
+  the guard of its derivative); its jump of :math:`2\pi` is removed by the wrapped error;
+* ``"axis"``: Tahri & Chaumette's orientation of the principal axis
+  :math:`\tfrac12\operatorname{atan2}(2\mu_{11}, \mu_{20} - \mu_{02})` turned by :math:`\pi` when the
+  third-order moment along that axis, :math:`\mu'_{30} = \sum_k \binom 3k \cos^{3-k}\alpha\,
+  \sin^k\alpha\; \mu_{3-k,k}`, is negative (Chaumette 2004, sec. V: the axis alone is defined
+  modulo :math:`\pi`). It jumps by :math:`\pi` where :math:`\mu'_{30}` changes sign, which the
+  classical law never meets near its path but a prediction does: the NMPC's problem is then
+  discontinuous and its solves fail;
+
+and the two
 invariants to translation, rotation about the optical axis and scale
 
 .. math::
@@ -59,9 +75,8 @@ NumPy numbers and CasADi symbols.
 **Degenerate input.** Fewer than three points: :class:`~mpcvs.errors.ConfigurationError`. A
 zero-area polygon uses the guarded :math:`\max(a, 10^{-12})` (nothing is NaN, the rows are
 meaningless) and an isotropic one (:math:`\mu_{20} = \mu_{02}`, :math:`\mu_{11} = 0`, e.g. a square)
-leaves :math:`\alpha` undefined: servo a non-symmetric object. The half-turn switch of
-:math:`\alpha` is a jump where :math:`\mu'_{30} = 0` (e.g. every view of a centrally symmetric
-object): such objects need another choice of features.
+leaves the ``"axis"`` :math:`\alpha` undefined, and :math:`c_{21} = 0` (e.g. every view of a
+centrally symmetric object) the ``"complex"`` one: servo a non-symmetric object.
 """
 
 from __future__ import annotations
@@ -75,7 +90,10 @@ from ..errors import ConfigurationError
 from .base import FeatureSet, View, register_feature, wrap_angle
 from .moments import AREA_FLOOR, INERTIA_FLOOR
 
-__all__ = ["TwistJet", "raw_moments", "moment_interaction", "object_plane", "decoupled_features",
+#: The choices of the orientation feature :math:`\alpha` (module docstring).
+ORIENTATIONS = ("complex", "axis")
+
+__all__ = ["ORIENTATIONS", "TwistJet", "raw_moments", "moment_interaction", "object_plane", "decoupled_features",
            "DecoupledMoments"]
 
 
@@ -205,9 +223,11 @@ def _centred(m: dict[tuple[int, int], TwistJet], xg: TwistJet, yg: TwistJet, p: 
     return total
 
 
-def decoupled_features(view: View, z_star: Any, a_star: Any, jacobian: bool = True) -> list[TwistJet]:
+def decoupled_features(view: View, z_star: Any, a_star: Any, jacobian: bool = True,
+                       orientation: str = "complex") -> list[TwistJet]:
     r""":math:`(x_n, y_n, a_n, P_x, P_y, \alpha)` of ``view`` with their twist derivatives (the rows of
-    :math:`L_s`; zero when ``jacobian`` is False), for the goal's :math:`Z^*` and area :math:`a^*`."""
+    :math:`L_s`; zero when ``jacobian`` is False), for the goal's :math:`Z^*` and area :math:`a^*`;
+    ``orientation`` chooses :math:`\alpha` (``"complex"`` or ``"axis"``, module docstring)."""
     ops = ops_for(view.x, view.y, view.z)
     raw = raw_moments(view.x, view.y, 4 if jacobian else 3)
     sigma = ops.where(raw[0, 0] >= 0, 1.0, -1.0)
@@ -229,11 +249,16 @@ def decoupled_features(view: View, z_star: Any, a_star: Any, jacobian: bool = Tr
     px = (c1 * c1 + s1 * s1) / (spread * spread)
     py = area * (c2 * c2 + s2 * s2) / (spread * spread * spread)
     an = z_star * _sqrt(a_star / area)
-    axis = 0.5 * _atan2(s1, c1)
-    c, s = ops.cos(axis.v), ops.sin(axis.v)
-    skew = (c * c * c * mu[3, 0].v + 3.0 * c * c * s * mu[2, 1].v + 3.0 * c * s * s * mu[1, 2].v
-            + s * s * s * mu[0, 3].v)
-    alpha = axis.map(wrap_angle(ops.where(skew >= 0, axis.v, axis.v + math.pi)), 1.0)
+    if orientation == "complex":
+        # c / (mu20 + mu02)^(3/2): the argument of c, on a scale-free value (the floor of _atan2)
+        scale = spread * _sqrt(spread)
+        alpha = _atan2((mu[2, 1] + mu[0, 3]) / scale, (mu[3, 0] + mu[1, 2]) / scale)
+    else:
+        axis = 0.5 * _atan2(s1, c1)
+        c, s = ops.cos(axis.v), ops.sin(axis.v)
+        skew = (c * c * c * mu[3, 0].v + 3.0 * c * c * s * mu[2, 1].v + 3.0 * c * s * s * mu[1, 2].v
+                + s * s * s * mu[0, 3].v)
+        alpha = axis.map(wrap_angle(ops.where(skew >= 0, axis.v, axis.v + math.pi)), 1.0)
     return [an * xg, an * yg, an, px, py, alpha]
 
 
@@ -247,6 +272,10 @@ class DecoupledMoments(FeatureSet):
     ----------
     depth : float or None
         :math:`Z^*` of :math:`a_n`; None takes the mean of the goal depths.
+    orientation : {"complex", "axis"}
+        :math:`\alpha`: the argument of the centred complex moment :math:`c_{21}` (smooth, the
+        default) or Tahri & Chaumette's principal axis turned by the sign of :math:`\mu'_{30}`
+        (a jump of :math:`\pi` where that moment changes sign; module docstring).
     selection, weight
         As for every :class:`~mpcvs.features.base.FeatureSet`.
     """
@@ -254,9 +283,12 @@ class DecoupledMoments(FeatureSet):
     name = "moments-decoupled"
     needs = frozenset({"depth"})
 
-    def __init__(self, *, depth: float | None = None, selection: tuple[int, ...] | None = None,
-                 weight: float = 1.0):
+    def __init__(self, *, depth: float | None = None, orientation: str = "complex",
+                 selection: tuple[int, ...] | None = None, weight: float = 1.0):
         super().__init__(selection=selection, weight=weight)
+        if orientation not in ORIENTATIONS:
+            raise ConfigurationError(f"orientation = {orientation!r}: must be one of {ORIENTATIONS}")
+        self.orientation = orientation
         if depth is not None and (isinstance(depth, bool) or not isinstance(depth, (int, float))
                                   or not 0 < depth < float("inf")):
             raise ConfigurationError(f"depth = {depth!r}: must be a finite number > 0 or None")
@@ -276,12 +308,14 @@ class DecoupledMoments(FeatureSet):
     def value(self, view: View, goal: View) -> Any:
         ops = ops_for(view.x, view.y, goal.x, goal.z)
         self.dimension(view.n_points)
-        return ops.vector([j.v for j in decoupled_features(view, *self._goal(goal), jacobian=False)])
+        return ops.vector([j.v for j in decoupled_features(view, *self._goal(goal), jacobian=False,
+                                                          orientation=self.orientation)])
 
     def interaction(self, view: View, goal: View) -> Any:
         ops = ops_for(view.x, view.y, view.z, goal.x, goal.z)
         self.dimension(view.n_points)
-        return ops.matrix([j.d for j in decoupled_features(view, *self._goal(goal))])
+        return ops.matrix([j.d for j in decoupled_features(view, *self._goal(goal),
+                                                               orientation=self.orientation)])
 
     def error(self, s: Any, s_star: Any) -> Any:
         r""":math:`e = s - s^*` with :math:`\alpha - \alpha^*` wrapped into :math:`(-\pi, \pi]`."""
@@ -294,10 +328,11 @@ class DecoupledMoments(FeatureSet):
         return ops.vcat([d[i] for i in range(5)] + [wrap_angle(d[5])])
 
     def settings(self) -> dict[str, Any]:
-        return {**super().settings(), "depth": self.depth}
+        return {**super().settings(), "depth": self.depth, "orientation": self.orientation}
 
     def __repr__(self) -> str:
-        return f"DecoupledMoments(depth={self.depth!r}, selection={self.selection!r}, weight={self.weight!r})"
+        return (f"DecoupledMoments(depth={self.depth!r}, orientation={self.orientation!r}, "
+                f"selection={self.selection!r}, weight={self.weight!r})")
 
 
 register_feature("moments-decoupled", DecoupledMoments)
