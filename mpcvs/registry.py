@@ -139,7 +139,7 @@ register("ibvs-potential-desired", lambda **kw: PotentialFieldIBVS(interaction="
 register("stereo-ibvs", lambda baseline=0.1, **kw: IBVS(features=StereoPoints(baseline), **kw),
          "IBVS on the points seen by a stereo rig (seed 002): stacked L with the spatial motion transforms")
 
-_WEIGHT_FIELDS = ("feature", "terminal", "motion", "linear", "angular", "rate", "slack", "reference", "reference_gain")
+_WEIGHT_FIELDS = ("feature", "terminal", "motion", "component", "linear", "angular", "rate", "slack", "reference", "reference_gain")
 #: The weights whose default (None) is derived from the gain.
 _OPTIONAL_WEIGHTS = ("terminal", "reference_gain")
 

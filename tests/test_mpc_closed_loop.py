@@ -47,7 +47,8 @@ def test_classical_laws_on_a_rotation_about_the_optical_axis(seed002_camera):
 def test_local_mpc_at_horizon_one_commands_the_ibvs_direction(seed002_camera):
     """N = 1, negligible input weights, no bounds: the first twist is -(1/dt) L^+ e, parallel to IBVS."""
     sc = rotation_scenario(seed002_camera)
-    weights = MpcWeights(linear=1e-9, angular=1e-9, rate=0.0, terminal=1.0, motion=0.0, reference=False)
+    weights = MpcWeights(linear=1e-9, angular=1e-9, rate=0.0, terminal=1.0, motion=0.0, component=0.0,
+                         reference=False)
     mpc = mpcvs.simulate(sc, QpMpc(horizon=1, weights=weights), duration=0.05)
     ibvs = mpcvs.simulate(sc, mpcvs.IBVS(), duration=0.05)
     a, b = mpc.twist[0], ibvs.twist[0]

@@ -6,7 +6,7 @@ Given a prediction model (:mod:`mpcvs.mpc.models`), a horizon :math:`N`, the ser
 
 .. math::
     \min_{u_0..u_{N-1}} \frac{1}{k\,\Delta t^2}\Big(\sum_{k=1}^{N-1} q\,\|e_k - e^{ref}_k\|^2 + q_N \|e_N - e^{ref}_N\|^2
-      + \sum_{k=0}^{N-1} r_m\|L^* u_k\|^2\Big)
+      + \sum_{k=0}^{N-1} \big(r_m\|L^* u_k\|^2 + r_c \textstyle\sum_j \|L^*_j\|^2 u_{k,j}^2\big)\Big)
       + \sum_{k=0}^{N-1} \big(r_v\|v_k\|^2 + r_\omega\|\omega_k\|^2 + r_\Delta\|u_k - u_{k-1}\|^2\big)
       + \rho \sum_{k=1}^{N} \mathbf 1^T\sigma_k
 
@@ -14,7 +14,8 @@ subject to the model, :math:`|u_k| \le \bar u`, :math:`|u_k - u_{k-1}| \le \over
 and, at every predicted step :math:`k = 1..N`, the state constraints: each feature inside the image
 shrunk by the margin (pixels, through the controller's camera), each depth :math:`Z \ge z_{min}`,
 the camera position in the workspace box, and optionally :math:`e_N = 0`. The field-of-view
-constraint is on the projected points, whatever features are servoed. A soft state
+constraint is on the points the task names (:meth:`~mpcvs.features.task.Task.visibility`: the
+corners of an ellipse's bounding box, the projected target points by default). A soft state
 constraint gets one slack :math:`\sigma \ge 0` per group and step (shared by the rows of the group:
 an :math:`\ell_\infty` relaxation within the group, an exact :math:`\ell_1` penalty across steps;
 a small quadratic term :math:`10^{-4}\sigma^2` keeps the Hessian positive definite for active-set
@@ -24,7 +25,9 @@ QP solvers).
 with the number of features) and :math:`1/\Delta t^2` puts the cost on the scale of the error's
 change per period, which keeps the QP solvers' Hessian of order one. :math:`L^*` is the task's
 interaction matrix at the goal: :math:`r_m\|L^* u\|^2` prices a twist by the feature motion it
-causes, which makes the cost independent of the units of the twist. The controller's ``gain``
+causes, which makes the cost independent of the units of the twist; :math:`r_c` prices each twist
+component :math:`j` by the feature motion it causes alone (:math:`L^*_j` the j-th column), so that no
+direction of the twist is free (:class:`MpcWeights`, ``component``). The controller's ``gain``
 :math:`\lambda` (1/s) has the meaning of the classical laws' gain, :math:`a = e^{-\lambda\Delta t}`:
 
 * by default the prediction tracks the exponential reference :math:`e^{ref}_k = a^k e_0` of the
@@ -41,8 +44,9 @@ causes, which makes the cost independent of the units of the twist. The controll
 
 The problem is declared once through :class:`~mpcvs.mpc.declaration.OptimalControlProblem`
 (states ``"x"`` (the model's) and ``"previous_twist"``, control ``"twist"``, parameters ``"task"``,
-``"theta"``, ``"weights"``, outputs ``"features"``, ``"pixels"``, ``"depths"``, ``"position"``,
-residuals ``"feature_error"``, ``"feature_motion"``, ``"linear_speed"``, ``"angular_speed"``, ``"twist_change"``,
+``"theta"``, ``"weights"``, outputs ``"features"``, ``"pixels"``, ``"visibility"``, ``"depths"``, ``"position"``,
+residuals ``"feature_error"``, ``"feature_motion"``, ``"component_motion"``, ``"linear_speed"``,
+``"angular_speed"``, ``"twist_change"``,
 constraints ``"rate"``, ``"fov"``, ``"depth"``, ``"workspace"``, ``"terminal"``), and every
 transcription is derived from that declaration. To keep every constraint stage-wise (what Fatrop's
 structure detection needs), the model state is augmented to :math:`z_k = (x_k, u_{k-1}, \sigma_k)`
@@ -113,6 +117,16 @@ class MpcWeights:
         (:math:`\approx \text{motion}\cdot q/\lambda^2`) on :math:`\tfrac{1}{k\Delta t^2}\|L^*u_k\|^2`.
         With ``motion = 1`` and no reference the problem is the LQR whose closed loop has the
         rate :math:`\lambda` (module docstring); the default 1e-3 lets the reference set the rate.
+    component : float
+        Dimensionless price of each twist component by the feature motion it causes alone:
+        :math:`r_c = \text{component}\cdot q\,a\Delta t^2/(1-a)^2` on
+        :math:`\tfrac{1}{k\Delta t^2}\sum_j \|L^*_j\|^2 u_j^2`. Without it, the near-null directions of
+        :math:`L^*` (:math:`v_x \approx -Z\omega_y`, :math:`v_y \approx Z\omega_x` for features near
+        the optical axis) cost only the regularization below, and their second-order effect -- a
+        coning motion of the optical axis turns the camera about it -- is a cheaper way than
+        :math:`\omega_z` to follow a rotation: on polar points the solver answered the 160 degree
+        conundrum with a coning of 12 rad/s that changed direction every period (measured; the
+        threshold lies between 1e-6 and 1e-5, the default has a margin of 10 to 100).
     linear, angular : float
         :math:`r_v`, :math:`r_\omega` on the squared twist components (a small regularization:
         they keep the problem strictly convex when :math:`L^*` is rank deficient).
@@ -130,6 +144,7 @@ class MpcWeights:
     feature: float = 1.0
     terminal: float | None = None
     motion: float = 1e-3
+    component: float = 1e-4
     linear: float = 1e-6
     angular: float = 1e-6
     rate: float = 0.0
@@ -162,6 +177,7 @@ class MpcWeights:
         decay = 0.0 if not self.reference else math.exp(-(self.reference_gain or gain) * dt)
         return {"feature": q, "terminal": q / (1.0 - a) if self.terminal is None else self.terminal,
                 "motion": self.motion * q * a * dt ** 2 / (1.0 - a) ** 2,
+                "component": self.component * q * a * dt ** 2 / (1.0 - a) ** 2,
                 "linear": self.linear, "angular": self.angular, "rate": self.rate, "slack": self.slack,
                 "decay": decay}
 
@@ -178,9 +194,9 @@ class MpcWeights:
 #: The predictive controllers' default convergence rate :math:`\lambda` (1/s).
 DEFAULT_GAIN = 1.0
 #: The order of the problem's ``weights`` parameters.
-WEIGHT_ORDER = ("feature", "terminal", "motion", "linear", "angular", "rate", "slack", "decay")
+WEIGHT_ORDER = ("feature", "terminal", "motion", "component", "linear", "angular", "rate", "slack", "decay")
 #: The weights passed as square roots (residual scales).
-LEAST_SQUARES_WEIGHTS = WEIGHT_ORDER[:6]
+LEAST_SQUARES_WEIGHTS = WEIGHT_ORDER[:7]
 
 
 @dataclass(frozen=True)
@@ -244,6 +260,7 @@ class PredictiveProblem:
     structure : ProblemStructure
         What the problem is made of. User ``extensions`` are called in order after the standard
         declaration (module docstring). They see the outputs ``"pixels"`` (u, v per point),
+        ``"visibility"`` (u, v of the points the field-of-view constraint keeps in the image),
         ``"depths"``, ``"features"`` (normalized x, y per point), ``"task_error"`` (the servoed
         task's error), ``"position"`` (camera, world frame), the control ``"twist"``, the state
         ``"previous_twist"`` and the parameters ``"task"``, ``"theta"``, ``"weights"``; the
@@ -297,6 +314,10 @@ class PredictiveProblem:
         ocp.output("features", stack_points(view.x, view.y))
         ocp.output("task_error", error)
         ocp.output("pixels", ca.vertcat(*[ca.vertcat(pu[i], pv[i]) for i in range(n_points)]))
+        vx, vy = st.features.visibility(view)
+        vu, vv = normalized_to_pixel(vx, vy, sym.intrinsics_tuple)
+        self.n_visible = int(vx.numel())
+        ocp.output("visibility", ca.vertcat(*[ca.vertcat(vu[i], vv[i]) for i in range(self.n_visible)]))
         ocp.output("depths", view.z)
         ocp.output("position", model.position(x, self.model_theta, sym))
 
@@ -309,14 +330,17 @@ class PredictiveProblem:
         ocp.add_residual("feature_error",
                          lambda k: per_feature * w["feature" if k < horizon else "terminal"]
                          * (error - self.reference(k)), stages="states")
-        ocp.add_residual("feature_motion", per_feature * w["motion"]
-                         * (goal_interaction @ (u if to_twist is None else to_twist @ u)), stages="controls")
+        twist = u if to_twist is None else to_twist @ u
+        ocp.add_residual("feature_motion", per_feature * w["motion"] * (goal_interaction @ twist), stages="controls")
+        # each twist component priced by the feature motion it causes alone: no direction is free
+        column_norms = ca.sqrt(ca.fmax(ca.sum1(goal_interaction * goal_interaction), 1e-24)).T  # (a zero column)
+        ocp.add_residual("component_motion", per_feature * w["component"] * (column_norms * twist), stages="controls")
         for name, residual in model.control_residuals(u, w):
             ocp.add_residual(name, residual, stages="controls")
         ocp.add_residual("twist_change", w["rate"] * (u - previous), stages="controls")
         if self.has_rate:
             ocp.add_constraint("rate", u - previous, stages="controls")
-        state_rows = {"fov": ocp["pixels"], "depth": view.z, "workspace": ocp["position"], "terminal": error}
+        state_rows = {"fov": ocp["visibility"], "depth": view.z, "workspace": ocp["position"], "terminal": error}
         for name in ["fov", "depth"] + (["workspace"] if self.has_workspace else []) + \
                 (["terminal"] if self.has_terminal else []):
             ocp.add_constraint(name, state_rows[name], stages="terminal" if name == "terminal" else "states",
@@ -358,8 +382,8 @@ class PredictiveProblem:
         c = task.constraints
         cam = task.camera
         m = c.margin_px
-        fov_lo = np.tile([m, m], self.n)
-        fov_hi = np.tile([cam.width - m, cam.height - m], self.n)
+        fov_lo = np.tile([m, m], self.n_visible)
+        fov_hi = np.tile([cam.width - m, cam.height - m], self.n_visible)
         require(bool((fov_lo < fov_hi).all()), "constraints.margin_px", m, "leaves no image area")
         ocp = self.ocp
         ocp.set_bounds("twist", -task.control.bound, task.control.bound)
