@@ -264,3 +264,37 @@ def test_ibvs_on_the_ellipse_of_a_circle_servoes_the_ellipse(seed002_camera):
     assert run.meta["outcome"] == "time_limit"
     assert np.isfinite(run.twist).all() and (run.status[:-1] == mpcvs.Status.OK).all()
     assert run.meta["features"][0]["shape"]["kind"] == "circle"
+
+
+def test_the_law_inverts_the_rank_three_matrix_of_a_sphere_in_its_compiled_step(seed002_camera):
+    """The ellipse of a sphere declares its structural rank (3 of 5 rows): the compiled step's
+    full-rank factorization gives numpy's pseudo-inverse twist (to 1e-9) and reports ok; a matrix
+    with a further rank loss, or of another rank than declared, is reported (ratio 0)."""
+    from mpcvs.controller import Observation
+    from mpcvs.laws.proportional import known_rank_solve
+
+    target = mpcvs.circle_target(0.05, 4)
+    feature = EllipseFeatures(Sphere(radius=0.05))
+    scenario = mpcvs.Scenario(name="sphere", camera=seed002_camera, target_points=target,
+                              initial_pose=mpcvs.pose([0.05, -0.04, 0.9]), desired_pose=mpcvs.pose([0, 0, 0.6]))
+    law = mpcvs.IBVS(features=feature, gain=0.7)
+    law.reset(scenario.servo_task(seed002_camera))
+    rng = np.random.default_rng(11)
+    for _ in range(20):
+        cMo = mpcvs.pose(rng.uniform([-0.1, -0.1, 0.4], [0.1, 0.1, 1.2]), rpy_deg=rng.uniform(-30, 30, 3))
+        points = transform_points(cMo, target)
+        command = law.step(Observation(time=0.0, pixels=seed002_camera.project(points), depths=points[:, 2],
+                                       cMo=cMo, points=points, wMc=pose_inverse(cMo), previous_control=np.zeros(6)))
+        assert command.status == mpcvs.Status.OK
+        L = feature.interaction(pose_view(cMo), None)
+        expected = -0.7 * np.linalg.pinv(L, rcond=1e-9) @ law.last_error
+        np.testing.assert_allclose(command.control, expected, rtol=0, atol=1e-9 * np.abs(expected).max())
+    l_hat, e = ca.SX.sym("L", 5, 6), ca.SX.sym("e", 5)
+    solve = ca.Function("solve", [l_hat, e], list(known_rank_solve(l_hat, feature.independent_rows(4), e)))
+    L = feature.interaction(pose_view(mpcvs.pose([0.02, 0.01, 0.7])), None)
+    direction, ratio = solve(L, np.arange(5.0))
+    assert float(ratio) > 1e-3
+    rank_two = L.copy()
+    rank_two[2] = rank_two[4] = rank_two[0] + rank_two[1]   # the rows of (x_g, y_g, n20 + n02) dependent
+    assert float(solve(rank_two, np.arange(5.0))[1]) < 1e-6
+    assert float(solve(rng.normal(size=(5, 6)), np.arange(5.0))[1]) == 0.0   # rank 5, not the declared 3

@@ -28,9 +28,9 @@ def test_ellipse_scenarios_servo_the_true_ellipse_to_its_goal(problems_dir, name
     errors = [np.abs(feature.shape.ellipse(pose_inverse(wMc)) - goal).max() for wMc in run.wMc]
     assert errors[-1] < 1e-3 * errors[0] if name == "circle-ellipse" else errors[-1] < 3e-3 * errors[0]
     assert run.meta["outcome"] == "time_limit"  # the features leave degrees of freedom free
-    # a sphere's image has 3 degrees of freedom: the 5 x 6 matrix has rank 3, reported at every step
-    expected = mpcvs.Status.OK if name == "circle-ellipse" else mpcvs.Status.SINGULAR
-    assert (run.status[:-1] == expected).all()
+    # a sphere's image has 3 degrees of freedom: its 5 x 6 matrix has the rank 3 the feature declares,
+    # which the compiled step inverts at that rank (ok, not a singularity)
+    assert (run.status[:-1] == mpcvs.Status.OK).all()
 
 
 def test_the_circle_scenario_samples_the_contour(problems_dir):

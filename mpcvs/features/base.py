@@ -112,6 +112,21 @@ class FeatureSet(ABC):
         """:math:`s^*`: the value at the goal."""
         return self.value(goal, goal)
 
+    def independent_rows(self, n_points: int) -> np.ndarray | None:
+        r"""When the structural rank :math:`r` of :math:`L_s` is below :math:`\min(k, 6)` (the
+        ellipse of a sphere: :math:`r = 3` of 5 rows), a matrix :math:`C` (r x k) combining the
+        components into :math:`r` whose rows of :math:`C L_s` are linearly independent and span the
+        row space of :math:`L_s` at every regular view; None (the default) when the rows of
+        :math:`L_s` are independent. The proportional law uses it to invert :math:`L_s` at its known
+        rank in its compiled step (:mod:`mpcvs.laws.proportional`)."""
+        return None
+
+    def visibility(self, view: View) -> tuple[Any, Any] | None:
+        """Normalized image coordinates ``(x, y)`` of the points the predictive controllers keep
+        inside the image (their field-of-view constraint); None (the default): the target's points
+        of ``view``. Numbers or symbols."""
+        return None
+
     def rows(self, n_points: int) -> tuple[int, ...]:
         """The selected components, checked against the dimension."""
         k = self.dimension(n_points)

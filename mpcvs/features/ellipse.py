@@ -244,8 +244,10 @@ class EllipseFeatures(FeatureSet):
     view (``needs = {"pose"}``: the pose estimator of the classical laws, the predicted pose of the
     global model of the predictive controllers), so the feature is the projection of the geometry,
     written once (:meth:`Circle.conic`, :meth:`Sphere.conic`). The field-of-view constraint of the
-    predictive controllers is on the target's points: give the circle's contour as target points
-    (``[target] shape = "circle"``), or markers on the sphere.
+    predictive controllers keeps the corners of the ellipse's bounding box in the image
+    (:meth:`visibility`: the whole contour, not the target's points); the target's points (the
+    circle's contour, ``[target] shape = "circle"``, or markers on the sphere) give the pose
+    estimate. :meth:`independent_rows` declares the rank 3 of a sphere's matrix.
 
     Parameters
     ----------
@@ -275,6 +277,25 @@ class EllipseFeatures(FeatureSet):
         ops = ops_for(view.cMo)
         s = conic_ellipse(self.shape.conic(view.cMo))
         return ops.matrix(ellipse_interaction_rows(*s, *self.shape.plane(view.cMo)))
+
+    def independent_rows(self, n_points: int) -> np.ndarray | None:
+        r"""The ellipse of a sphere fixes only the direction and distance of its centre: :math:`L_s`
+        has rank 3, spanned by the rows of :math:`(x_g, y_g, n_{20} + n_{02})` (ViSP servoes a sphere
+        on 3 features too); a circle's five rows are independent (None)."""
+        if isinstance(self.shape, Sphere):
+            return np.array([[1.0, 0, 0, 0, 0], [0, 1.0, 0, 0, 0], [0, 0, 1.0, 0, 1.0]])
+        return None
+
+    def visibility(self, view: View) -> tuple[Any, Any]:
+        r"""The corners of the bounding box of the ellipse,
+        :math:`(x_g \pm 2\sqrt{n_{20}},\ y_g \pm 2\sqrt{n_{02}})`: the region
+        :math:`u^T S u \le 1` reaches :math:`\pm\sqrt{(S^{-1})_{11}}` along x, and
+        :math:`S^{-1} = 4 N` (module docstring), so the box of the contour (the limb of a sphere, the
+        circle) is exact."""
+        ops = ops_for(view.cMo)
+        xg, yg, n20, _, n02 = conic_ellipse(self.shape.conic(view.cMo))
+        dx, dy = 2.0 * ops.sqrt(ops.fmax(n20, CONIC_FLOOR)), 2.0 * ops.sqrt(ops.fmax(n02, CONIC_FLOOR))
+        return (ops.vector([xg - dx, xg + dx, xg + dx, xg - dx]), ops.vector([yg - dy, yg - dy, yg + dy, yg + dy]))
 
     def settings(self) -> dict[str, Any]:
         kind = "circle" if isinstance(self.shape, Circle) else "sphere"

@@ -75,6 +75,34 @@ class Task:
         """The stacked, selected and weighted interaction matrix :math:`L` (k x 6)."""
         return self._stack([f.interaction(view, goal) for f in self.features], view)
 
+    def independent_rows(self, n_points: int) -> np.ndarray | None:
+        """:meth:`FeatureSet.independent_rows` of the stacked task: the sets' matrices block by
+        block (the identity for a set that declares none or has a selection), None when no set
+        declares one."""
+        blocks = [f.independent_rows(n_points) if f.selection is None else None for f in self.features]
+        if all(b is None for b in blocks):
+            return None
+        out = [np.eye(len(f.rows(n_points))) if b is None else np.asarray(b, dtype=float)
+               for f, b in zip(self.features, blocks)]
+        combined = np.zeros((sum(b.shape[0] for b in out), sum(b.shape[1] for b in out)))
+        r = c = 0
+        for b in out:
+            combined[r:r + b.shape[0], c:c + b.shape[1]] = b
+            r, c = r + b.shape[0], c + b.shape[1]
+        return combined
+
+    def visibility(self, view: View) -> tuple[Any, Any]:
+        """Normalized coordinates of the points the task keeps in view: those the feature sets
+        name (:meth:`FeatureSet.visibility`), and the target's points of ``view`` when a set names
+        none."""
+        ops = ops_for(view.x, view.z, view.cMo)
+        named = [f.visibility(view) for f in self.features]
+        xs = [v[0] for v in named if v is not None]
+        ys = [v[1] for v in named if v is not None]
+        if any(v is None for v in named):
+            xs, ys = [view.x] + xs, [view.y] + ys
+        return (xs[0], ys[0]) if len(xs) == 1 else (ops.vcat(xs), ops.vcat(ys))
+
     def settings(self) -> list[dict[str, Any]]:
         return [f.settings() for f in self.features]
 

@@ -16,6 +16,9 @@ step is one CasADi Function built from the task's expressions and compiled to C 
 (:mod:`mpcvs.compiled`); its inputs are written by name into preallocated buffers, so a step makes
 no Python-to-CasADi call. A rank-deficient :math:`\widehat L` is reported as
 ``singular_interaction`` and answered with the minimum-norm least-squares twist of a truncated SVD;
+a structural rank below :math:`\min(k, 6)` that the task declares (the ellipse of a sphere,
+:meth:`~mpcvs.features.base.FeatureSet.independent_rows`) is not a singularity: the compiled step
+inverts :math:`\widehat L` at that rank (:func:`known_rank_solve`) and reports ``ok``;
 a point estimated at :math:`\hat Z \le 0`, an unusable pose estimate or a point that is not visible
 is reported as ``invalid_input`` with a zero twist.
 """
@@ -36,7 +39,7 @@ from ..features.points import INTERACTION_CHOICES, Interaction, interaction_esti
 from ..features.task import Task, as_task
 from .common import AdaptiveGain, LawOptions, proportional_twist
 
-__all__ = ["ProportionalLaw", "law_step_function", "INVERSION_CHOICES", "DEPTH_CHOICES"]
+__all__ = ["ProportionalLaw", "law_step_function", "known_rank_solve", "INVERSION_CHOICES", "DEPTH_CHOICES"]
 
 Inversion = Literal["pinv", "inverse", "transpose"]
 INVERSION_CHOICES = ("pinv", "inverse", "transpose")
@@ -70,9 +73,12 @@ def law_step_function(features: Task, n_points: int, interaction: Interaction, i
     l_hat = interaction_estimate(interaction, features.interaction(view.with_depths(current_depths), goal),
                                  features.interaction(goal, goal))
     smoothed = error - e0 * decay
+    combine = features.independent_rows(n) if interaction != "mean" else None
     if inversion == "transpose":
         direction = l_hat.T @ smoothed
         ratio = ca.SX(1.0)
+    elif combine is not None and combine.shape[0] < min(k, 6):
+        direction, ratio = known_rank_solve(l_hat, combine, smoothed)
     elif k >= 6:
         q, r = ca.qr(l_hat)  # least squares: L = QR, d = R^-1 Q^T e
         direction = ca.solve(r, q.T @ smoothed) if inversion == "pinv" else ca.solve(l_hat, smoothed)
@@ -95,6 +101,29 @@ def law_step_function(features: Task, n_points: int, interaction: Interaction, i
         ["gain", "bound", "e0", "decay", "pixels", "depths", "cMo", "desired_pixels", "desired_depths",
          "cdMo", "intrinsics"],
         ["twist", "error", "interaction", "check"])
+
+
+def known_rank_solve(l_hat: ca.SX, combine: np.ndarray, e: ca.SX) -> tuple[ca.SX, ca.SX]:
+    r""":math:`\widehat L^{+} e` of a matrix of known rank :math:`r` (module docstring), and the
+    rank ratio of the step's ``check``.
+
+    With :math:`G = C \widehat L` (r x 6, full row rank: ``combine`` is :math:`C`, from
+    :meth:`~mpcvs.features.base.FeatureSet.independent_rows`) and :math:`F = \widehat L G^{+}`
+    (k x r, full column rank), :math:`\widehat L = F G` is a full-rank factorization, so
+    :math:`\widehat L^{+} = G^{+} F^{+}` (Ben-Israel & Greville, *Generalized Inverses*, ch. 1).
+    Through :math:`G^T = Q_G R_G` and :math:`F = Q_F R_F`:
+    :math:`\widehat L^{+} e = Q_G R_G^{-T} R_F^{-1} Q_F^T e`. The ratio is the smaller of the
+    diagonal ratios of :math:`R_G` and :math:`R_F` (a further rank loss), and 0 when
+    :math:`\lVert \widehat L - F G\rVert_F > 10^{-6} \lVert \widehat L\rVert_F` (the rank is not
+    the declared one): then the law falls back to the truncated SVD and reports it."""
+    qg, rg = ca.qr((ca.DM(combine) @ l_hat).T)
+    f = ca.solve(rg, (l_hat @ qg).T).T
+    qf, rf = ca.qr(f)
+    direction = qg @ ca.solve(rg.T, ca.solve(rf, qf.T @ e))
+    dg, df = ca.fabs(ca.diag(rg)), ca.fabs(ca.diag(rf))
+    ratio = ca.fmin(ca.mmin(dg) / ca.mmax(dg), ca.mmin(df) / ca.mmax(df))
+    mismatch = ca.norm_fro(l_hat - f @ rg.T @ qg.T) > 1e-6 * ca.norm_fro(l_hat)
+    return direction, ca.if_else(mismatch, 0.0, ratio)
 
 
 class ProportionalLaw(Controller):
