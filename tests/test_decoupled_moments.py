@@ -92,7 +92,7 @@ def complex_argument(cMo: np.ndarray) -> float:
 
 
 def test_the_complex_orientation_is_the_argument_of_the_centred_complex_moment_and_turns_with_the_image():
-    feature, goal = DecoupledMoments(), view_of(GOAL)
+    feature, goal = DecoupledMoments(orientation="complex"), view_of(GOAL)
     rng = np.random.default_rng(7)
     for _ in range(5):
         cMo = mpcvs.pose(rng.uniform([-0.1, -0.1, 0.5], [0.1, 0.1, 1.0]), rpy_deg=rng.uniform(-30, 30, 3))
@@ -117,8 +117,9 @@ def test_the_plane_is_fitted_from_the_depths():
     np.testing.assert_allclose(object_plane(view), [0, 0, 1 / 0.8], atol=1e-12)
 
 
-def test_the_casadi_path_equals_the_numpy_path():
-    feature = DecoupledMoments()
+@pytest.mark.parametrize("orientation", ["axis", "complex"])
+def test_the_casadi_path_equals_the_numpy_path(orientation):
+    feature = DecoupledMoments(orientation=orientation)
     x, y, z = (ca.SX.sym(name, 5) for name in "xyz")
     xd, yd, zd = (ca.SX.sym(name + "d", 5) for name in "xyz")
     view, goal = View(x, y, z, ca.SX.sym("c", 4, 4)), View(xd, yd, zd, ca.SX.sym("cd", 4, 4))
@@ -132,8 +133,9 @@ def test_the_casadi_path_equals_the_numpy_path():
         np.testing.assert_allclose(np.asarray(L), feature.interaction(v, g), rtol=0, atol=1e-11)
 
 
-def test_a_parallel_plane_gives_the_block_triangular_matrix_of_tahri_and_chaumette():
-    L = DecoupledMoments().interaction(view_of(mpcvs.pose([0.02, -0.01, 0.6], rpy_deg=[0, 0, 70])), view_of(GOAL))
+@pytest.mark.parametrize("orientation", ["axis", "complex"])
+def test_a_parallel_plane_gives_the_block_triangular_matrix_of_tahri_and_chaumette(orientation):
+    L = DecoupledMoments(orientation=orientation).interaction(view_of(mpcvs.pose([0.02, -0.01, 0.6], rpy_deg=[0, 0, 70])), view_of(GOAL))
     np.testing.assert_allclose(L[:3, :3], -np.eye(3), atol=1e-12)   # translations: -I
     np.testing.assert_allclose(L[3:, :3], 0.0, atol=1e-12)          # invariants and alpha: no v
     np.testing.assert_allclose(L[3:5, 5], 0.0, atol=1e-12)          # P_x, P_y: no w_z
@@ -173,9 +175,10 @@ def coupling(run: mpcvs.Run, depth: float = 0.6) -> tuple[float, float]:
             float(np.max(np.linalg.norm(twist[moving, 3:5], axis=1) / wz)))
 
 
-def test_moment_ibvs_decouples_a_160_degree_rotation_about_the_optical_axis(seed002_camera):
+@pytest.mark.parametrize("orientation", ["axis", "complex"])
+def test_moment_ibvs_decouples_a_160_degree_rotation_about_the_optical_axis(seed002_camera, orientation):
     roll = scenario(seed002_camera, mpcvs.pose([0, 0, 0.6], rpy_deg=[0, 0, 160]))
-    decoupled = mpcvs.simulate(roll, mpcvs.IBVS(features=DecoupledMoments(), gain=1.0))
+    decoupled = mpcvs.simulate(roll, mpcvs.IBVS(features=DecoupledMoments(orientation=orientation), gain=1.0))
     assert decoupled.converged
     v_ratio, w_ratio = coupling(decoupled)
     assert v_ratio < 1e-6 and w_ratio < 1e-6

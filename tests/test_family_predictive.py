@@ -24,9 +24,11 @@ def shortened(scenario: mpcvs.Scenario, duration: float, **changes) -> mpcvs.Sce
 
 
 def test_nmpc_on_the_smooth_moment_orientation_converges_on_the_conundrum(problems_dir):
-    """Measured: converged at 3.85 s, 77 of 77 solves ok, no retreat. With the half-turn-switched
-    axis the objective jumps along the prediction and the first solves all fail."""
+    """The scenario servoes the complex-moment orientation. Measured: converged at 3.85 s, every
+    solve ok, no retreat. With the half-turn-switched axis the objective jumps along the prediction
+    and the first solves all fail."""
     scenario = mpcvs.load_scenario(problems_dir / "moments-decoupled-160.toml")
+    assert scenario.features[0].orientation == "complex"
     run = mpcvs.simulate(shortened(scenario, 6.0), mpcvs.Nmpc(solver="ipopt", gain=2.0))
     metrics = mpcvs.compute_metrics(run)
     assert run.converged and metrics.time_to_converge < 4.5

@@ -64,7 +64,9 @@ def test_first_twist_is_the_classical_one_at_the_rate_of_the_gain(seed002_camera
     """Local model with the constant L at the goal, N = 1, default weights: the plan tracks
     e_1 = a e_0, so the first twist is -(1 - a)/dt L*^+ e_0, IBVS (desired L) with the gain
     (1 - a)/dt ~ lambda, shortened by the price on the motion: y = L u minimizes
-    q_N |(1 - a) e_0 + dt y|^2 + r_m |y|^2, so y = -(1 - a)/dt e_0 q_N dt^2 / (q_N dt^2 + r_m)."""
+    q_N |(1 - a) e_0 + dt y|^2 + r_m |y|^2, so y = -(1 - a)/dt e_0 q_N dt^2 / (q_N dt^2 + r_m); with
+    the price r_c sum_j |L_j|^2 u_j^2 on each component, u solves the normal equations
+    (q_N dt^2 L^T L + r_m L^T L + r_c D^2) u = -q_N dt (1 - a) L^T e_0, D_jj = |L_j|."""
     sc = small_displacement(seed002_camera)
     gain, dt = 1.5, sc.simulation.dt
     mpc = mpcvs.simulate(sc, QpMpc(horizon=1, interaction="desired", gain=gain, solver="daqp"), duration=dt)
@@ -75,7 +77,13 @@ def test_first_twist_is_the_classical_one_at_the_rate_of_the_gain(seed002_camera
     shortening = w["terminal"] * dt ** 2 / (w["terminal"] * dt ** 2 + w["motion"])
     assert 0.98 < shortening < 1.0
     expected = -(1 - math.exp(-gain * dt)) / dt * shortening * np.linalg.pinv(goal_l) @ e0
-    np.testing.assert_allclose(mpc.twist[0], expected, rtol=1e-4, atol=1e-4 * np.abs(expected).max())
+    # the component price turns it slightly from the IBVS twist (measured: cosine 0.9975, 0.967 of its norm)
+    cosine = mpc.twist[0] @ expected / (np.linalg.norm(mpc.twist[0]) * np.linalg.norm(expected))
+    assert cosine > 0.99 and 0.95 < np.linalg.norm(mpc.twist[0]) / np.linalg.norm(expected) < 1.0
+    normal = (w["terminal"] * dt ** 2 + w["motion"]) * goal_l.T @ goal_l + \
+        w["component"] * np.diag((goal_l ** 2).sum(0))
+    exact = np.linalg.solve(normal, -w["terminal"] * dt * (1 - math.exp(-gain * dt)) * goal_l.T @ e0)
+    np.testing.assert_allclose(mpc.twist[0], exact, rtol=1e-4, atol=1e-4 * np.abs(exact).max())
 
 
 @pytest.mark.parametrize("horizon", [1, 4, 10])

@@ -33,7 +33,7 @@ servoing of planar objects", IEEE T-RO 21(6), non-symmetric objects):
 :math:`a = m_{00}`, :math:`a_n = Z^*\sqrt{a^*/a}`, :math:`x_n = a_n x_g`, :math:`y_n = a_n y_g`,
 :math:`\alpha` a full-turn orientation (``orientation``):
 
-* ``"complex"`` (the default): the argument of the centred complex moment
+* ``"complex"``: the argument of the centred complex moment
   :math:`c_{21} = \iint (z - z_g)^2\,\overline{(z - z_g)}\,dA = (\mu_{30} + \mu_{12}) +
   i(\mu_{21} + \mu_{03})` (:math:`z = x + iy`; complex moments: Y. S. Abu-Mostafa and D. Psaltis,
   "Recognitive aspects of moment invariants", IEEE T-PAMI 6(6), 1984; J. Flusser, "On the
@@ -43,8 +43,12 @@ servoing of planar objects", IEEE T-RO 21(6), non-symmetric objects):
   turns exactly with the image (the same sign as the principal axis; a constant, object-dependent
   offset from it), and it is smooth wherever :math:`c_{21} \ne 0` (a non-symmetric object). The
   ``atan2`` runs on :math:`c_{21}/(\mu_{20} + \mu_{02})^{3/2}` (the same argument, scale-free for
-  the guard of its derivative); its jump of :math:`2\pi` is removed by the wrapped error;
-* ``"axis"``: Tahri & Chaumette's orientation of the principal axis
+  the guard of its derivative); its jump of :math:`2\pi` is removed by the wrapped error. It is
+  the orientation for the predictive controllers. It depends more on a tilt than the axis does,
+  which moves the classical law's false equilibria (the invariants take their goal values at
+  other tilts too): from the general motion of notebook 07 at a gain of 2/s the classical law
+  stops at another pose with it (camera 0.19 m off), and converges with ``"axis"`` (measured);
+* ``"axis"`` (the default): Tahri & Chaumette's orientation of the principal axis
   :math:`\tfrac12\operatorname{atan2}(2\mu_{11}, \mu_{20} - \mu_{02})` turned by :math:`\pi` when the
   third-order moment along that axis, :math:`\mu'_{30} = \sum_k \binom 3k \cos^{3-k}\alpha\,
   \sin^k\alpha\; \mu_{3-k,k}`, is negative (Chaumette 2004, sec. V: the axis alone is defined
@@ -91,7 +95,7 @@ from .base import FeatureSet, View, register_feature, wrap_angle
 from .moments import AREA_FLOOR, INERTIA_FLOOR
 
 #: The choices of the orientation feature :math:`\alpha` (module docstring).
-ORIENTATIONS = ("complex", "axis")
+ORIENTATIONS = ("axis", "complex")
 
 __all__ = ["ORIENTATIONS", "TwistJet", "raw_moments", "moment_interaction", "object_plane", "decoupled_features",
            "DecoupledMoments"]
@@ -224,7 +228,7 @@ def _centred(m: dict[tuple[int, int], TwistJet], xg: TwistJet, yg: TwistJet, p: 
 
 
 def decoupled_features(view: View, z_star: Any, a_star: Any, jacobian: bool = True,
-                       orientation: str = "complex") -> list[TwistJet]:
+                       orientation: str = "axis") -> list[TwistJet]:
     r""":math:`(x_n, y_n, a_n, P_x, P_y, \alpha)` of ``view`` with their twist derivatives (the rows of
     :math:`L_s`; zero when ``jacobian`` is False), for the goal's :math:`Z^*` and area :math:`a^*`;
     ``orientation`` chooses :math:`\alpha` (``"complex"`` or ``"axis"``, module docstring)."""
@@ -272,10 +276,11 @@ class DecoupledMoments(FeatureSet):
     ----------
     depth : float or None
         :math:`Z^*` of :math:`a_n`; None takes the mean of the goal depths.
-    orientation : {"complex", "axis"}
-        :math:`\alpha`: the argument of the centred complex moment :math:`c_{21}` (smooth, the
-        default) or Tahri & Chaumette's principal axis turned by the sign of :math:`\mu'_{30}`
-        (a jump of :math:`\pi` where that moment changes sign; module docstring).
+    orientation : {"axis", "complex"}
+        :math:`\alpha`: Tahri & Chaumette's principal axis turned by the sign of :math:`\mu'_{30}`
+        (the default; a jump of :math:`\pi` where that moment changes sign, which breaks the
+        predictive controllers' problem) or the argument of the centred complex moment
+        :math:`c_{21}` (smooth: for the predictive controllers; module docstring).
     selection, weight
         As for every :class:`~mpcvs.features.base.FeatureSet`.
     """
@@ -283,7 +288,7 @@ class DecoupledMoments(FeatureSet):
     name = "moments-decoupled"
     needs = frozenset({"depth"})
 
-    def __init__(self, *, depth: float | None = None, orientation: str = "complex",
+    def __init__(self, *, depth: float | None = None, orientation: str = "axis",
                  selection: tuple[int, ...] | None = None, weight: float = 1.0):
         super().__init__(selection=selection, weight=weight)
         if orientation not in ORIENTATIONS:

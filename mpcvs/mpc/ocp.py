@@ -126,7 +126,11 @@ class MpcWeights:
         coning motion of the optical axis turns the camera about it -- is a cheaper way than
         :math:`\omega_z` to follow a rotation: on polar points the solver answered the 160 degree
         conundrum with a coning of 12 rad/s that changed direction every period (measured; the
-        threshold lies between 1e-6 and 1e-5, the default has a margin of 10 to 100).
+        threshold lies between 1e-6 and 1e-5). The default 1e-5 keeps the rest of the behaviour close
+        (near the goal it turns the first twist of points by about 4 degrees from IBVS's); 3e-5
+        already changes the terminal-constraint and QP back-end results of the test suite. On the
+        pentagon of notebook 07 a slower coning remains at 1e-5; 1e-4 removes it, at the price of a
+        slower convergence of the near-null directions on a general motion (7.7 s against 3.2 s).
     linear, angular : float
         :math:`r_v`, :math:`r_\omega` on the squared twist components (a small regularization:
         they keep the problem strictly convex when :math:`L^*` is rank deficient).
@@ -144,7 +148,7 @@ class MpcWeights:
     feature: float = 1.0
     terminal: float | None = None
     motion: float = 1e-3
-    component: float = 1e-4
+    component: float = 1e-5
     linear: float = 1e-6
     angular: float = 1e-6
     rate: float = 0.0
