@@ -1,4 +1,4 @@
-r"""A declarative discrete-time optimal control problem and its two transcriptions.
+r"""A declarative discrete-time optimal control problem and its transcriptions.
 
 An :class:`OptimalControlProblem` is declared by name (after rockit's ``Ocp`` and do-mpc's model):
 state parts :math:`x^{(i)}`, control parts :math:`u^{(j)}`, parameters :math:`p` shared by all
@@ -19,7 +19,7 @@ penalty, :math:`\epsilon` = :data:`SLACK_QUADRATIC`); its rows become
 :math:`c + \sigma \ge \underline c` and :math:`c - \sigma \le \overline c`. The augmented state is
 :math:`z = (x^{(1)}, x^{(2)}, \dots, \sigma)`, the control :math:`w = (u^{(1)}, \dots, w^\sigma)`.
 
-Two transcriptions are derived from the one declaration:
+The transcriptions are derived from the one declaration:
 
 * :meth:`OptimalControlProblem.nlp` -- multiple shooting in stage order
   :math:`(z_0, w_0, z_1, \dots, z_N)` (Fatrop's structure detection): :math:`z_0` fixed by its
@@ -28,7 +28,10 @@ Two transcriptions are derived from the one declaration:
 * :meth:`OptimalControlProblem.condensed_qp` -- single shooting over the controls, linearized at a
   reference plan :math:`W_r`: Gauss-Newton Hessian :math:`2 J_r^T J_r`, gradient
   :math:`2 J_r^T (r - J_r W_r) + \nabla \ell`, rows :math:`A = (J_c; I)` and offsets
-  :math:`c(W_r) - J_c W_r` (OSQP's form).
+  :math:`c(W_r) - J_c W_r` (OSQP's form);
+* :meth:`OptimalControlProblem.sparse_qp_expressions` -- the multiple-shooting NLP linearized at the
+  states rolled out over :math:`W_r`, the states kept as variables: the same QP, sparse
+  (:mod:`mpcvs.mpc.sparse_qp`).
 
 Example
 -------
@@ -55,6 +58,7 @@ import numpy as np
 
 from ..errors import ConfigurationError
 from .condensing import SingleShooting
+from .sparse_qp import SparseQp
 
 __all__ = ["SLACK_QUADRATIC", "STAGE_SETS", "OptimalControlProblem"]
 
@@ -78,7 +82,7 @@ class _Term:
     size: int | None = None  # rows of a constraint (the same at every stage)
 
 
-class OptimalControlProblem(SingleShooting):
+class OptimalControlProblem(SingleShooting, SparseQp):
     """A discrete-time OCP declared by name (module docstring), transcribed on demand.
 
     Parameters
@@ -389,8 +393,8 @@ class OptimalControlProblem(SingleShooting):
     def nlp(self) -> dict[str, Any]:
         """The multiple-shooting NLP in stage order (built once, then cached).
 
-        Returns ``x, p, f, g`` (for ``casadi.nlpsol``), the stacked ``residual`` (``f`` is its
-        squared norm plus the linear costs), ``equality`` (a flag per row of ``g``), ``z_index[k]``
+        Returns ``x, p, f, g`` (for ``casadi.nlpsol``), the stacked ``residual`` and the sum of the
+        ``linear`` costs (``f`` is the residual's squared norm plus the linear costs), ``equality`` (a flag per row of ``g``), ``z_index[k]``
         and ``w_index[k]`` (positions of the variables; ``z_all``, ``w_all`` all of them),
         ``groups[k]`` (rows of stage k by name: ``"dynamics"`` and each constraint), and
         ``shift_x``, ``shift_g``: index maps shifting a primal or dual vector by one stage (the
@@ -442,7 +446,7 @@ class OptimalControlProblem(SingleShooting):
                     shift_g[idx] = source[name]
         residual = ca.vertcat(*residuals)
         cache["nlp"] = {"x": ca.vertcat(*variables), "p": p, "f": cost + ca.sumsqr(residual),
-                        "g": ca.vertcat(*rows), "residual": residual, "equality": equality,
+                        "g": ca.vertcat(*rows), "residual": residual, "linear": cost, "equality": equality,
                         "z_index": z_index, "w_index": w_index, "groups": groups,
                         "z_all": np.concatenate(z_index), "w_all": np.concatenate(w_index),
                         "shift_x": lambda v: v[shift_x], "shift_g": lambda v: v[shift_g]}

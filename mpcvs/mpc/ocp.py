@@ -47,14 +47,16 @@ constraints ``"rate"``, ``"fov"``, ``"depth"``, ``"workspace"``, ``"terminal"``)
 transcription is derived from that declaration. To keep every constraint stage-wise (what Fatrop's
 structure detection needs), the model state is augmented to :math:`z_k = (x_k, u_{k-1}, \sigma_k)`
 and the control to :math:`w_k = (u_k, \sigma_{k+1})`: the previous twist and the slacks are states
-driven by the control. Two transcriptions follow:
+driven by the control. The transcriptions follow:
 
 * :meth:`PredictiveProblem.nlp_layout` -- multiple shooting, variables in stage order
   :math:`(z_0, w_0, z_1, \dots, z_N)`, the initial state fixed by its bounds, dynamics rows
   :math:`z_{k+1} - F(z_k, w_k) = 0`; solved by IPOPT or Fatrop (:mod:`mpcvs.mpc.nmpc`);
 * :meth:`PredictiveProblem.condensed_qp` -- single shooting over the controls, linearized at a
   reference plan (Gauss-Newton Hessian of the least-squares cost, linearized constraints): the QP
-  of :mod:`mpcvs.mpc.qp`, exact for the linear (desired-L) local model.
+  of :mod:`mpcvs.mpc.qp`, exact for the linear (desired-L) local model;
+* :meth:`PredictiveProblem.sparse_qp` -- the same QP with the predicted states kept as variables
+  (the multiple-shooting NLP linearized at the rolled-out plan): sparse, for OSQP.
 
 Users add terms without editing mpcvs through ``extensions``: callables that receive the
 declaration after the standard terms, e.g. a floor under the predicted camera::
@@ -456,3 +458,25 @@ class PredictiveProblem:
         the bounds of the controls last."""
         self._set_bounds(task)
         return self.ocp.qp_row_bounds(control_horizon)
+
+    def sparse_qp(self) -> ca.Function:
+        """The same QP as :meth:`condensed_qp` (full control horizon), the predicted states kept as
+        variables (:mod:`mpcvs.mpc.sparse_qp`): ``(observation, plan_ref, task, weights) ->
+        (P, q, A, offset, point)``, with ``point`` the reference in the QP's variables (the plan
+        and the states it gives) and the controls at :meth:`sparse_qp_plan_index`."""
+        sym = self.sym
+        z0, theta = self.initial_function()(sym.observation, sym.task)
+        plan, (p_upper, grad, a, offset, point) = self.ocp.sparse_qp_expressions(
+            z0, ca.vertcat(sym.task, theta, self.weights))
+        return ca.Function("mpc_sparse_qp", [sym.observation, plan, sym.task, self.weights],
+                           [p_upper, ca.densify(grad), a, ca.densify(offset), ca.densify(point)],
+                           ["observation", "plan", "task", "weights"], ["P", "q", "A", "offset", "point"])
+
+    def sparse_qp_plan_index(self) -> np.ndarray:
+        """Positions of the controls (stage order) in the variables of :meth:`sparse_qp`."""
+        return self.ocp.sparse_qp_plan_index()
+
+    def sparse_qp_row_bounds(self, task: ServoTask) -> tuple[np.ndarray, np.ndarray]:
+        """Lower and upper bounds of the rows of :meth:`sparse_qp` (before the offset)."""
+        self._set_bounds(task)
+        return self.ocp.sparse_qp_row_bounds()

@@ -7,45 +7,54 @@ For the local model with :math:`\widehat L` frozen over the horizon (the default
 is linear and the QP is the problem itself; otherwise (the local model re-evaluating
 :math:`\widehat L`, or the global model) it is one Gauss-Newton real-time iteration.
 
+The QP is built in one of two equivalent forms (``transcription``): ``"condensed"``, over the
+plan only (:meth:`~mpcvs.mpc.ocp.PredictiveProblem.condensed_qp`: small and dense), or
+``"sparse"``, the predicted states kept as variables
+(:meth:`~mpcvs.mpc.ocp.PredictiveProblem.sparse_qp`: larger, sparse, stage-wise). ``"auto"`` (the
+default) gives OSQP, a sparse solver whose cost is the factorization of its KKT matrix, the sparse
+form, and the dense active-set solvers the condensed one.
+
 ``solver="osqp"`` (the default) keeps one OSQP workspace alive through OSQP's own interface:
 the matrices keep their sparsity pattern and are updated in place, and each solve is warm-started
-from the shifted plan. Any back end of qpsolvers (``"daqp"``, ``"proxsuite"``, ``"clarabel"``,
-``"piqp"``, ``"quadprog"``, ... or ``"qpsolvers:osqp"``) solves the same QP, set up afresh at each
-step, for comparison.
+from the reference point. ``solver="daqp"`` keeps one DAQP workspace alive, the control bounds as
+its simple bounds and each solve started from the previous active set. Any back end of qpsolvers
+(``"proxsuite"``, ``"clarabel"``, ``"piqp"``, ``"quadprog"``, ... or ``"qpsolvers:osqp"``,
+``"qpsolvers:daqp"``) solves the same QP, set up afresh at each step, for comparison
+(:mod:`mpcvs.mpc.qp_solvers`).
 """
 
 from __future__ import annotations
 
-import time
 from typing import Any, Sequence
 
 import numpy as np
-import scipy.sparse as sparse
 
 from ..compiled import Backend, compiled
-from ..controller import Observation, ServoTask, Status
+from ..controller import Observation, ServoTask, Status, require
 from ..validation import (check_bool, check_choice, check_integer, check_number, check_optional_integer,
                           check_optional_positive)
 from .base import PredictiveController, SolveResult, problem_function
 from .models import INTERACTION_CHOICES, GlobalModel, LocalModel, PredictionModel
 from .ocp import DEFAULT_GAIN, Extension, MpcWeights
+from .qp_solvers import QpLayout, make_backend
 
-__all__ = ["QpMpc", "qp_backends"]
+__all__ = ["QpMpc", "qp_backends", "TRANSCRIPTIONS"]
+
+#: The forms of the QP (module docstring).
+TRANSCRIPTIONS = ("auto", "condensed", "sparse")
+#: The back ends given the sparse form by ``transcription="auto"``.
+_SPARSE_SOLVERS = ("osqp",)
 
 
 def qp_backends() -> tuple[str, ...]:
-    """The QP back ends available here: ``"osqp"`` (persistent) and qpsolvers' solvers."""
+    """The QP back ends available here: ``"osqp"`` and ``"daqp"`` (persistent workspaces) and
+    qpsolvers' solvers (OSQP's and DAQP's through qpsolvers as ``"qpsolvers:<name>"``)."""
     import qpsolvers
 
-    return ("osqp",) + tuple(sorted(s for s in qpsolvers.available_solvers if s != "osqp")) + \
-        (("qpsolvers:osqp",) if "osqp" in qpsolvers.available_solvers else ())
-
-
-def _dense_index(pattern: tuple) -> np.ndarray:
-    """Flat (row-major) positions in the dense matrix of the nonzeros of a CSC pattern."""
-    (_, cols), colind, row = pattern
-    column = np.repeat(np.arange(cols), np.diff(colind))
-    return row * cols + column
+    own = ("osqp", "daqp")
+    available = qpsolvers.available_solvers
+    return tuple(s for s in own if s in available) + tuple(sorted(s for s in available if s not in own)) + \
+        tuple(f"qpsolvers:{s}" for s in own if s in available)
 
 
 class QpMpc(PredictiveController):
@@ -74,9 +83,16 @@ class QpMpc(PredictiveController):
     weights : MpcWeights or None
         Cost weights (None: the defaults, which follow ``gain``).
     solver : str
-        ``"osqp"`` (persistent workspace) or a qpsolvers back end (module docstring).
+        ``"osqp"``, ``"daqp"`` (persistent workspaces) or a qpsolvers back end (module docstring).
+    transcription : {"auto", "condensed", "sparse"}
+        The form of the QP (module docstring); ``"sparse"`` needs the full control horizon.
     tolerance : float
-        Absolute and relative tolerance of OSQP.
+        Absolute and relative tolerance of OSQP. The default 1e-6 is what the sparse form needs
+        for the plan the condensed form gives at 1e-5 (its residuals are relative to the larger
+        norms of the dynamics rows and their multipliers): on the Panda task, whose arm's
+        self-motion costs only the 1e-6 joint-speed regularization, the closed-loop joints stay
+        within 0.25 rad of the exact QPs' (active-set) path at 1e-6, and drift 1.2 rad from it at
+        1e-5 (0.3 rad for the condensed form at 1e-5).
     max_iterations : int
         Iteration limit of OSQP.
     polishing : bool
@@ -100,11 +116,12 @@ class QpMpc(PredictiveController):
     def __init__(self, *, model: str | PredictionModel = "local", interaction: str = "current",
                  depth: str = "estimated", frozen: bool = True, horizon: int = 10,
                  control_horizon: int | None = None, gain: float = DEFAULT_GAIN, weights: MpcWeights | None = None,
-                 solver: str = "osqp", tolerance: float = 1e-5, max_iterations: int = 4000,
+                 solver: str = "osqp", transcription: str = "auto", tolerance: float = 1e-6, max_iterations: int = 4000,
                  polishing: bool = False, time_limit: float | None = None, iterations: int = 1,
                  step_tolerance: float = 1e-4, backend: Backend = "auto",
                  features: Any = None, extensions: Sequence[Extension] = (), name: str | None = None):
         check_choice("solver", solver, qp_backends())
+        check_choice("transcription", transcription, TRANSCRIPTIONS)
         check_integer("horizon", horizon, minimum=1)
         check_optional_integer("control_horizon", control_horizon, minimum=1, maximum=horizon)
         check_number("tolerance", tolerance, positive=True)
@@ -125,6 +142,11 @@ class QpMpc(PredictiveController):
                          features=features, extensions=extensions)
         self.control_horizon = control_horizon or horizon
         self.solver = solver
+        if transcription == "auto":
+            transcription = "sparse" if solver in _SPARSE_SOLVERS and self.control_horizon == horizon else "condensed"
+        require(transcription == "condensed" or self.control_horizon == horizon, "transcription", transcription,
+                f"the sparse QP has a control per step: control_horizon must be the horizon ({horizon})")
+        self.transcription = transcription
         self.tolerance = tolerance
         self.max_iterations = max_iterations
         self.polishing = bool(polishing)
@@ -136,50 +158,50 @@ class QpMpc(PredictiveController):
     def _setup(self, task: ServoTask) -> None:
         p = self.problem
         m = self.control_horizon
-        self._qp = qp = compiled(problem_function, self._structure, "condensed_qp", m, backend=self.backend,
-                                 sparse_outputs=True)
+        if self.transcription == "sparse":
+            qp = compiled(problem_function, self._structure, "sparse_qp", backend=self.backend, sparse_outputs=True)
+            lower, upper = p.sparse_qp_row_bounds(task)
+            self._plan_index = p.sparse_qp_plan_index()
+        else:
+            qp = compiled(problem_function, self._structure, "condensed_qp", m, backend=self.backend,
+                          sparse_outputs=True)
+            lower, upper = p.qp_row_bounds(task, m)
+            self._plan_index = np.arange(m * p.nw)
         qp.set("task", self.task_params)
         qp.set("weights", self.weight_vector)
-        self._lo, self._hi = p.qp_row_bounds(task, m)
-        self._n_rows = self._lo.size - m * p.nw
-        self._p_pattern = qp.output_sparsity("P")
-        self._a_pattern = qp.output_sparsity("A")
-        self._osqp = None
-        # for the qpsolvers back ends: where the nonzeros go in the dense matrices, and which
-        # rows are equalities or have a finite upper or lower bound (the offsets are finite)
-        self._p_dense_index = _dense_index(self._p_pattern)
-        self._a_dense_index = _dense_index(self._a_pattern)
-        k = self._n_rows
-        lo, hi = self._lo[:k], self._hi[:k]
-        self._equal = lo == hi
-        self._has_hi = np.isfinite(hi) & ~self._equal
-        self._has_lo = np.isfinite(lo) & ~self._equal
+        self._qp = qp
+        # the last rows of A bound the controls of the plan
+        self._layout = QpLayout(qp.output_sparsity("P"), qp.output_sparsity("A"), lower, upper, self._plan_index)
+        self._backend = make_backend(self.solver, self._layout, tolerance=self.tolerance,
+                                     max_iterations=self.max_iterations, polishing=self.polishing,
+                                     time_limit=self.time_limit)
 
     # -- solving ----------------------------------------------------------------------------
     def _matrices(self, observation_vec: np.ndarray, reference: np.ndarray) -> list[np.ndarray]:
-        """``(P, q, A, offset)`` nonzeros of the QP linearized at ``reference``."""
+        """``(P, q, A, offset, point)``: the nonzeros of the QP linearized at the plan
+        ``reference`` and the reference in the QP's variables (one compiled call)."""
         qp = self._qp
         qp.input("observation")[:] = observation_vec
         qp.input("plan")[:] = reference.ravel()
         qp.evaluate()
-        return [qp.output(name) for name in ("P", "q", "A", "offset")]
+        point = qp.output("point") if self.transcription == "sparse" else reference.ravel()
+        return [qp.output(name) for name in ("P", "q", "A", "offset")] + [point]
 
     def _solve(self, observation_vec: np.ndarray, observation: Observation) -> SolveResult:
         p = self.problem
         m = self.control_horizon
         reference = self.shifted_plan()[:m]
-        total_iterations, total_time = 0, 0.0
+        total_iterations, total_time, status, message = 0, 0.0, Status.OK, ""
+        layout = self._layout
         for _ in range(self.iterations):
-            p_nz, q, a_nz, offset = self._matrices(observation_vec, reference)
-            lower = self._lo - offset
-            upper = self._hi - offset
-            solve = self._solve_osqp if self.solver == "osqp" else self._solve_qpsolvers
-            x, status, iterations, solve_time, message = solve(p_nz, q, a_nz, lower, upper, reference)
-            total_iterations += iterations or 1
-            total_time += solve_time
-            if x is None:
+            p_nz, q, a_nz, offset, point = self._matrices(observation_vec, reference)
+            outcome = self._backend.solve(p_nz, q, a_nz, layout.lower - offset, layout.upper - offset, point)
+            total_iterations += outcome.iterations or 1
+            total_time += outcome.solve_time
+            status, message = outcome.status, outcome.message
+            if outcome.x is None:
                 return SolveResult(None, status, total_iterations, total_time, message)
-            x = x.reshape(m, p.nw)
+            x = outcome.x[self._plan_index].reshape(m, p.nw)
             moved = float(np.abs(x - reference).max())
             reference = x
             if moved < self.step_tolerance:
@@ -187,79 +209,8 @@ class QpMpc(PredictiveController):
         plan = reference[np.minimum(np.arange(p.horizon), m - 1)]
         return SolveResult(plan, status, total_iterations, total_time, message)
 
-    def _csc(self, pattern: tuple, data: np.ndarray) -> sparse.csc_matrix:
-        shape, colind, row = pattern
-        return sparse.csc_matrix((data.copy(), row, colind), shape=shape)
-
-    def _solve_osqp(self, p_nz: np.ndarray, q: np.ndarray, a_nz: np.ndarray, lower: np.ndarray,
-                    upper: np.ndarray, reference: np.ndarray) -> tuple[Any, str, int, float, str]:
-        import osqp
-
-        start = time.perf_counter()  # the solver's time includes the update (KKT refactorization)
-        if self._osqp is None:
-            solver = osqp.OSQP()
-            settings = dict(verbose=False, warm_starting=True, polishing=self.polishing, eps_abs=self.tolerance,
-                            eps_rel=self.tolerance, max_iter=self.max_iterations, check_termination=10,
-                            adaptive_rho=True)
-            if self.time_limit is not None:
-                settings["time_limit"] = self.time_limit
-            solver.setup(P=self._csc(self._p_pattern, p_nz), q=q.copy(), A=self._csc(self._a_pattern, a_nz),
-                         l=lower, u=upper, **settings)
-            self._osqp = solver
-        else:
-            self._osqp.update(Px=p_nz, Ax=a_nz, q=q, l=lower, u=upper)
-        self._osqp.warm_start(x=reference.ravel())
-        result = self._osqp.solve(raise_error=False)
-        elapsed = time.perf_counter() - start
-        info = result.info
-        code = osqp.SolverStatus
-        value = info.status_val
-        if value == code.OSQP_SOLVED:
-            return result.x.copy(), Status.OK, int(info.iter), elapsed, ""
-        if value == code.OSQP_SOLVED_INACCURATE:
-            return result.x.copy(), Status.OK, int(info.iter), elapsed, "OSQP: solved inaccurate"
-        status = {code.OSQP_PRIMAL_INFEASIBLE: Status.INFEASIBLE,
-                  code.OSQP_PRIMAL_INFEASIBLE_INACCURATE: Status.INFEASIBLE,
-                  code.OSQP_MAX_ITER_REACHED: Status.TIMEOUT,
-                  code.OSQP_TIME_LIMIT_REACHED: Status.TIMEOUT}.get(value, Status.SOLVER_FAILED)
-        return None, status, int(info.iter), elapsed, f"OSQP: {info.status}"
-
-    def _solve_qpsolvers(self, p_nz: np.ndarray, q: np.ndarray, a_nz: np.ndarray, lower: np.ndarray,
-                         upper: np.ndarray, reference: np.ndarray) -> tuple[Any, str, int, float, str]:
-        import qpsolvers
-
-        upper_p = np.zeros(self._p_pattern[0])
-        upper_p.flat[self._p_dense_index] = p_nz
-        hessian = upper_p + upper_p.T - np.diag(np.diag(upper_p))
-        rows = np.zeros(self._a_pattern[0])
-        rows.flat[self._a_dense_index] = a_nz
-        k = self._n_rows
-        a_rows, lo, hi = rows[:k], lower[:k], upper[:k]
-        equal, has_hi, has_lo = self._equal, self._has_hi, self._has_lo
-        g = np.vstack([a_rows[has_hi], -a_rows[has_lo]])
-        h = np.concatenate([hi[has_hi], -lo[has_lo]])
-        name = self.solver.replace("qpsolvers:", "")
-        a_eq = a_rows[equal] if equal.any() else None
-        if name in qpsolvers.sparse_solvers and name not in qpsolvers.dense_solvers:
-            hessian, g = sparse.csc_matrix(hessian), sparse.csc_matrix(g)
-            a_eq = sparse.csc_matrix(a_eq) if a_eq is not None else None
-        problem = qpsolvers.Problem(hessian, q, g, h, a_eq, hi[equal] if equal.any() else None, lower[k:], upper[k:])
-        options = {}
-        if name == "osqp":  # qpsolvers' defaults are looser than ours
-            options = {"eps_abs": self.tolerance, "eps_rel": self.tolerance, "max_iter": self.max_iterations,
-                       "polishing": self.polishing}
-        start = time.perf_counter()
-        try:
-            solution = qpsolvers.solve_problem(problem, solver=name, initvals=reference.ravel(), **options)
-        except Exception as exc:  # back ends raise their own exception types
-            return None, Status.SOLVER_FAILED, 0, time.perf_counter() - start, f"{name}: {exc}"
-        elapsed = time.perf_counter() - start
-        if solution.found and solution.x is not None and np.isfinite(solution.x).all():
-            return solution.x.copy(), Status.OK, 0, elapsed, ""
-        return None, Status.SOLVER_FAILED, 0, elapsed, f"{name}: no solution found"
-
     def settings(self) -> dict[str, Any]:
         return {**super().settings(), "controller": "QpMpc", "control_horizon": self.control_horizon,
-                "solver": self.solver, "tolerance": self.tolerance, "max_iterations": self.max_iterations,
+                "solver": self.solver, "transcription": self.transcription, "tolerance": self.tolerance, "max_iterations": self.max_iterations,
                 "polishing": self.polishing, "time_limit": self.time_limit, "iterations": self.iterations,
                 "step_tolerance": self.step_tolerance}

@@ -1,0 +1,277 @@
+r"""The QP back ends of :class:`~mpcvs.mpc.qp.QpMpc`.
+
+Every back end solves :math:`\min \tfrac12 x^T P x + q^T x` s.t. :math:`l \le A x \le u` given in
+the form the compiled QP Functions return (:class:`QpLayout`): the nonzeros of the upper triangle of
+:math:`P` and of :math:`A` in fixed CSC patterns, and the last rows of :math:`A` the identity on
+some variables (their bounds).
+
+* :class:`OsqpWorkspace` -- one OSQP workspace kept alive through OSQP's own interface: the
+  matrices keep their pattern and are updated in place (``update(Px=, Ax=, q=, l=, u=)``), each
+  solve is warm-started from the reference point (and OSQP's own duals);
+* :class:`DaqpWorkspace` -- one ``daqp.Model``: the identity rows are passed as DAQP's simple
+  bounds and the other rows with both their bounds (one row each, where qpsolvers' form doubles the
+  two-sided rows), and each solve starts from the previous step's active set;
+* :class:`QpsolversBackend` -- any solver of qpsolvers, set up afresh at each step, for comparison.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+import scipy.sparse as sparse
+
+from ..controller import Status
+
+__all__ = ["QpLayout", "QpOutcome", "OsqpWorkspace", "DaqpWorkspace", "QpsolversBackend", "make_backend"]
+
+#: What DAQP reads as an infinite bound.
+_DAQP_INF = 1e30
+
+
+@dataclass(frozen=True)
+class QpLayout:
+    """The shape of a compiled QP: CSC patterns ``(shape, colind, row)`` of the upper triangle of
+    :math:`P` and of :math:`A`, the row bounds (before the offset), and ``bounded[i]``, the variable
+    bounded by the i-th of the last ``bounded.size`` rows of :math:`A` (identity rows)."""
+
+    p_pattern: tuple
+    a_pattern: tuple
+    lower: np.ndarray
+    upper: np.ndarray
+    bounded: np.ndarray
+
+    @property
+    def n_variables(self) -> int:
+        return int(self.p_pattern[0][1])
+
+    @property
+    def n_general(self) -> int:
+        """Rows before the identity rows."""
+        return int(self.lower.size - self.bounded.size)
+
+
+@dataclass
+class QpOutcome:
+    """A back end's answer: the primal solution (None when unusable) and how it went."""
+
+    x: np.ndarray | None
+    status: str
+    iterations: int
+    solve_time: float
+    message: str = ""
+
+
+def _csc(pattern: tuple, data: np.ndarray) -> sparse.csc_matrix:
+    shape, colind, row = pattern
+    return sparse.csc_matrix((data.copy(), row, colind), shape=shape)
+
+
+def _dense_index(pattern: tuple) -> np.ndarray:
+    """Flat (row-major) positions in the dense matrix of the nonzeros of a CSC pattern."""
+    (_, cols), colind, row = pattern
+    column = np.repeat(np.arange(cols), np.diff(colind))
+    return row * cols + column
+
+
+class _DenseScatter:
+    """Scatters the nonzeros into preallocated dense matrices: the full symmetric :math:`P` and
+    the rows of :math:`A` before the identity rows."""
+
+    def __init__(self, layout: QpLayout):
+        n, k = layout.n_variables, layout.n_general
+        (_, cols), colind, row = layout.p_pattern
+        column = np.repeat(np.arange(cols), np.diff(colind))
+        self._upper = row * n + column
+        self._lower = column * n + row  # the mirror (the diagonal twice: same value)
+        a_index = _dense_index(layout.a_pattern)
+        a_row = layout.a_pattern[2]
+        self._a_take = np.flatnonzero(a_row < k)
+        self._a_index = a_index[self._a_take]
+        self.hessian = np.zeros((n, n))
+        self.rows = np.zeros((k, n))
+
+    def __call__(self, p_nz: np.ndarray, a_nz: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        self.hessian.flat[self._upper] = p_nz
+        self.hessian.flat[self._lower] = p_nz
+        self.rows.flat[self._a_index] = a_nz[self._a_take]
+        return self.hessian, self.rows
+
+
+#: OSQP's Ruiz equilibration passes, redone at every matrix update (OSQP's default is 10). With
+#: termination checked every 5 iterations instead of 10, OSQP's median time on the Panda task
+#: (benchmarks/bench_arm.py, sparse QP, tolerance 1e-6) is 0.26 ms instead of 0.33 ms, with the
+#: same closed-loop outcome (converged in 154 steps, every limit kept).
+OSQP_SCALING = 4
+#: Iterations between OSQP's termination checks (warm-started solves often end within 10).
+OSQP_CHECK_TERMINATION = 5
+
+
+class OsqpWorkspace:
+    """A persistent OSQP workspace (module docstring).
+
+    ``tolerance`` is OSQP's absolute and relative tolerance; termination is checked every
+    :data:`OSQP_CHECK_TERMINATION` iterations; ``rho`` adapts (OSQP's default); the data are
+    equilibrated by :data:`OSQP_SCALING` passes; ``polishing`` is OSQP's active-set refinement.
+    """
+
+    def __init__(self, layout: QpLayout, tolerance: float, max_iterations: int, polishing: bool,
+                 time_limit: float | None):
+        self.layout = layout
+        self.settings: dict[str, Any] = dict(verbose=False, warm_starting=True, polishing=polishing,
+                                             eps_abs=tolerance, eps_rel=tolerance, max_iter=max_iterations,
+                                             check_termination=OSQP_CHECK_TERMINATION, adaptive_rho=True,
+                                             scaling=OSQP_SCALING)
+        if time_limit is not None:
+            self.settings["time_limit"] = time_limit
+        self._solver: Any = None
+
+    def solve(self, p_nz: np.ndarray, q: np.ndarray, a_nz: np.ndarray, lower: np.ndarray, upper: np.ndarray,
+              x_ref: np.ndarray) -> QpOutcome:
+        import osqp
+
+        start = time.perf_counter()  # the solver's time includes the update (KKT refactorization)
+        if self._solver is None:
+            solver = osqp.OSQP()
+            solver.setup(P=_csc(self.layout.p_pattern, p_nz), q=q.copy(), A=_csc(self.layout.a_pattern, a_nz),
+                         l=lower, u=upper, **self.settings)
+            self._solver = solver
+        else:
+            self._solver.update(Px=p_nz, Ax=a_nz, q=q, l=lower, u=upper)
+        self._solver.warm_start(x=x_ref)
+        result = self._solver.solve(raise_error=False)
+        elapsed = time.perf_counter() - start
+        info = result.info
+        code = osqp.SolverStatus
+        value = info.status_val
+        if value == code.OSQP_SOLVED:
+            return QpOutcome(result.x.copy(), Status.OK, int(info.iter), elapsed)
+        if value == code.OSQP_SOLVED_INACCURATE:
+            return QpOutcome(result.x.copy(), Status.OK, int(info.iter), elapsed, "OSQP: solved inaccurate")
+        status = {code.OSQP_PRIMAL_INFEASIBLE: Status.INFEASIBLE,
+                  code.OSQP_PRIMAL_INFEASIBLE_INACCURATE: Status.INFEASIBLE,
+                  code.OSQP_MAX_ITER_REACHED: Status.TIMEOUT,
+                  code.OSQP_TIME_LIMIT_REACHED: Status.TIMEOUT}.get(value, Status.SOLVER_FAILED)
+        return QpOutcome(None, status, int(info.iter), elapsed, f"OSQP: {info.status}")
+
+
+class DaqpWorkspace:
+    """A persistent DAQP workspace (module docstring): the identity rows are simple bounds, the
+    other rows two-sided, the equality rows (equal bounds) flagged as such; each solve starts from
+    the active set the previous one ended with (after a failure, from none)."""
+
+    #: DAQP's exit flags that are not a solution (``daqp`` documentation, "exitflag").
+    _FAILURES = {-1: Status.INFEASIBLE, -4: Status.TIMEOUT, -7: Status.TIMEOUT}
+
+    def __init__(self, layout: QpLayout, max_iterations: int, time_limit: float | None):
+        n, k = layout.n_variables, layout.n_general
+        self.layout = layout
+        self._scatter = _DenseScatter(layout)
+        self._upper = np.full(n + k, _DAQP_INF)
+        self._lower = np.full(n + k, -_DAQP_INF)
+        lo, hi = layout.lower[:k], layout.upper[:k]
+        self._sense = np.zeros(n + k, dtype=np.intc)
+        self._sense[n:][lo == hi] = 5  # equality rows (their offsets are equal too)
+        self._settings: dict[str, Any] = {"iter_limit": max_iterations}
+        if time_limit is not None:
+            self._settings["time_limit"] = time_limit
+        self._model: Any = None
+        self._fresh = True  # no active set to start from
+
+    def _bounds(self, lower: np.ndarray, upper: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        n, k, bounded = self.layout.n_variables, self.layout.n_general, self.layout.bounded
+        self._upper[bounded] = upper[k:]
+        self._lower[bounded] = lower[k:]
+        self._upper[n:] = upper[:k]
+        self._lower[n:] = lower[:k]
+        np.clip(self._upper, -_DAQP_INF, _DAQP_INF, out=self._upper)
+        np.clip(self._lower, -_DAQP_INF, _DAQP_INF, out=self._lower)
+        return self._upper, self._lower
+
+    def solve(self, p_nz: np.ndarray, q: np.ndarray, a_nz: np.ndarray, lower: np.ndarray, upper: np.ndarray,
+              x_ref: np.ndarray) -> QpOutcome:
+        import daqp
+
+        start = time.perf_counter()
+        hessian, rows = self._scatter(p_nz, a_nz)
+        b_upper, b_lower = self._bounds(lower, upper)
+        if self._model is None:
+            self._model = daqp.Model()
+            self._model.settings = self._settings
+            flag, _ = self._model.setup(hessian, q, rows, b_upper, b_lower, self._sense.copy())
+        elif self._fresh:
+            flag = self._model.update(H=hessian, f=q, A=rows, bupper=b_upper, blower=b_lower, sense=self._sense.copy())
+        else:  # the previous active set is kept
+            flag = self._model.update(H=hessian, f=q, A=rows, bupper=b_upper, blower=b_lower)
+        if flag < 0:
+            self._fresh = True
+            return QpOutcome(None, Status.SOLVER_FAILED, 0, time.perf_counter() - start,
+                             f"daqp: set-up failed (exit flag {flag}: the Hessian is not positive definite?)")
+        x, _, exitflag, info = self._model.solve()
+        elapsed = time.perf_counter() - start
+        iterations = int(info.get("iterations", 0))
+        if exitflag > 0 and np.isfinite(x).all():
+            self._fresh = False
+            return QpOutcome(np.array(x, dtype=float), Status.OK, iterations, elapsed)
+        self._fresh = True
+        status = self._FAILURES.get(int(exitflag), Status.SOLVER_FAILED)
+        return QpOutcome(None, status, iterations, elapsed, f"daqp: exit flag {exitflag}")
+
+
+class QpsolversBackend:
+    """A qpsolvers back end, set up afresh at each step (module docstring): the two-sided rows are
+    split into qpsolvers' one-sided form, the identity rows are its variable bounds."""
+
+    def __init__(self, layout: QpLayout, name: str, tolerance: float, max_iterations: int, polishing: bool):
+        k = layout.n_general
+        self.layout = layout
+        self.name = name
+        self._scatter = _DenseScatter(layout)
+        lo, hi = layout.lower[:k], layout.upper[:k]
+        self._equal = lo == hi  # (the offsets are finite)
+        self._has_hi = np.isfinite(hi) & ~self._equal
+        self._has_lo = np.isfinite(lo) & ~self._equal
+        self.options: dict[str, Any] = {}
+        if name == "osqp":  # qpsolvers' defaults are looser than ours
+            self.options = {"eps_abs": tolerance, "eps_rel": tolerance, "max_iter": max_iterations,
+                            "polishing": polishing}
+
+    def solve(self, p_nz: np.ndarray, q: np.ndarray, a_nz: np.ndarray, lower: np.ndarray, upper: np.ndarray,
+              x_ref: np.ndarray) -> QpOutcome:
+        import qpsolvers
+
+        layout, k = self.layout, self.layout.n_general
+        hessian, a_rows = (m.copy() for m in self._scatter(p_nz, a_nz))
+        lo, hi = lower[:k], upper[:k]
+        equal, has_hi, has_lo = self._equal, self._has_hi, self._has_lo
+        g = np.vstack([a_rows[has_hi], -a_rows[has_lo]])
+        h = np.concatenate([hi[has_hi], -lo[has_lo]])
+        a_eq = a_rows[equal] if equal.any() else None
+        n = layout.n_variables
+        lb, ub = np.full(n, -np.inf), np.full(n, np.inf)
+        lb[layout.bounded], ub[layout.bounded] = lower[k:], upper[k:]
+        if self.name in qpsolvers.sparse_solvers and self.name not in qpsolvers.dense_solvers:
+            hessian, g = sparse.csc_matrix(hessian), sparse.csc_matrix(g)
+            a_eq = sparse.csc_matrix(a_eq) if a_eq is not None else None
+        problem = qpsolvers.Problem(hessian, q, g, h, a_eq, hi[equal] if equal.any() else None, lb, ub)
+        start = time.perf_counter()
+        try:
+            solution = qpsolvers.solve_problem(problem, solver=self.name, initvals=x_ref, **self.options)
+        except Exception as exc:  # back ends raise their own exception types
+            return QpOutcome(None, Status.SOLVER_FAILED, 0, time.perf_counter() - start, f"{self.name}: {exc}")
+        elapsed = time.perf_counter() - start
+        if solution.found and solution.x is not None and np.isfinite(solution.x).all():
+            return QpOutcome(solution.x.copy(), Status.OK, 0, elapsed)
+        return QpOutcome(None, Status.SOLVER_FAILED, 0, elapsed, f"{self.name}: no solution found")
+
+
+def make_backend(solver: str, layout: QpLayout, *, tolerance: float, max_iterations: int, polishing: bool,
+                 time_limit: float | None) -> OsqpWorkspace | DaqpWorkspace | QpsolversBackend:
+    """The back end called ``solver`` (:func:`mpcvs.mpc.qp.qp_backends`) for QPs of ``layout``."""
+    if solver == "osqp":
+        return OsqpWorkspace(layout, tolerance, max_iterations, polishing, time_limit)
+    if solver == "daqp":
+        return DaqpWorkspace(layout, max_iterations, time_limit)
+    return QpsolversBackend(layout, solver.replace("qpsolvers:", ""), tolerance, max_iterations, polishing)
