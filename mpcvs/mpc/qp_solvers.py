@@ -100,30 +100,20 @@ class _DenseScatter:
         return self.hessian, self.rows
 
 
-#: OSQP's Ruiz equilibration passes, redone at every matrix update (OSQP's default is 10). With
-#: termination checked every 5 iterations instead of 10, OSQP's median time on the Panda task
-#: (benchmarks/bench_arm.py, sparse QP, tolerance 1e-6) is 0.26 ms instead of 0.33 ms, with the
-#: same closed-loop outcome (converged in 154 steps, every limit kept).
-OSQP_SCALING = 4
-#: Iterations between OSQP's termination checks (warm-started solves often end within 10).
-OSQP_CHECK_TERMINATION = 5
-
-
 class OsqpWorkspace:
     """A persistent OSQP workspace (module docstring).
 
     ``tolerance`` is OSQP's absolute and relative tolerance; termination is checked every
-    :data:`OSQP_CHECK_TERMINATION` iterations; ``rho`` adapts (OSQP's default); the data are
-    equilibrated by :data:`OSQP_SCALING` passes; ``polishing`` is OSQP's active-set refinement.
+    ``check_termination`` iterations; ``rho`` adapts (OSQP's default); ``polishing`` is OSQP's
+    active-set refinement; OSQP's other settings are its defaults.
     """
 
     def __init__(self, layout: QpLayout, tolerance: float, max_iterations: int, polishing: bool,
-                 time_limit: float | None):
+                 time_limit: float | None, check_termination: int = 10):
         self.layout = layout
         self.settings: dict[str, Any] = dict(verbose=False, warm_starting=True, polishing=polishing,
                                              eps_abs=tolerance, eps_rel=tolerance, max_iter=max_iterations,
-                                             check_termination=OSQP_CHECK_TERMINATION, adaptive_rho=True,
-                                             scaling=OSQP_SCALING)
+                                             check_termination=check_termination, adaptive_rho=True)
         if time_limit is not None:
             self.settings["time_limit"] = time_limit
         self._solver: Any = None

@@ -13,7 +13,10 @@ residuals, :math:`\ell` the linear costs and :math:`g` the rows (dynamics
     P = 2 J_r^T J_r,\; q = 2 J_r^T (r - J_r \bar y) + \nabla \ell,\;
     A = \begin{pmatrix} J_g \\ S_w \end{pmatrix},\; o = \begin{pmatrix} g(\bar y) - J_g \bar y \\ 0 \end{pmatrix},
 
-all evaluated at :math:`\bar y`, :math:`S_w` selecting the controls (their bounds). Because
+all evaluated at :math:`\bar y`, :math:`S_w` selecting the controls (their bounds). A *copy
+state* -- a state part whose next value is a control, such as the previous twist of the rate
+limits or a slack -- is that control of the previous stage: it is replaced by it, and its dynamics
+rows (identically zero) are left out, so :math:`y` holds the other states only. Because
 :math:`\bar y` satisfies the dynamics, eliminating the linearized dynamics rows gives exactly the
 condensed QP of :mod:`mpcvs.mpc.condensing` linearized at :math:`W_r` (the chain rule): the two
 transcriptions have the same solution :math:`W`. This one keeps the stage structure (each row and
@@ -42,20 +45,48 @@ class SparseQp:
     w: Any
     p: Any
 
+    def _sparse_qp_structure(self) -> dict[str, Any]:
+        """The variables :math:`y` and the rows of the QP (built once): which variables of the NLP
+        are kept, which copy states are replaced by the controls they copy, which rows are kept."""
+        cache = self._build()  # type: ignore[attr-defined]
+        if "sparse_qp" in cache:
+            return cache["sparse_qp"]
+        nlp = self.nlp()  # type: ignore[attr-defined]
+        n, nz = self.horizon, self.z.numel()
+        z_index, w_index = nlp["z_index"], nlp["w_index"]
+        following = cache["dynamics"](self.z, self.w, self.p)
+        copies = {i: j for i in range(nz) for j in range(self.w.numel()) if ca.is_equal(following[i], self.w[j])}
+        gone, by, dropped_rows = [], [], []
+        for k in range(1, n + 1):
+            for i, j in copies.items():
+                gone.append(z_index[k][i])
+                by.append(w_index[k - 1][j])
+                dropped_rows.append(nlp["groups"][k - 1]["dynamics"][i])
+        removed = set(gone) | set(range(nz))  # z_0 is fixed
+        kept = np.array([v for v in range(nlp["x"].numel()) if v not in removed], dtype=np.int64)
+        position = {v: i for i, v in enumerate(kept)}
+        rows = np.setdiff1d(np.arange(nlp["g"].numel()), dropped_rows)
+        cache["sparse_qp"] = {"kept": kept, "gone": np.array(gone, dtype=np.int64), "by": np.array(by, dtype=np.int64),
+                              "rows": rows, "plan": np.array([position[v] for v in nlp["w_all"]], dtype=np.int64)}
+        return cache["sparse_qp"]
+
     def sparse_qp_expressions(self, z0: ca.SX, p: ca.SX) -> tuple[ca.SX, list[ca.SX]]:
         """``(plan, [P, q, A, offset, point])``: the QP (module docstring) as CSE'd expressions of
         the symbol ``plan`` (N controls) and of ``z0`` and ``p`` (any expressions of the caller's
         symbols); ``point`` is :math:`\\bar y`, the reference in the QP's variables."""
         nlp = self.nlp()  # type: ignore[attr-defined]
+        st = self._sparse_qp_structure()
         nz = self.z.numel()
         x = nlp["x"]
-        y = x[nz:]  # the variables but z_0, in stage order
-        r, g = nlp["residual"], nlp["g"]
+        y = x[st["kept"].tolist()]
+        # copy states (a state whose next value is a control, e.g. the previous twist) are that control
+        r, g, linear = ca.substitute([nlp["residual"], nlp["g"][st["rows"].tolist()], nlp["linear"]],
+                                     [x[st["gone"].tolist()]], [x[st["by"].tolist()]])
         j_r = ca.jacobian(r, y)
         j_g = ca.jacobian(g, y)
         hess = 2 * (j_r.T @ j_r)
-        grad = 2 * (j_r.T @ (r - j_r @ y)) + ca.gradient(nlp["linear"], y)
-        select = ca.sparsify(ca.DM(np.eye(y.numel())[self.sparse_qp_plan_index()]))
+        grad = 2 * (j_r.T @ (r - j_r @ y)) + ca.gradient(linear, y)
+        select = ca.sparsify(ca.DM(np.eye(y.numel())[st["plan"]]))
         a = ca.vertcat(j_g, select)
         offset = ca.vertcat(g - j_g @ y, ca.SX.zeros(select.size1()))
         at = ca.Function("sparse_qp_at", [x, self.p], [ca.triu(hess), grad, a, offset])
@@ -65,16 +96,17 @@ class SparseQp:
         controls = self.expand_controls(plan, self.horizon)  # type: ignore[attr-defined]
         states = self.rollout(z0_sym, controls)  # type: ignore[attr-defined]
         point = ca.vertcat(*[v for k in range(self.horizon) for v in (states[k], controls[k])], states[-1])
-        built = ca.Function("sparse_qp", [z0_sym, self.p, plan], [*at(point, self.p), point[nz:]])
+        built = ca.Function("sparse_qp", [z0_sym, self.p, plan], [*at(point, self.p), point[st["kept"].tolist()]])
         return plan, list(ca.cse(built(z0, p, plan)))
 
     def sparse_qp_plan_index(self) -> np.ndarray:
         """Positions of the controls (stage order) in the QP's variables :math:`y`."""
-        return np.asarray(self.nlp()["w_all"]) - self.z.numel()  # type: ignore[attr-defined]
+        return self._sparse_qp_structure()["plan"]
 
     def sparse_qp_row_bounds(self) -> tuple[np.ndarray, np.ndarray]:
-        """Bounds of the rows of the QP (before the offset): the NLP's rows, then the controls'."""
+        """Bounds of the rows of the QP (before the offset): the NLP's rows kept, then the controls'."""
         bounds = self.nlp_bounds(np.zeros(self.z.numel()))  # type: ignore[attr-defined]
+        rows = self._sparse_qp_structure()["rows"]
         w_lo, w_hi = self.control_bounds()  # type: ignore[attr-defined]
-        return (np.concatenate([bounds["lbg"]] + [w_lo] * self.horizon),
-                np.concatenate([bounds["ubg"]] + [w_hi] * self.horizon))
+        return (np.concatenate([bounds["lbg"][rows]] + [w_lo] * self.horizon),
+                np.concatenate([bounds["ubg"][rows]] + [w_hi] * self.horizon))
