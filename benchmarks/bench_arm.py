@@ -14,8 +14,9 @@ warm-up) and the last row (no step): ``solve`` is the solver's own time (``run.s
 ``step`` the whole ``controller.step`` (``run.compute_time``). The first run of a structure builds
 and compiles its Functions (cached on disk, :func:`mpcvs.compiled.cache_dir`); that time is not in
 the medians. ``qp-mpc-joint`` is the QP linearized at the shifted plan (a Gauss-Newton real-time
-iteration of the condensed problem) solved by the persistent OSQP workspace; ``nmpc-joint-rti``
-the same QP solved by daqp; ``nmpc-joint-sqp`` iterates it to convergence.
+iteration) in its sparse form, the predicted joints kept as variables, solved by the persistent
+OSQP workspace; ``nmpc-joint-rti`` the same QP in its condensed form solved by the persistent DAQP
+workspace; ``nmpc-joint-sqp`` iterates it to convergence (:mod:`mpcvs.mpc.qp`).
 """
 
 from __future__ import annotations
@@ -43,7 +44,7 @@ CONFIGURATIONS = (
     ("NMPC joint IPOPT", "nmpc-joint-ipopt", "converged"),
 )
 TARGETS = {"classical": 0.020, "qp": 0.5, "rti": 1.0, "converged": 5.0}
-QUICK = ("joint-current:report_stability=false", "qp-mpc-joint", "nmpc-joint-rti",
+QUICK = ("joint-current:report_stability=false", "qp-mpc-joint", "nmpc-joint-rti", "nmpc-joint-sqp",
          "nmpc-joint-fatrop:codegen=true")
 
 

@@ -163,7 +163,7 @@ def _predictive(cls: Callable[..., Controller], **fixed: Any) -> Callable[..., C
 
 register("qp-mpc", _predictive(QpMpc),
          "QP-MPC on the local model (L frozen over the horizon), persistent OSQP workspace")
-register("qp-mpc-daqp", _predictive(QpMpc, solver="daqp"), "QP-MPC on the local model, daqp through qpsolvers")
+register("qp-mpc-daqp", _predictive(QpMpc, solver="daqp"), "QP-MPC on the local model, persistent daqp workspace")
 register("qp-mpc-desired", _predictive(QpMpc, interaction="desired"),
          "QP-MPC on the local model with the constant L at the goal")
 register("nmpc-ipopt", _predictive(Nmpc, solver="ipopt"), "NMPC on the global model, IPOPT")
@@ -235,7 +235,7 @@ register("joint-current-gradient", lambda **kw: JointSpaceLaw(interaction="curre
 
 
 register("qp-mpc-joint", _predictive(QpMpc, model=JointSpaceModel()),
-         "QP-MPC in joint space for an arm (state q, features by the kinematics; joint limits), OSQP")
+         "QP-MPC in joint space for an arm (state q, features by the kinematics; joint limits), OSQP on the sparse QP")
 register("nmpc-joint-ipopt", _predictive(Nmpc, model=JointSpaceModel(), solver="ipopt"),
          "NMPC in joint space for an arm, IPOPT")
 register("nmpc-joint-fatrop", _predictive(Nmpc, model=JointSpaceModel(), solver="fatrop"),

@@ -7,6 +7,8 @@ derivatives of the NLP at the same point, states eliminated numerically through 
 
 from __future__ import annotations
 
+from pathlib import Path
+
 import casadi as ca
 import numpy as np
 import pytest
@@ -182,3 +184,75 @@ def test_bounds_follow_the_task(seed002_camera):
 def test_a_margin_that_leaves_no_image_is_rejected(seed002_camera):
     with pytest.raises(mpcvs.ScenarioError, match="margin_px"):
         scenario(seed002_camera).with_changes(constraints=mpcvs.Constraints(margin_px=600))
+
+
+def _solve_form(problem, task, obs, weights, plan, form: str, solver: str) -> np.ndarray:
+    """The plan of the ``form`` ("condensed" or "sparse") QP linearized at ``plan``, solved by
+    ``solver`` (a back end of :mod:`mpcvs.mpc.qp_solvers`; Clarabel to 1e-11)."""
+    from mpcvs.mpc.qp_solvers import QpLayout, make_backend
+
+    qp = CompiledFunction(getattr(problem, f"{form}_qp")(), backend="casadi", sparse_outputs=True)
+    qp(observation_vector(obs), plan.ravel(), task_vector(task), weights)
+    if form == "sparse":
+        lower, upper = problem.sparse_qp_row_bounds(task)
+        index, point = problem.sparse_qp_plan_index(), qp.output("point")
+    else:
+        lower, upper = problem.qp_row_bounds(task)
+        index, point = np.arange(plan.size), plan.ravel()
+    layout = QpLayout(qp.output_sparsity("P"), qp.output_sparsity("A"), lower, upper, index)
+    backend = make_backend(solver, layout, tolerance=1e-9, max_iterations=20000, polishing=True, time_limit=None)
+    if solver == "qpsolvers:clarabel":
+        backend.options.update(tol_gap_abs=1e-11, tol_gap_rel=1e-11, tol_feas=1e-11, tol_ktratio=1e-9)
+    offset = qp.output("offset")
+    outcome = backend.solve(qp.output("P"), qp.output("q"), qp.output("A"), lower - offset, upper - offset, point)
+    assert outcome.status == mpcvs.Status.OK, (form, solver, outcome.message)
+    return outcome.x[index].reshape(plan.shape)
+
+
+@pytest.mark.parametrize("model", [LocalModel(), GlobalModel()], ids=["local-frozen", "global"])
+@pytest.mark.parametrize("solver", ["daqp", "qpsolvers:clarabel"])
+def test_sparse_qp_has_the_condensed_qps_solution(seed002_camera, model, solver):
+    """The multiple-shooting QP (states kept, copy states -- the previous twist of the rate limits,
+    the workspace's slacks -- replaced by the controls) has the condensed QP's solution, solved by
+    DAQP's workspace and by Clarabel through qpsolvers, at a point where rate limits are active."""
+    sc = scenario(seed002_camera)
+    problem = problem_for(ProblemStructure.of(model, 4, 6, sc.constraints))
+    task = sc.servo_task(sc.camera)
+    rng = np.random.default_rng(5)
+    obs = observation_at(sc, sc.initial_pose, previous=rng.normal(scale=0.05, size=6))
+    weights = MpcWeights(rate=0.3).vector(task.dt, 1.0)
+    plan = rng.normal(scale=0.1, size=(problem.horizon, problem.nw))
+    plan[:, 6:] = np.abs(plan[:, 6:])
+    condensed, sparse_plan = (_solve_form(problem, task, obs, weights, plan, form, solver)
+                              for form in ("condensed", "sparse"))
+    change = np.diff(np.vstack([obs.previous_control, condensed[:, :6]]), axis=0)
+    assert problem.nsig == 1 and np.isclose(np.abs(change), task.control.rate, rtol=0, atol=1e-6).any()
+    np.testing.assert_allclose(sparse_plan, condensed, rtol=0, atol=1e-6)
+
+
+def test_sparse_qp_has_the_condensed_qps_solution_on_the_panda():
+    """The same on the Panda task's joint-space problem (the first step: from rest, acceleration
+    limits active), with a joint-speed regularization of 0.1 that determines the arm's self-motion
+    well (at the default 1e-6 it is a near-flat direction of the cost, along which the solvers'
+    answers differ by 1e-2): the condensed QP by DAQP and by Clarabel, the sparse one by Clarabel
+    (1e-9 apart; 6e-6 with a regularization of 1e-2). DAQP is not used on the sparse one: its
+    Hessian is singular along the predicted joints' self-motion, which DAQP meets by proximal
+    iterations, to 1e-6 here."""
+    from mpcvs.mpc.arm_model import JointSpaceModel
+
+    sc = mpcvs.load_scenario(Path(__file__).resolve().parents[1] / "problems" / "panda-eye-in-hand-joint-limit.toml")
+    task = sc.servo_task(sc.camera)
+    problem = problem_for(ProblemStructure.of(JointSpaceModel().for_task(task), 4, 10, task.constraints,
+                                              control=task.control))
+    weights = MpcWeights(linear=0.1).vector(task.dt, 1.0)
+    q0 = sc.initial_joints
+    cMo = sc.robot.camera_target(q0)
+    points = transform_points(cMo, sc.target_points)
+    obs = Observation(time=0.0, pixels=sc.camera.project(points), depths=points[:, 2].copy(), cMo=cMo,
+                      points=points, wMc=np.eye(4), previous_control=np.zeros(7), joints=q0)
+    plan = np.zeros((problem.horizon, problem.nw))
+    exact = _solve_form(problem, task, obs, weights, plan, "condensed", "daqp")
+    assert np.isclose(np.abs(exact[0]), task.control.rate, rtol=0, atol=1e-6).any()  # an acceleration limit
+    for form in ("condensed", "sparse"):
+        np.testing.assert_allclose(_solve_form(problem, task, obs, weights, plan, form, "qpsolvers:clarabel"),
+                                   exact, rtol=0, atol=1e-6, err_msg=form)
