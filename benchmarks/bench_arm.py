@@ -23,12 +23,15 @@ from __future__ import annotations
 
 import argparse
 import platform
+import sys
 import time
 from pathlib import Path
 
 import numpy as np
 
-PROBLEM = Path(__file__).resolve().parents[1] / "problems" / "panda-eye-in-hand-joint-limit.toml"
+REPOSITORY = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(REPOSITORY))  # this checkout's mpcvs, not another installed one
+PROBLEM = REPOSITORY / "problems" / "panda-eye-in-hand-joint-limit.toml"
 
 #: (label, controller spec, target family); the targets are in ms.
 CONFIGURATIONS = (
@@ -74,7 +77,7 @@ def main() -> None:
     args = parser.parse_args()
     print(f"Panda eye-in-hand, 4 points, N = 10, dt = 0.05 s; {platform.processor() or platform.machine()}, "
           f"python {platform.python_version()}; medians over the steps of {args.repeat} run(s)")
-    header = f"{'configuration':36s} {'outcome':12s} {'step [ms]':>10s} {'solve [ms]':>11s} {'target':>8s} {'set-up [s]':>11s}"
+    header = f"{'configuration':50s} {'outcome':12s} {'step [ms]':>10s} {'solve [ms]':>11s} {'target':>8s} {'set-up [s]':>11s}"
     print(header)
     print("-" * len(header))
     for label, spec, family in CONFIGURATIONS:
@@ -82,7 +85,7 @@ def main() -> None:
             continue
         result = measure(spec, args.repeat)
         target = TARGETS[family]
-        print(f"{label:36s} {result['outcome']:12s} {result['step']:10.3f} {result['solve']:11.3f} "
+        print(f"{label:50s} {result['outcome']:12s} {result['step']:10.3f} {result['solve']:11.3f} "
               f"{target:8.3f} {result['setup']:11.1f}", flush=True)
 
 
