@@ -8,9 +8,10 @@ some variables (their bounds).
 * :class:`OsqpWorkspace` -- one OSQP workspace kept alive through OSQP's own interface: the
   matrices keep their pattern and are updated in place (``update(Px=, Ax=, q=, l=, u=)``), each
   solve is warm-started from the reference point (and OSQP's own duals);
-* :class:`DaqpWorkspace` -- one ``daqp.Model``: the identity rows are passed as DAQP's simple
-  bounds and the other rows with both their bounds (one row each, where qpsolvers' form doubles the
-  two-sided rows), and each solve starts from the previous step's active set;
+* :class:`DaqpWorkspace` -- DAQP on preallocated dense matrices: the identity rows are passed as
+  DAQP's simple bounds and the other rows with both their bounds (one row each, where qpsolvers'
+  form doubles the two-sided rows), and each solve starts from the previous step's multipliers
+  (``dual_start``: their signs give the initial active set);
 * :class:`QpsolversBackend` -- any solver of qpsolvers, set up afresh at each step, for comparison.
 """
 
@@ -18,7 +19,7 @@ from __future__ import annotations
 
 import time
 from dataclasses import dataclass
-from typing import Any
+from typing import Any, ClassVar
 
 import numpy as np
 import scipy.sparse as sparse
@@ -148,12 +149,19 @@ class OsqpWorkspace:
 
 
 class DaqpWorkspace:
-    """A persistent DAQP workspace (module docstring): the identity rows are simple bounds, the
-    other rows two-sided, the equality rows (equal bounds) flagged as such; each solve starts from
-    the active set the previous one ended with (after a failure, from none)."""
+    """DAQP on preallocated dense matrices (module docstring): the identity rows are simple
+    bounds, the other rows two-sided, the equality rows (equal bounds) flagged as such; each solve
+    starts from the multipliers of the previous one (after a failure, from none).
 
-    #: DAQP's exit flags that are not a solution (``daqp`` documentation, "exitflag").
-    _FAILURES = {-1: Status.INFEASIBLE, -4: Status.TIMEOUT, -7: Status.TIMEOUT}
+    Each step calls ``daqp.solve`` rather than updating a ``daqp.Model``: ``Model.update`` refreshes
+    the whole factorized problem (:math:`M = A R^{-1}` for every row) at every step, where a fresh
+    solve whose unconstrained optimum is feasible never forms it -- 0.08 ms instead of 0.46 ms per
+    free-camera QP-MPC step (60 variables, 210 rows), and about the same (0.75 ms) on the Panda
+    task, whose rate limits are active.
+    """
+
+    #: DAQP's exit flags that are not a solution (DAQP's ``daqp.h``, "EXIT FLAGS").
+    _FAILURES: ClassVar[dict[int, str]] = {-1: Status.INFEASIBLE, -4: Status.TIMEOUT, -7: Status.TIMEOUT}
 
     def __init__(self, layout: QpLayout, max_iterations: int, time_limit: float | None):
         n, k = layout.n_variables, layout.n_general
@@ -167,8 +175,7 @@ class DaqpWorkspace:
         self._settings: dict[str, Any] = {"iter_limit": max_iterations}
         if time_limit is not None:
             self._settings["time_limit"] = time_limit
-        self._model: Any = None
-        self._fresh = True  # no active set to start from
+        self._duals: np.ndarray | None = None
 
     def _bounds(self, lower: np.ndarray, upper: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         n, k, bounded = self.layout.n_variables, self.layout.n_general, self.layout.bounded
@@ -187,25 +194,14 @@ class DaqpWorkspace:
         start = time.perf_counter()
         hessian, rows = self._scatter(p_nz, a_nz)
         b_upper, b_lower = self._bounds(lower, upper)
-        if self._model is None:
-            self._model = daqp.Model()
-            self._model.settings = self._settings
-            flag, _ = self._model.setup(hessian, q, rows, b_upper, b_lower, self._sense.copy())
-        elif self._fresh:
-            flag = self._model.update(H=hessian, f=q, A=rows, bupper=b_upper, blower=b_lower, sense=self._sense.copy())
-        else:  # the previous active set is kept
-            flag = self._model.update(H=hessian, f=q, A=rows, bupper=b_upper, blower=b_lower)
-        if flag < 0:
-            self._fresh = True
-            return QpOutcome(None, Status.SOLVER_FAILED, 0, time.perf_counter() - start,
-                             f"daqp: set-up failed (exit flag {flag}: the Hessian is not positive definite?)")
-        x, _, exitflag, info = self._model.solve()
+        x, _, exitflag, info = daqp.solve(hessian, q, rows, b_upper, b_lower, self._sense.copy(),
+                                          dual_start=self._duals, **self._settings)
         elapsed = time.perf_counter() - start
         iterations = int(info.get("iterations", 0))
         if exitflag > 0 and np.isfinite(x).all():
-            self._fresh = False
+            self._duals = np.array(info["lam"], dtype=float)
             return QpOutcome(np.array(x, dtype=float), Status.OK, iterations, elapsed)
-        self._fresh = True
+        self._duals = None
         status = self._FAILURES.get(int(exitflag), Status.SOLVER_FAILED)
         return QpOutcome(None, status, iterations, elapsed, f"daqp: exit flag {exitflag}")
 
