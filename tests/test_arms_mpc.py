@@ -22,7 +22,7 @@ from mpcvs.sim.loader import load_scenario
 PROBLEMS = Path(__file__).resolve().parents[1] / "problems"
 PANDA = PROBLEMS / "panda-eye-in-hand-joint-limit.toml"
 UR5 = PROBLEMS / "ur5-eye-to-hand.toml"
-#: How far (rad) a solver may leave a constraint (OSQP's tolerances are 1e-5, absolute and relative).
+#: How far (rad) a solver may leave a constraint (OSQP's tolerances are 1e-6, absolute and relative).
 SOLVER_TOLERANCE = 1e-3
 
 

@@ -262,7 +262,8 @@ def test_control_horizon_one_holds_one_twist(seed002_camera):
 
 
 @pytest.mark.parametrize("kwargs", [{"solver": "gurobi"}, {"horizon": 0}, {"control_horizon": 20},
-                                    {"tolerance": 0}, {"model": "orbital"}])
+                                    {"tolerance": 0}, {"model": "orbital"}, {"transcription": "dense"},
+                                    {"transcription": "sparse", "control_horizon": 3}])
 def test_bad_qp_settings_are_rejected_with_the_field_named(kwargs):
     with pytest.raises(mpcvs.ConfigurationError, match=next(iter(kwargs))):
         QpMpc(**kwargs)
