@@ -10,8 +10,7 @@ some variables (their bounds).
   solve is warm-started from the reference point (and OSQP's own duals);
 * :class:`DaqpWorkspace` -- DAQP on preallocated dense matrices: the identity rows are passed as
   DAQP's simple bounds and the other rows with both their bounds (one row each, where qpsolvers'
-  form doubles the two-sided rows), and each solve starts from the previous step's multipliers
-  (``dual_start``: their signs give the initial active set);
+  form doubles the two-sided rows), and each solve starts from the previous step's active set;
 * :class:`QpsolversBackend` -- any solver of qpsolvers, set up afresh at each step, for comparison.
 """
 
@@ -151,17 +150,21 @@ class OsqpWorkspace:
 class DaqpWorkspace:
     """DAQP on preallocated dense matrices (module docstring): the identity rows are simple
     bounds, the other rows two-sided, the equality rows (equal bounds) flagged as such; each solve
-    starts from the multipliers of the previous one (after a failure, from none).
+    starts from the active set the previous one ended with (after a failure, from none).
 
-    Each step calls ``daqp.solve`` rather than updating a ``daqp.Model``: ``Model.update`` refreshes
-    the whole factorized problem (:math:`M = A R^{-1}` for every row) at every step, where a fresh
-    solve whose unconstrained optimum is feasible never forms it -- 0.08 ms instead of 0.46 ms per
-    free-camera QP-MPC step (60 variables, 210 rows), and about the same (0.75 ms) on the Panda
-    task, whose rate limits are active.
+    When the previous solution had active constraints, one ``daqp.Model`` is updated (no new
+    allocation; it starts from the working set it ended with, or from the one the previous
+    multipliers give); otherwise ``daqp.solve`` is called afresh: a fresh solve checks the
+    unconstrained optimum before it forms :math:`M = A R^{-1}`, which ``Model.update`` forms for
+    every row at every step -- 0.08 ms instead of 0.46 ms per free-camera QP-MPC step (60
+    variables, 210 rows, rarely a constraint active), where the Panda task's QPs (rate limits
+    active) take 0.73 ms updated and 0.76 ms afresh.
     """
 
     #: DAQP's exit flags that are not a solution (DAQP's ``daqp.h``, "EXIT FLAGS").
     _FAILURES: ClassVar[dict[int, str]] = {-1: Status.INFEASIBLE, -4: Status.TIMEOUT, -7: Status.TIMEOUT}
+    #: DAQP's constraint flags (``sense``): active, active at its lower bound.
+    _ACTIVE, _ACTIVE_LOWER = 1, 3
 
     def __init__(self, layout: QpLayout, max_iterations: int, time_limit: float | None):
         n, k = layout.n_variables, layout.n_general
@@ -175,7 +178,9 @@ class DaqpWorkspace:
         self._settings: dict[str, Any] = {"iter_limit": max_iterations}
         if time_limit is not None:
             self._settings["time_limit"] = time_limit
-        self._duals: np.ndarray | None = None
+        self._model: Any = None
+        self._duals: np.ndarray | None = None  # of the last solution
+        self._model_current = False  # the model's working set is the last solution's
 
     def _bounds(self, lower: np.ndarray, upper: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         n, k, bounded = self.layout.n_variables, self.layout.n_general, self.layout.bounded
@@ -187,6 +192,31 @@ class DaqpWorkspace:
         np.clip(self._lower, -_DAQP_INF, _DAQP_INF, out=self._lower)
         return self._upper, self._lower
 
+    def _warm_sense(self) -> np.ndarray:
+        """The flags with the last solution's active set (the signs of its multipliers)."""
+        sense = self._sense.copy()
+        free = sense == 0
+        sense[free & (self._duals > 0)] = self._ACTIVE
+        sense[free & (self._duals < 0)] = self._ACTIVE_LOWER
+        return sense
+
+    def _solve_model(self, *data: np.ndarray) -> tuple[np.ndarray, int, dict[str, Any]]:
+        import daqp
+
+        hessian, q, rows, b_upper, b_lower = data
+        if self._model is None:
+            self._model = daqp.Model()
+            self._model.settings = self._settings
+            flag, _ = self._model.setup(hessian, q, rows, b_upper, b_lower, self._warm_sense())
+        elif self._model_current:
+            flag = self._model.update(H=hessian, f=q, A=rows, bupper=b_upper, blower=b_lower)
+        else:
+            flag = self._model.update(H=hessian, f=q, A=rows, bupper=b_upper, blower=b_lower, sense=self._warm_sense())
+        if flag < 0:
+            return np.zeros(q.size), int(flag), {"iterations": 0}
+        x, _, exitflag, info = self._model.solve()
+        return x, exitflag, info
+
     def solve(self, p_nz: np.ndarray, q: np.ndarray, a_nz: np.ndarray, lower: np.ndarray, upper: np.ndarray,
               x_ref: np.ndarray) -> QpOutcome:
         import daqp
@@ -194,14 +224,19 @@ class DaqpWorkspace:
         start = time.perf_counter()
         hessian, rows = self._scatter(p_nz, a_nz)
         b_upper, b_lower = self._bounds(lower, upper)
-        x, _, exitflag, info = daqp.solve(hessian, q, rows, b_upper, b_lower, self._sense.copy(),
-                                          dual_start=self._duals, **self._settings)
+        use_model = self._duals is not None and bool(self._duals.any())
+        if use_model:
+            x, exitflag, info = self._solve_model(hessian, q, rows, b_upper, b_lower)
+        else:
+            x, _, exitflag, info = daqp.solve(hessian, q, rows, b_upper, b_lower, self._sense.copy(), **self._settings)
+        self._model_current = use_model
         elapsed = time.perf_counter() - start
         iterations = int(info.get("iterations", 0))
         if exitflag > 0 and np.isfinite(x).all():
             self._duals = np.array(info["lam"], dtype=float)
             return QpOutcome(np.array(x, dtype=float), Status.OK, iterations, elapsed)
         self._duals = None
+        self._model_current = False
         status = self._FAILURES.get(int(exitflag), Status.SOLVER_FAILED)
         return QpOutcome(None, status, iterations, elapsed, f"daqp: exit flag {exitflag}")
 
