@@ -227,7 +227,9 @@ def test_sparse_qp_has_the_condensed_qps_solution(seed002_camera, model, solver)
                               for form in ("condensed", "sparse"))
     change = np.diff(np.vstack([obs.previous_control, condensed[:, :6]]), axis=0)
     assert problem.nsig == 1 and np.isclose(np.abs(change), task.control.rate, rtol=0, atol=1e-6).any()
-    np.testing.assert_allclose(sparse_plan, condensed, rtol=0, atol=1e-6)
+    # daqp (active set) solves both exactly: measured 6e-8 apart; the interior point of Clarabel
+    # ends within a few 1e-6 of the optimum on these QPs
+    np.testing.assert_allclose(sparse_plan, condensed, rtol=0, atol=1e-6 if solver == "daqp" else 2e-5)
 
 
 def test_sparse_qp_has_the_condensed_qps_solution_on_the_panda():

@@ -129,11 +129,11 @@ CANNOT = {
                                        "point and the first QP retreats",
     ("conundrum-pi.toml", "nmpc-sqp"): "as nmpc-rti",
     ("conundrum-pi-retreat.toml", "qp-mpc"): "the local model at exactly pi: its straight image paths need a "
-                                            "retreat that the workspace box forbids; with OSQP the plan stops "
-                                            "at the bound, 425 px from the goal",
-    ("conundrum-pi-retreat.toml", "qp-mpc-daqp"): "as qp-mpc; daqp's plans leave the bound and converge (243 "
-                                                 "steps), but cross the box by 7 um: the local model "
-                                                 "predicts the position with the orientation held",
+                                            "retreat that the workspace box forbids; the plans sit at the "
+                                            "bound until rounding breaks the symmetry, then converge (242 "
+                                            "steps) but cross the box by 16 um: the local model predicts the "
+                                            "position with the orientation held",
+    ("conundrum-pi-retreat.toml", "qp-mpc-daqp"): "as qp-mpc (247 steps, 7 um across the box)",
 }
 FAST = ("qp-mpc-daqp", "nmpc-rti", "nmpc-sqp", "nmpc-fatrop")
 ALL = ("qp-mpc", "qp-mpc-daqp", "nmpc-rti", "nmpc-sqp", "nmpc-fatrop", "nmpc-ipopt")
