@@ -53,14 +53,13 @@ from typing import Any, Literal
 import casadi as ca
 import numpy as np
 
-from ..camera import pixel_to_normalized
 from ..compiled import Backend, compiled
 from ..controller import Command, Controller, Observation, ServoTask, Status, require
-from ..features.base import View
-from ..features.points import INTERACTION_CHOICES, Interaction, interaction_estimate
+from ..features.points import INTERACTION_CHOICES, Interaction
 from ..features.task import Task, as_task
 from ..robots.rig import MountedArm
 from .common import AdaptiveGain, gain_parameters, gain_value
+from .proportional import MeasuredTask
 
 __all__ = ["JointSpaceLaw", "joint_law_function", "pseudo_inverse_factors", "stability_matrix", "stability_measure",
            "SECONDARY_TASKS"]
@@ -143,20 +142,10 @@ def joint_law_function(features: Task, n_points: int, rig: MountedArm, interacti
     """
     n, k, dof = n_points, features.dimension(n_points), rig.dof
     gain, bound = ca.SX.sym("gain", 3), ca.SX.sym("bound", dof)
-    pixels, depths, cMo = ca.SX.sym("pixels", 2 * n), ca.SX.sym("depths", n), ca.SX.sym("cMo", 4, 4)
-    desired_pixels, desired_depths = ca.SX.sym("desired_pixels", 2 * n), ca.SX.sym("desired_depths", n)
-    cdMo, intr = ca.SX.sym("cdMo", 4, 4), ca.SX.sym("intrinsics", 5)
     q, lower, upper = ca.SX.sym("q", dof), ca.SX.sym("lower", dof), ca.SX.sym("upper", dof)
     params = ca.SX.sym("secondary", 3)
-    intrinsics = tuple(intr[i] for i in range(5))
-
-    x, y = pixel_to_normalized(pixels[0::2], pixels[1::2], intrinsics)
-    xd, yd = pixel_to_normalized(desired_pixels[0::2], desired_pixels[1::2], intrinsics)
-    view, goal = View(x, y, depths, cMo), View(xd, yd, desired_depths, cdMo)
-    error = features.error(view, goal)
-    current_depths = depths if depth == "estimated" else desired_depths
-    current = features.interaction(view.with_depths(current_depths), goal)
-    l_hat = interaction_estimate(interaction, current, features.interaction(goal, goal))
+    measured = MeasuredTask.of(features, n, interaction, depth)
+    error, l_hat = measured.error, measured.l_hat
     c_j = rig.camera_jacobian(q)
     j_hat = l_hat @ c_j
     pinv, ratio, basis = pseudo_inverse_factors(l_hat, c_j)
@@ -166,16 +155,13 @@ def joint_law_function(features: Task, n_points: int, rig: MountedArm, interacti
         projector = ca.SX.eye(dof) - pinv @ j_hat
         qdot = primary + projector @ _secondary(secondary, q, primary, projector, lower, upper, params)
     qdot = qdot / ca.fmax(1.0, ca.mmax(ca.fabs(qdot) / bound))
-    finite_depths = ca.mmin(ca.fabs(current_depths) < ca.inf)
-    check = ca.vertcat(ca.if_else(finite_depths, ca.mmin(current_depths), math.nan), ratio,
-                       ca.sum1(error) + ca.sum1(qdot))
-    names_in = ["gain", "bound", "pixels", "depths", "cMo", "desired_pixels", "desired_depths", "cdMo",
-                "intrinsics", "q", "lower", "upper", "secondary"]
+    check = ca.vertcat(measured.min_depth, ratio, ca.sum1(error) + ca.sum1(qdot))
+    stability = stability_matrix(features.interaction(measured.view, measured.goal) @ c_j, pinv, basis)
     return ca.Function(
         f"joint_law_{interaction}_{depth}_{secondary}_{n}_{k}_{dof}",
-        [gain, bound, pixels, depths, cMo, desired_pixels, desired_depths, cdMo, intr, q, lower, upper, params],
-        [qdot, error, j_hat, stability_matrix(features.interaction(view, goal) @ c_j, pinv, basis), check],
-        names_in, ["qdot", "error", "jacobian", "stability", "check"])
+        [gain, bound, *measured.inputs, q, lower, upper, params], [qdot, error, j_hat, stability, check],
+        ["gain", "bound", *MeasuredTask.NAMES, "q", "lower", "upper", "secondary"],
+        ["qdot", "error", "jacobian", "stability", "check"])
 
 
 def stability_measure(matrix: np.ndarray) -> float:

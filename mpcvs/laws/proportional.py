@@ -26,7 +26,8 @@ is reported as ``invalid_input`` with a zero twist.
 from __future__ import annotations
 
 import math
-from typing import Any, Literal
+from dataclasses import dataclass
+from typing import Any, ClassVar, Literal
 
 import casadi as ca
 import numpy as np
@@ -39,7 +40,7 @@ from ..features.points import INTERACTION_CHOICES, Interaction, interaction_esti
 from ..features.task import Task, as_task
 from .common import AdaptiveGain, LawOptions, proportional_twist
 
-__all__ = ["ProportionalLaw", "law_step_function", "known_rank_solve", "INVERSION_CHOICES", "DEPTH_CHOICES"]
+__all__ = ["ProportionalLaw", "law_step_function", "MeasuredTask", "known_rank_solve", "INVERSION_CHOICES", "DEPTH_CHOICES"]
 
 Inversion = Literal["pinv", "inverse", "transpose"]
 INVERSION_CHOICES = ("pinv", "inverse", "transpose")
@@ -60,18 +61,8 @@ def law_step_function(features: Task, n_points: int, interaction: Interaction, i
     n, k = n_points, features.dimension(n_points)
     gain, bound = ca.SX.sym("gain", 3), ca.SX.sym("bound", 6)
     e0, decay = ca.SX.sym("e0", k), ca.SX.sym("decay")
-    pixels, depths, cMo = ca.SX.sym("pixels", 2 * n), ca.SX.sym("depths", n), ca.SX.sym("cMo", 4, 4)
-    desired_pixels, desired_depths = ca.SX.sym("desired_pixels", 2 * n), ca.SX.sym("desired_depths", n)
-    cdMo, intr = ca.SX.sym("cdMo", 4, 4), ca.SX.sym("intrinsics", 5)
-    intrinsics = tuple(intr[i] for i in range(5))
-
-    x, y = pixel_to_normalized(pixels[0::2], pixels[1::2], intrinsics)
-    xd, yd = pixel_to_normalized(desired_pixels[0::2], desired_pixels[1::2], intrinsics)
-    view, goal = View(x, y, depths, cMo), View(xd, yd, desired_depths, cdMo)
-    error = features.error(view, goal)
-    current_depths = depths if depth == "estimated" else desired_depths
-    l_hat = interaction_estimate(interaction, features.interaction(view.with_depths(current_depths), goal),
-                                 features.interaction(goal, goal))
+    measured = MeasuredTask.of(features, n, interaction, depth)
+    error, l_hat = measured.error, measured.l_hat
     smoothed = error - e0 * decay
     combine = features.independent_rows(n) if interaction != "mean" else None
     if inversion == "transpose":
@@ -90,17 +81,53 @@ def law_step_function(features: Task, n_points: int, interaction: Interaction, i
         rdiag = ca.fabs(ca.diag(r))
         ratio = ca.mmin(rdiag) / ca.mmax(rdiag)
     twist = proportional_twist(direction, ca.norm_2(error), gain, bound)
-    # the smallest depth, NaN when any depth is NaN or infinite: an unusable estimate
-    finite_depths = ca.mmin(ca.fabs(current_depths) < ca.inf)
-    check = ca.vertcat(ca.if_else(finite_depths, ca.mmin(current_depths), math.nan), ratio,
-                       ca.sum1(error) + ca.sum1(twist))
+    check = ca.vertcat(measured.min_depth, ratio, ca.sum1(error) + ca.sum1(twist))
     return ca.Function(
-        f"law_{interaction}_{inversion}_{depth}_{n}_{k}",
-        [gain, bound, e0, decay, pixels, depths, cMo, desired_pixels, desired_depths, cdMo, intr],
-        [twist, error, l_hat, check],
-        ["gain", "bound", "e0", "decay", "pixels", "depths", "cMo", "desired_pixels", "desired_depths",
-         "cdMo", "intrinsics"],
+        f"law_{interaction}_{inversion}_{depth}_{n}_{k}", [gain, bound, e0, decay, *measured.inputs],
+        [twist, error, l_hat, check], ["gain", "bound", "e0", "decay", *MeasuredTask.NAMES],
         ["twist", "error", "interaction", "check"])
+
+
+@dataclass(frozen=True)
+class MeasuredTask:
+    """The symbolic measurement of a classical step and the task's error and estimate from it.
+
+    ``inputs`` are the symbols named :attr:`NAMES`: the measured ``pixels`` (2N) and ``depths`` (N),
+    the pose estimate ``cMo``, the goal's ``desired_pixels``, ``desired_depths`` and ``cdMo``, and
+    the controller camera's ``intrinsics`` (5). ``error`` is :math:`e = s - s^*`, ``l_hat`` the
+    task's :math:`\widehat L` (:func:`~mpcvs.features.points.interaction_estimate`: current,
+    desired or mean), ``current_depths`` the depths in the current matrix and ``min_depth`` the
+    smallest of them, NaN when any is NaN or infinite (an unusable estimate).
+    """
+
+    NAMES: ClassVar[tuple[str, ...]] = ("pixels", "depths", "cMo", "desired_pixels", "desired_depths", "cdMo",
+                                        "intrinsics")
+    inputs: tuple[ca.SX, ...]
+    view: View
+    goal: View
+    error: ca.SX
+    l_hat: ca.SX
+    current_depths: ca.SX
+
+    @classmethod
+    def of(cls, features: Task, n: int, interaction: Interaction, depth: str) -> "MeasuredTask":
+        pixels, depths, cMo = ca.SX.sym("pixels", 2 * n), ca.SX.sym("depths", n), ca.SX.sym("cMo", 4, 4)
+        desired_pixels, desired_depths = ca.SX.sym("desired_pixels", 2 * n), ca.SX.sym("desired_depths", n)
+        cdMo, intr = ca.SX.sym("cdMo", 4, 4), ca.SX.sym("intrinsics", 5)
+        intrinsics = tuple(intr[i] for i in range(5))
+        x, y = pixel_to_normalized(pixels[0::2], pixels[1::2], intrinsics)
+        xd, yd = pixel_to_normalized(desired_pixels[0::2], desired_pixels[1::2], intrinsics)
+        view, goal = View(x, y, depths, cMo), View(xd, yd, desired_depths, cdMo)
+        current_depths = depths if depth == "estimated" else desired_depths
+        l_hat = interaction_estimate(interaction, features.interaction(view.with_depths(current_depths), goal),
+                                     features.interaction(goal, goal))
+        return cls((pixels, depths, cMo, desired_pixels, desired_depths, cdMo, intr), view, goal,
+                   features.error(view, goal), l_hat, current_depths)
+
+    @property
+    def min_depth(self) -> ca.SX:
+        finite = ca.mmin(ca.fabs(self.current_depths) < ca.inf)
+        return ca.if_else(finite, ca.mmin(self.current_depths), math.nan)
 
 
 def known_rank_solve(l_hat: ca.SX, combine: np.ndarray, e: ca.SX) -> tuple[ca.SX, ca.SX]:

@@ -82,9 +82,8 @@ class _DenseScatter:
 
     def __init__(self, layout: QpLayout):
         n, k = layout.n_variables, layout.n_general
-        (_, cols), colind, row = layout.p_pattern
-        column = np.repeat(np.arange(cols), np.diff(colind))
-        self._upper = row * n + column
+        self._upper = _dense_index(layout.p_pattern)
+        row, column = np.divmod(self._upper, n)
         self._lower = column * n + row  # the mirror (the diagonal twice: same value)
         a_index = _dense_index(layout.a_pattern)
         a_row = layout.a_pattern[2]
