@@ -28,6 +28,7 @@ from mpcvs.robots import panda  # noqa: E402
 from mpcvs.robots.kinematics import joint_frames  # noqa: E402
 from mpcvs.rigs import MountedArm  # noqa: E402
 from mpcvs.sim.loader import scenario_from_dict  # noqa: E402
+from mpcvs.world.detectors import from_opencv  # noqa: E402
 from mpcvs.world.mujoco_plant import PANDA_KP, PANDA_KV, MujocoPlant, MujocoSettings  # noqa: E402
 from mpcvs.world.mujoco_scene import (CAMERA_FLIP, PANDA_MJCF, MjcfArm, camera_pose_from_mujoco,  # noqa: E402
                                       mujoco_camera_rotation)
@@ -143,14 +144,14 @@ def _detect_corners(frame: np.ndarray) -> np.ndarray:
     detector = cv2.aruco.ArucoDetector(cv2.aruco.getPredefinedDictionary(cv2.aruco.DICT_APRILTAG_36h11), parameters)
     corners, ids, _ = detector.detectMarkers(cv2.cvtColor(frame, cv2.COLOR_RGB2GRAY))
     assert ids is not None and ids.ravel().tolist() == [0]
-    return corners[0].reshape(4, 2)
+    return from_opencv(corners[0].reshape(4, 2))  # mpcvs's pixels: pixel i spans [i, i + 1]
 
 
 @pytest.mark.parametrize("camera", [mpcvs.PinholeCamera(fx=320.0, fy=320.0, u0=159.5, v0=119.5, width=320, height=240),
                                     mpcvs.PinholeCamera(fx=300.0, fy=340.0, u0=150.0, v0=130.0, width=320, height=240)])
 def test_a_rendered_tag_is_the_pinhole_projection_of_the_target(camera, scenario):
-    """The detected AprilTag corners (sub-pixel) are the pinhole projections of the target's corners
-    within 1 px, with fx != fy and an off-centre principal point too, at random joints."""
+    """The detected AprilTag corners (OpenCV's sub-pixel corners, in mpcvs's pixels) are the pinhole
+    projections of the target's corners within 0.4 px, with fx != fy and an off-centre principal point too, at random joints."""
     plant = MujocoPlant(scenario.rig, scenario.initial_state, 0.05, camera, scenario.target_points)
     rng = np.random.default_rng(11)
     errors = []
@@ -163,11 +164,11 @@ def test_a_rendered_tag_is_the_pinhole_projection_of_the_target(camera, scenario
         frame = plant.frame()
         assert frame.shape == (240, 320, 3) and frame.dtype == np.uint8
         errors.append(np.linalg.norm(_detect_corners(frame) - expected, axis=1).max())
-    assert max(errors) < 1.0
+    assert max(errors) < 0.4  # measured 0.22-0.23; half a pixel's convention error on both axes is 0.7
 
 
 def test_rendered_dots_are_centred_on_the_projected_points(scenario):
-    """The dot texture: each dark blob's centroid is the projection of its target point within 1 px."""
+    """The dot texture: each dark blob's centroid is the projection of its target point within 0.4 px."""
     points = np.array([[-0.08, -0.06, 0.0], [0.07, -0.05, 0.0], [0.05, 0.08, 0.0], [-0.06, 0.04, 0.0]])
     rig = MountedArm.placed(panda(), "eye-in-hand", scenario.rig.camera_mount, Q0, mpcvs.pose([0.01, -0.02, 0.45]))
     settings = MujocoSettings(arm=MjcfArm(texture="dots"))
@@ -178,10 +179,10 @@ def test_rendered_dots_are_centred_on_the_projected_points(scenario):
     cMo = pose_inverse(plant.camera_pose()) @ plant.target_pose()
     expected = scenario.camera.project(transform_points(cMo, points))
     area = stats[1:, cv2.CC_STAT_AREA]
-    blobs = centroids[1:][(area > 5) & (area < 1000)]  # the dots, not the background around the plane
+    blobs = from_opencv(centroids[1:][(area > 5) & (area < 5000)])  # the dots, not the background around the plane
     assert len(blobs) == 4
     gaps = np.linalg.norm(blobs[:, None] - expected[None], axis=2).min(axis=0)
-    assert gaps.max() < 1.0
+    assert gaps.max() < 0.4  # measured 0.26
 
 
 # --------------------------------------------------------------------------- the physics plant

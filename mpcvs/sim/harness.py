@@ -142,8 +142,9 @@ def simulate(scenario: Scenario, controller: Controller, *, duration: float | No
         sim = replace(sim, duration=duration)
     dt, steps = sim.dt, sim.steps
     streams = scenario.noise.streams()
+    plant = scenario.plant()
     sensor = build_sensor(scenario.sensor, scenario.camera, scenario.target_points, scenario.desired_pixels(),
-                          scenario.noise.pixel_std, sim.camera_plane, dt, streams)
+                          scenario.noise.pixel_std, sim.camera_plane, dt, streams, plant, scenario.physics)
     timestamps = [] if hasattr(sensor, "timestamp") else None  # the capture time of each step's measurement
     detected: list[np.ndarray] = []
     if video is not None and getattr(sensor, "source", None) is None:
@@ -154,7 +155,6 @@ def simulate(scenario: Scenario, controller: Controller, *, duration: float | No
     estimators = {**servo.depth.settings(), **servo.pose.settings(), "pose_estimated": "pose" in needs}
 
     n, nu = scenario.n_points, task.control.dimension
-    plant = scenario.plant()
     meta = _metadata(scenario, controller, task.camera, estimators, task)
     meta["needs"] = sorted(needs)
     if deadline is not None:

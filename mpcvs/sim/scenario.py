@@ -300,6 +300,8 @@ class Scenario:
                 raise ScenarioError("robot.plant", self.physics, "must be None or a MujocoSettings", self.source)
             if not isinstance(rig, ArmRig):
                 raise ScenarioError("robot.plant", "mujoco", f"needs an arm, not a {rig.kind} rig", self.source)
+        if self.sensor.kind == "image" and self.sensor.renderer == "mujoco" and not isinstance(rig, ArmRig):
+            raise ScenarioError("sensor.renderer", "mujoco", f"needs an arm, not a {rig.kind} rig", self.source)
         if self.target_twist.any() and not rig.twist_control:
             raise ScenarioError("target.twist", self.target_twist.tolist(), "a target moving by itself is only "
                                 f"simulated with the free camera, not with a {rig.kind} rig", self.source)

@@ -12,6 +12,7 @@ so a simulated step costs a few microseconds besides the controller.
 from __future__ import annotations
 
 import math
+from typing import Any
 
 import casadi as ca
 import numpy as np
@@ -20,7 +21,7 @@ from ..camera import PinholeCamera, normalized_to_pixel, pixel_to_normalized, pr
 from ..compiled import compiled
 from ..geometry import pose_inverse
 from ..errors import ConfigurationError, ScenarioError
-from ..world.image_sensor import DETECTORS, SENSOR_KINDS, ImageSource, MeasuredSensor, SensorSettings
+from ..world.image_sensor import DETECTORS, RENDERERS, SENSOR_KINDS, ImageSource, MeasuredSensor, SensorSettings
 from ..world.render import Imaging
 from ..world.timing import CameraTiming
 from .fields import Table
@@ -136,17 +137,25 @@ class CameraSensor:
 
 def build_sensor(sensor: SensorSettings, camera: PinholeCamera, target_points: np.ndarray,
                  desired_pixels: np.ndarray, pixel_std: float, camera_plane: float, dt: float,
-                 streams: dict[str, np.random.Generator]) -> CameraSensor | MeasuredSensor:
+                 streams: dict[str, np.random.Generator], plant: Any = None,
+                 physics: Any = None) -> CameraSensor | MeasuredSensor:
     """The sensor of a run: the :class:`CameraSensor` itself for the ideal sensor on the control
     clock, else a :class:`~mpcvs.world.image_sensor.MeasuredSensor` around it (the truth), with an
     :class:`~mpcvs.world.image_sensor.ImageSource` for rendered frames (the image noise is then the
-    renderer's, not ``pixel_std``)."""
+    renderer's, not ``pixel_std``); ``renderer = "mujoco"`` renders the scene of ``plant``
+    (:mod:`mpcvs.world.mujoco_sensor`; ``physics``, the scenario's MuJoCo settings, names the MJCF
+    that follows a kinematic plant)."""
     image = sensor.kind == "image"
     truth = CameraSensor(camera, target_points, desired_pixels, 0.0 if image else pixel_std, camera_plane,
                          streams["pixel"])
     if sensor.ideal:
         return truth
-    source = ImageSource.from_settings(sensor, camera, target_points, streams) if image else None
+    if image and sensor.renderer == "mujoco":
+        from ..world.mujoco_sensor import mujoco_image_source  # imports MuJoCo
+
+        source: ImageSource | None = mujoco_image_source(sensor, plant, camera, target_points, physics)
+    else:
+        source = ImageSource.from_settings(sensor, camera, target_points, streams) if image else None
     return MeasuredSensor(truth, dt, sensor.timing, streams["timing"], source)
 
 
@@ -155,6 +164,7 @@ def read_sensor(t: Table) -> SensorSettings:
 
         [sensor]
         kind = "image"            # "ideal" (default) | "image"
+        renderer = "planar"       # "planar" (default) | "mujoco" (an arm rig; mpcvs.world.mujoco_sensor)
         detector = "apriltag"     # "apriltag" | "dots" | "klt"
         tag_id = 0
         dot_radius = 0.01         # m (dots; default a sixth of the smallest point distance)
@@ -180,7 +190,8 @@ def read_sensor(t: Table) -> SensorSettings:
     try:
         imaging = Imaging(**fields(Imaging, imaging_names))
         timing = CameraTiming(**fields(CameraTiming, timing_names))
-        settings = SensorSettings(kind=kind, detector=detector, tag_id=t.raw("tag_id", 0),
+        settings = SensorSettings(kind=kind, detector=detector, renderer=t.string("renderer", "planar", choices=RENDERERS),
+                                  tag_id=t.raw("tag_id", 0),
                                   dot_radius=t.raw("dot_radius", None), imaging=imaging, timing=timing)
     except ConfigurationError as exc:
         name, _, rest = str(exc).partition(" = ")

@@ -12,7 +12,9 @@ measurement the controller gets is the latest one the camera delivered: ``measur
 where missing), ``visible`` (N,), ``confidence`` (N,) and ``timestamp`` (its capture time, NaN
 before the first). The texture is made from the target model: an AprilTag 36h11 whose black
 square's corners are the four target points (``detector = "apriltag"`` or ``"klt"``), or black dots
-centred on the target points (``"dots"``).
+centred on the target points (``"dots"``). ``renderer`` chooses what draws the frames: the planar
+textures of :mod:`mpcvs.world.render` (``"planar"``, the fast default) or MuJoCo's offscreen
+renderer at the arm's joints (``"mujoco"``, :mod:`mpcvs.world.mujoco_sensor`).
 """
 
 from __future__ import annotations
@@ -32,10 +34,12 @@ from .render import Imaging, Renderer, Texture, apriltag_texture, dots_texture
 from .timing import CameraTiming, FrameClock
 from .trackers import DotTracker, KltTracker
 
-__all__ = ["SensorSettings", "MeasuredSensor", "ImageSource", "SENSOR_KINDS", "DETECTORS", "target_texture"]
+__all__ = ["SensorSettings", "MeasuredSensor", "ImageSource", "Frames", "SENSOR_KINDS", "DETECTORS", "RENDERERS",
+           "target_texture"]
 
 SENSOR_KINDS = ("ideal", "image")
 DETECTORS = ("apriltag", "dots", "klt")
+RENDERERS = ("planar", "mujoco")
 
 
 @dataclass(frozen=True)
@@ -55,6 +59,8 @@ class SensorSettings:
         Optics and sensor noise of the rendered frames.
     timing : CameraTiming
         Frame rate, latency, jitter, dropped frames.
+    renderer : {"planar", "mujoco"}
+        With ``kind = "image"``: what draws the frames (module docstring).
     """
 
     kind: str = "ideal"
@@ -63,9 +69,11 @@ class SensorSettings:
     dot_radius: float | None = None
     imaging: Imaging = field(default_factory=Imaging)
     timing: CameraTiming = field(default_factory=CameraTiming)
+    renderer: str = "planar"
 
     def __post_init__(self) -> None:
         check_choice("sensor.kind", self.kind, SENSOR_KINDS)
+        check_choice("sensor.renderer", self.renderer, RENDERERS)
         check_choice("sensor.detector", self.detector, DETECTORS)
         check_integer("sensor.tag_id", self.tag_id, minimum=0, maximum=586)
         if self.dot_radius is not None:
@@ -84,7 +92,7 @@ class SensorSettings:
         out: dict[str, Any] = {"kind": self.kind, **self.timing.settings()}
         if self.kind == "image":
             im = self.imaging
-            out.update(detector=self.detector, tag_id=self.tag_id, dot_radius=self.dot_radius,
+            out.update(renderer=self.renderer, detector=self.detector, tag_id=self.tag_id, dot_radius=self.dot_radius,
                        exposure=im.exposure, gain=im.gain, background=im.background, blur_sigma=im.blur_sigma,
                        read_noise=im.read_noise, shot_noise=im.shot_noise, supersample=im.supersample)
         return out
@@ -126,10 +134,14 @@ def make_detector(settings: SensorSettings, n_points: int, texture: Texture) -> 
     return KltTracker(tags) if settings.detector == "klt" else tags
 
 
+class Frames(Protocol):  # what draws an ImageSource's frames (Renderer, mujoco_sensor.MujocoFrames)
+    def render(self, cMo: np.ndarray) -> np.ndarray: ...
+
+
 class ImageSource:
     """Renders the frame at the true pose and lets the detector read it; keeps the last ``frame``."""
 
-    def __init__(self, renderer: Renderer, detector: FeatureDetector):
+    def __init__(self, renderer: Frames, detector: FeatureDetector):
         self.renderer = renderer
         self.detector = detector
         self.frame: np.ndarray | None = None

@@ -41,7 +41,7 @@ from ..constraints import Constraints
 from ..rigs import ArmRig
 from ..sim.plant import Plant
 from ..validation import check_bool, check_number
-from .mujoco_scene import MjcfArm, build_scene, camera_pose_from_mujoco, import_mujoco
+from .mujoco_scene import MjcfArm, build_scene, camera_pose_from_mujoco, check_joint_count, import_mujoco
 
 __all__ = ["MujocoSettings", "MujocoPlant", "PANDA_KP", "PANDA_KV", "POSE_TOLERANCE"]
 
@@ -154,6 +154,7 @@ class MujocoPlant(Plant):
             raise ConfigurationError(f"robot.mujoco.timestep = {settings.timestep!r}: must divide the control "
                                      f"period simulation.dt = {dt!r}")
         self.substeps = int(round(substeps))
+        check_joint_count(settings.arm, rig)  # before the gains: the default gains are the Panda's
         kp = _gains("kp", settings.kp, PANDA_KP, rig.dof)
         kv = _gains("kv", settings.kv, PANDA_KV, rig.dof)
         self.scene = scene = build_scene(rig, camera, target_points, settings.arm, kp, kv, settings.timestep,
@@ -250,6 +251,16 @@ class MujocoPlant(Plant):
 
     def settings(self) -> dict[str, Any]:
         return {**self.physics.as_dict(), "substeps": self.substeps}
+
+    def place(self, q: np.ndarray) -> None:
+        """Put the arm at rest at joints ``q`` (the reference too) with the bodies and the camera
+        there, without a physics step: a pose to render (a kinematic plant's joints)."""
+        data = self.data
+        data.qpos[self._qpos] = q
+        data.qvel[self._dof] = 0.0
+        data.act[self._act] = q
+        self.mujoco.mj_kinematics(self.model, data)
+        self.mujoco.mj_camlight(self.model, data)
 
     def frame(self) -> np.ndarray:
         """The camera's image now (H, W, 3, uint8 RGB), rendered by MuJoCo's offscreen renderer at

@@ -18,10 +18,11 @@ Intrinsics. A MuJoCo camera given ``resolution``, ``sensorsize``, ``focalpixel``
 ``principalpixel`` renders the pinhole :math:`u = f_x X/Z + u_0`, :math:`v = f_y Y/Z + v_0` with
 separate :math:`f_x, f_y` and an off-centre principal point (measured: tests/test_mujoco.py). Its
 principal offset is counted from the image centre in OpenGL's continuous pixel coordinates (pixel
-``i`` spans ``[i, i + 1)``, centre ``i + 1/2``), with the sign opposite to mpcvs's ``(u0, v0)``
-(OpenCV's convention, pixel ``i`` centred on ``i``):
+``i`` spans ``[i, i + 1)``, centre ``i + 1/2``) -- mpcvs's pixel coordinates too
+(:data:`mpcvs.world.detectors.HALF_PIXEL`: OpenCV's are half a pixel less) -- with the sign
+opposite to mpcvs's ``(u0, v0)``:
 
-.. math:: p = \big(W/2 - u_0 - \tfrac12,\; H/2 - v_0 - \tfrac12\big)
+.. math:: p = \big(W/2 - u_0,\; H/2 - v_0\big)
 
 (:func:`mujoco_intrinsics`). MuJoCo has no skew: a camera with ``skew != 0`` is refused.
 """
@@ -42,7 +43,7 @@ from ..rigs import ArmRig
 from ..validation import check_number, check_choice
 
 __all__ = ["import_mujoco", "PANDA_MJCF", "MjcfArm", "CAMERA_FLIP", "camera_pose_from_mujoco",
-           "mujoco_camera_rotation", "mujoco_intrinsics", "target_texture", "Scene", "build_scene",
+           "mujoco_camera_rotation", "mujoco_intrinsics", "target_texture", "Scene", "build_scene", "check_joint_count",
            "add_joint_servos", "TEXTURES"]
 
 #: The Franka Panda MJCF shipped with mpcvs.
@@ -145,7 +146,7 @@ def mujoco_intrinsics(camera: PinholeCamera) -> dict[str, list[float]]:
     # the sensor size only fixes the unit of the intrinsics: one micrometre per pixel
     return {"resolution": [float(w), float(h)], "sensor_size": [w * 1e-6, h * 1e-6],
             "focal_pixel": [camera.fx, camera.fy],
-            "principal_pixel": [w / 2 - camera.u0 - 0.5, h / 2 - camera.v0 - 0.5]}
+            "principal_pixel": [w / 2 - camera.u0, h / 2 - camera.v0]}
 
 
 def _is_tag_square(points: np.ndarray) -> bool:
@@ -157,35 +158,33 @@ def _is_tag_square(points: np.ndarray) -> bool:
     return bool(np.allclose(a, a[0, 0]) and a[0, 0] > 0 and np.allclose(points[:, :2].sum(axis=0), 0.0))
 
 
-def target_texture(points: np.ndarray, kind: str) -> tuple[np.ndarray, float]:
-    """``(image, half_size)``: an RGB texture (H, W, 3, uint8; column j at x = (j + 1/2) s - h and
-    row i at y = (i + 1/2) s - h on the plane, s the texel size, h the half size) covering the square
-    ``[-half_size, half_size]^2`` of the target plane z = 0, with an AprilTag 36h11 id 0 whose
-    outer corners are the target's square corners in the order of
+def target_texture(points: np.ndarray, kind: str) -> tuple[np.ndarray, tuple[float, float]]:
+    """``(image, (half_width, half_height))``: an RGB texture (H, W, 3, uint8; column j at x =
+    (j + 1/2) s - w and row i at y = (i + 1/2) s - h on the plane, s the texel size, w and h the half
+    sizes) covering ``[-w, w] x [-h, h]`` of the target plane z = 0 -- the planar renderer's
+    textures (:mod:`mpcvs.world.render`, one definition of their layout): an AprilTag 36h11 id 0
+    whose outer corners are the target's square corners in the order of
     :func:`~mpcvs.sim.scenario.square_target` (``"apriltag"``, a white margin of one cell around
-    it: the detector's top-left corner is the target point (-a, -a)), or a black dot at each target point (``"dots"``, radius 1/40 of the extent)."""
-    import cv2
-
+    it: the detector's top-left corner is the target point (-a, -a)), or black dots centred on the
+    target points, the first larger (``"dots"``, the image sensor's default radius,
+    :func:`~mpcvs.world.image_sensor.target_texture`: the dot tracker tells the dots apart by it)."""
     points = np.asarray(points, dtype=float)
     if kind == "apriltag":
         if not _is_tag_square(points):
             raise ConfigurationError("robot.mujoco.texture = 'apriltag': needs a square target centred on the "
                                      "origin of the plane z = 0 (target.shape = 'square')")
-        from .render import apriltag_texture  # the renderer's tag: one definition of its layout
+        from .render import apriltag_texture
 
         tag = apriltag_texture(2.0 * float(np.abs(points[0, 0])), 0, cell_pixels=_CELL_PIXELS, margin_cells=1.0)
-        return np.ascontiguousarray(np.repeat(tag.image[:, :, None], 3, axis=2)), tag.size[0] / 2.0
-    if np.abs(points[:, 2]).max() > 1e-12:
-        raise ConfigurationError("robot.mujoco.texture = 'dots': the target points must lie in the plane z = 0")
-    half = 1.25 * float(np.abs(points[:, :2]).max())
-    size = 512
-    image = np.full((size, size), 255, np.uint8)
-    scale = size / (2 * half)
-    for x, y, _ in points:
-        centre = ((x + half) * scale - 0.5, (y + half) * scale - 0.5)
-        cv2.circle(image, (int(round(centre[0] * 16)), int(round(centre[1] * 16))), int(round(size / 40 * 16)),
-                   0, -1, lineType=cv2.LINE_AA, shift=4)
-    return np.ascontiguousarray(np.repeat(image[:, :, None], 3, axis=2)), half
+        image, size = tag.image, tag.size
+    else:
+        if np.abs(points[:, 2]).max() > 1e-12:
+            raise ConfigurationError("robot.mujoco.texture = 'dots': the target points must lie in the plane z = 0")
+        from .image_sensor import SensorSettings, target_texture as sensor_texture
+
+        dots = sensor_texture(SensorSettings(kind="image", detector="dots"), points)
+        image, size = dots.image, dots.size
+    return np.ascontiguousarray(np.repeat(image[:, :, None], 3, axis=2)), (size[0] / 2.0, size[1] / 2.0)
 
 
 def _find(mujoco: ModuleType, model: Any, kind: str, name: str, field: str) -> int:
@@ -250,6 +249,8 @@ class Scene:
         The servo pair's actuator ids per joint.
     ranges : (n, 2)
         The joints' ranges in the MJCF.
+    texture : {"apriltag", "dots"} or None
+        The texture of the target mpcvs added (None: the MJCF's own target body).
     """
 
     model: Any
@@ -260,6 +261,13 @@ class Scene:
     position_actuators: np.ndarray
     velocity_actuators: np.ndarray
     ranges: np.ndarray
+    texture: str | None
+
+
+def _texture_kind(arm: MjcfArm, points: np.ndarray) -> str | None:
+    if arm.target is not None:
+        return None
+    return arm.texture or ("apriltag" if _is_tag_square(points) else "dots")
 
 
 def _quaternion(mujoco: ModuleType, rotation: np.ndarray) -> list[float]:
@@ -283,8 +291,7 @@ def _add_target(mujoco: ModuleType, spec: Any, rig: ArmRig, arm: MjcfArm, points
     parent = spec.worldbody if rig.eye_in_hand else spec.body(arm.flange)
     if parent is None:
         raise ConfigurationError(f"robot.mujoco.flange = {arm.flange!r}: no body of that name in the MJCF")
-    kind = arm.texture or ("apriltag" if _is_tag_square(points) else "dots")
-    image, half = target_texture(points, kind)
+    image, half = target_texture(points, _texture_kind(arm, points))
     texture = spec.add_texture(name="mpcvs_target", type=mujoco.mjtTexture.mjTEXTURE_2D,
                                width=image.shape[1], height=image.shape[0], nchannel=3)
     texture.data = image.tobytes()
@@ -298,9 +305,16 @@ def _add_target(mujoco: ModuleType, spec: Any, rig: ArmRig, arm: MjcfArm, points
     # a thin box behind the plane z_o = 0 (the camera sees the target along +z_o), its face on it,
     # turned by a half turn about x so that the texture reads as the tag (a plane geom would do
     # for a fixed target, but MuJoCo allows planes in static bodies only)
-    body.add_geom(name="mpcvs_target", type=mujoco.mjtGeom.mjGEOM_BOX, size=[half, half, _THICKNESS],
+    body.add_geom(name="mpcvs_target", type=mujoco.mjtGeom.mjGEOM_BOX, size=[half[0], half[1], _THICKNESS],
                   pos=[0.0, 0.0, _THICKNESS], quat=[0.0, 1.0, 0.0, 0.0], material="mpcvs_target",
                   contype=0, conaffinity=1, mass=0.0)
+
+
+def check_joint_count(arm: MjcfArm, rig: ArmRig) -> None:
+    """A ConfigurationError naming ``robot.mujoco.joints`` unless the MJCF names one joint per
+    joint of the rig's arm."""
+    if len(arm.joints) != rig.dof:
+        raise ConfigurationError(f"robot.mujoco.joints = {list(arm.joints)!r}: {rig.arm.name} has {rig.dof} joints")
 
 
 def build_scene(rig: ArmRig, camera: PinholeCamera, target_points: np.ndarray, arm: MjcfArm,
@@ -318,8 +332,7 @@ def build_scene(rig: ArmRig, camera: PinholeCamera, target_points: np.ndarray, a
         spec = mujoco.MjSpec.from_file(str(arm.path))
     except Exception as exc:  # MuJoCo's parser raises ValueError with the line at fault
         raise ConfigurationError(f"robot.mujoco.mjcf = {str(arm.path)!r}: {exc}") from None
-    if len(arm.joints) != rig.dof:
-        raise ConfigurationError(f"robot.mujoco.joints = {list(arm.joints)!r}: {rig.arm.name} has {rig.dof} joints")
+    check_joint_count(arm, rig)
     ranges = np.zeros((rig.dof, 2))
     for i, name in enumerate(arm.joints):
         joint = spec.joint(name)
@@ -352,4 +365,4 @@ def build_scene(rig: ArmRig, camera: PinholeCamera, target_points: np.ndarray, a
                  target=_find(mujoco, model, "body", arm.target or "mpcvs_target", "target"),
                  position_actuators=np.array([find(f"mpcvs_{j}_position") for j in arm.joints]),
                  velocity_actuators=np.array([find(f"mpcvs_{j}_velocity") for j in arm.joints]),
-                 ranges=ranges)
+                 ranges=ranges, texture=_texture_kind(arm, np.asarray(target_points, dtype=float)))
