@@ -235,6 +235,46 @@ def test_realistic_gains_and_gravity_converge_inside_the_limits_at_every_physics
     assert np.abs(run.position_error[steps]).max() > 1e-3
 
 
+@pytest.mark.parametrize("controller", ["qp-mpc-joint", "nmpc-joint-rti"])
+def test_predictive_controllers_solve_the_joint_limit_task_inside_every_range(controller, problems_dir):
+    """Notebook 03's joint-limit task (a 90-degree turn about the optical axis) on the MuJoCo Panda
+    with libfranka's gains, gravity on and held by the servos, the torque limits: the joint-space
+    predictive controllers converge with every joint inside its range at every physics step and
+    the torques within their limits."""
+    scenario = mpcvs.load_scenario(problems_dir / "panda-mujoco-joint-limit.toml")
+    assert scenario.physics == MujocoSettings(compensation=False)
+    run = mpcvs.simulate(scenario, make_controller(controller))
+    assert run.meta["outcome"] == "converged"
+    steps = slice(0, len(run) - 1)
+    assert (run.joint_margin_min[steps] > 0).all()
+    assert (run.joint_torque_peak[steps] <= panda().limits.effort + 1e-9).all()
+    assert run.meta["plant"]["substeps"] == 50
+
+
+def test_the_joint_margin_is_the_smallest_over_the_physics_steps(scenario):
+    """``joint_margin_min`` is measured at every physics step, not at the control steps: an
+    independent replay of the period (the same state and servo commands, 50 mj_step calls) gives
+    the same smallest distance to the ranges, and it is below both ends' (gravity not compensated:
+    the arm sags and is pulled back inside the period)."""
+    plant = MujocoPlant(scenario.rig, Q0, 0.05, scenario.camera, scenario.target_points,
+                        MujocoSettings(compensation=False))
+    replay = mujoco.MjData(plant.model)
+    mujoco.mj_copyData(replay, plant.model, plant.data)
+    low, high = plant.scene.ranges.T
+    margin = lambda q: np.minimum(q - low, high - q)  # noqa: E731
+    start = margin(plant.joints())
+    command = np.array([0.0, 0.1, 0.0, 0.1, 0.0, 0.0, 0.0])
+    plant.apply(command, command, 0.05)
+    replay.ctrl[:] = plant.data.ctrl
+    steps = []
+    for _ in range(plant.substeps):
+        mujoco.mj_step(plant.model, replay)
+        steps.append(margin(replay.qpos[plant.scene.qpos]))
+    smallest = np.min(steps, axis=0)
+    assert plant._period["joint_margin_min"] == pytest.approx(smallest, abs=1e-12)
+    assert (smallest < np.minimum(start, margin(plant.joints())) - 1e-6).any()
+
+
 def test_the_servos_hold_gravity_with_the_closed_form_offset(scenario):
     """Without compensation, at rest under a zero command the servo holds gravity, tau = g(q), with
     the position error q_ref - q = g(q) / kp; with compensation the joints do not move."""
