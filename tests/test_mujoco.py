@@ -151,7 +151,8 @@ def _detect_corners(frame: np.ndarray) -> np.ndarray:
                                     mpcvs.PinholeCamera(fx=300.0, fy=340.0, u0=150.0, v0=130.0, width=320, height=240)])
 def test_a_rendered_tag_is_the_pinhole_projection_of_the_target(camera, scenario):
     """The detected AprilTag corners (OpenCV's sub-pixel corners, in mpcvs's pixels) are the pinhole
-    projections of the target's corners within 0.4 px, with fx != fy and an off-centre principal point too, at random joints."""
+    projections of the target's corners within 0.4 px, with fx != fy and an off-centre principal
+    point too, at random joints."""
     plant = MujocoPlant(scenario.rig, scenario.initial_state, 0.05, camera, scenario.target_points)
     rng = np.random.default_rng(11)
     errors = []

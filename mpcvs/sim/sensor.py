@@ -185,13 +185,13 @@ def read_sensor(t: Table) -> SensorSettings:
 
     kind = t.string("kind", "ideal", choices=SENSOR_KINDS)
     detector = t.string("detector", "apriltag", choices=DETECTORS)
+    renderer = t.string("renderer", "planar", choices=RENDERERS)
     imaging_names = ("exposure", "gain", "background", "blur_sigma", "read_noise", "shot_noise", "supersample")
     timing_names = ("frame_rate", "latency_frames", "jitter", "drop_rate")
     try:
         imaging = Imaging(**fields(Imaging, imaging_names))
         timing = CameraTiming(**fields(CameraTiming, timing_names))
-        settings = SensorSettings(kind=kind, detector=detector, renderer=t.string("renderer", "planar", choices=RENDERERS),
-                                  tag_id=t.raw("tag_id", 0),
+        settings = SensorSettings(kind=kind, detector=detector, renderer=renderer, tag_id=t.raw("tag_id", 0),
                                   dot_radius=t.raw("dot_radius", None), imaging=imaging, timing=timing)
     except ConfigurationError as exc:
         name, _, rest = str(exc).partition(" = ")
