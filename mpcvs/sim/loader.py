@@ -37,8 +37,8 @@ The TOML layout (every table but ``camera``, ``target``, ``initial`` and ``desir
                       # pose = "pnp" | "oracle" | "homography"; distance = "desired" | d* (m);
                       # depth_guess = "desired" | a constant (m): the filter's initial guess
 
-    [sensor]          # kind = "ideal" | "image", detector = "apriltag" | "dots" | "klt", imaging and
-                      # timing fields (mpcvs.sim.sensor.read_sensor)
+    [sensor]          # kind = "ideal" | "image", detector = "apriltag" | "dots" | "klt", renderer =
+                      # "planar" | "mujoco", imaging and timing fields (mpcvs.sim.sensor.read_sensor)
 
     [robot]           # optional: an arm moves the camera (eye-in-hand) or the target (eye-to-hand)
     model = "panda"   # "planar-2r" | "ur5" | "panda" -- or urdf = "path.urdf" [, tip, base_link]
