@@ -27,7 +27,7 @@ from mpcvs.rigs import MountedArm  # noqa: E402
 from mpcvs.robots import panda, ur5  # noqa: E402
 from mpcvs.sim.plant import Plant  # noqa: E402
 from mpcvs.sim.loader import scenario_from_dict  # noqa: E402
-from mpcvs.world.image_sensor import SensorSettings  # noqa: E402
+from mpcvs.world.image_sensor import ImageSource, SensorSettings  # noqa: E402
 from mpcvs.world.mujoco_plant import MujocoPlant  # noqa: E402
 from mpcvs.world.mujoco_sensor import MujocoFrames, mujoco_image_source  # noqa: E402
 from mpcvs.world.render import Imaging  # noqa: E402
@@ -72,6 +72,33 @@ def test_detected_tag_corners_are_the_projected_corners(physics, scenario):
     assert np.sqrt((errors ** 2).sum(axis=-1).mean()) < 0.1
     assert np.linalg.norm(errors, axis=-1).max() < 0.3
     assert np.abs(errors.reshape(-1, 2).mean(axis=0)).max() < 0.05
+
+
+def test_mujoco_and_planar_frames_give_the_same_corners(scenario):
+    """The same views drawn by MuJoCo and by the planar renderer (an independent implementation of
+    the pinhole and of the pixel convention, :mod:`mpcvs.world.render`) read by the same detector:
+    the corners agree within 0.3 px (measured 0.11), with no offset between them (measured 0.001
+    px; a half-pixel convention error would show as 0.5 px on both axes)."""
+    plant = scenario.with_changes(physics=None).plant()
+    mujoco_frames = mujoco_image_source(MUJOCO_FRAMES, plant, scenario.camera, scenario.target_points)
+    planar = ImageSource.from_settings(SensorSettings(kind="image"), scenario.camera, scenario.target_points, {})
+    rng, gaps = np.random.default_rng(6), []
+    while len(gaps) < 6:
+        q = np.clip(scenario.initial_state + 0.1 * rng.uniform(-1, 1, 7), panda().limits.lower, panda().limits.upper)
+        plant._moved_to(q)
+        cMo = pose_inverse(plant.camera_pose()) @ plant.target_pose()
+        expected = scenario.camera.project(transform_points(cMo, scenario.target_points))
+        if scenario.camera.border_distance(expected).min() < 30:
+            continue
+        for source in (mujoco_frames, planar):
+            source.detector.reset()
+        a, seen_a, _ = mujoco_frames.measure(cMo)
+        b, seen_b, _ = planar.measure(cMo)
+        assert seen_a.all() and seen_b.all()
+        gaps.append(a - b)
+    gaps = np.array(gaps)
+    assert np.linalg.norm(gaps, axis=-1).max() < 0.3
+    assert np.abs(gaps.reshape(-1, 2).mean(axis=0)).max() < 0.05
 
 
 def test_tracked_dots_are_the_projected_points(scenario):
