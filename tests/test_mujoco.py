@@ -236,12 +236,13 @@ def test_realistic_gains_and_gravity_converge_inside_the_limits_at_every_physics
     assert np.abs(run.position_error[steps]).max() > 1e-3
 
 
-@pytest.mark.parametrize("controller", ["qp-mpc-joint", "nmpc-joint-rti"])
+@pytest.mark.parametrize("controller", ["qp-mpc-joint", pytest.param("nmpc-joint-rti", marks=pytest.mark.slow)])
 def test_predictive_controllers_solve_the_joint_limit_task_inside_every_range(controller, problems_dir):
     """Notebook 03's joint-limit task (a 90-degree turn about the optical axis) on the MuJoCo Panda
     with libfranka's gains, gravity on and held by the servos, the torque limits: the joint-space
     predictive controllers converge with every joint inside its range at every physics step and
-    the torques within their limits."""
+    the torques within their limits. The NMPC case is slow (3-16 s with its set-up, by the load):
+    the QP-MPC covers the same property by default."""
     scenario = mpcvs.load_scenario(problems_dir / "panda-mujoco-joint-limit.toml")
     assert scenario.physics == MujocoSettings(compensation=False)
     run = mpcvs.simulate(scenario, make_controller(controller))
