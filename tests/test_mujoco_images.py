@@ -130,6 +130,17 @@ def test_the_panda_converges_from_mujoco_frames(controller, problems_dir):
     assert (run.joint_margin_min[:-1] > 0).all()
 
 
+def test_klt_on_mujoco_frames_of_the_kinematic_plant(problems_dir):
+    """KLT-tracked tag corners (re-initialised by the detector) on the frames of the MuJoCo scene
+    that follows the kinematic plant: the QP-MPC converges, the tracks within 0.5 px of the truth
+    (measured 0.31)."""
+    scenario = mpcvs.load_scenario(problems_dir / "panda-mujoco-images.toml")
+    klt = scenario.with_changes(physics=None, sensor=dataclasses.replace(scenario.sensor, detector="klt"))
+    run = mpcvs.simulate(klt, make_controller("qp-mpc-joint"))
+    assert run.meta["outcome"] == "converged" and "plant" not in run.meta
+    assert np.abs(run.measured - run.pixels).max() < 0.5
+
+
 def test_the_loader_reads_the_renderer(scenario):
     data = {"camera": {"fx": 320.0, "fy": 320.0, "u0": 159.5, "v0": 119.5, "width": 320, "height": 240},
             "target": {"shape": "square", "side": 0.2}, "initial": {"translation": [0.0, 0.0, 0.5]},
