@@ -28,6 +28,7 @@ from mpcvs.robots import panda  # noqa: E402
 from mpcvs.robots.kinematics import joint_frames  # noqa: E402
 from mpcvs.rigs import MountedArm  # noqa: E402
 from mpcvs.sim.loader import scenario_from_dict  # noqa: E402
+from mpcvs.world.detectors import from_opencv  # noqa: E402
 from mpcvs.world.mujoco_plant import PANDA_KP, PANDA_KV, MujocoPlant, MujocoSettings  # noqa: E402
 from mpcvs.world.mujoco_scene import (CAMERA_FLIP, PANDA_MJCF, MjcfArm, camera_pose_from_mujoco,  # noqa: E402
                                       mujoco_camera_rotation)
@@ -143,14 +144,15 @@ def _detect_corners(frame: np.ndarray) -> np.ndarray:
     detector = cv2.aruco.ArucoDetector(cv2.aruco.getPredefinedDictionary(cv2.aruco.DICT_APRILTAG_36h11), parameters)
     corners, ids, _ = detector.detectMarkers(cv2.cvtColor(frame, cv2.COLOR_RGB2GRAY))
     assert ids is not None and ids.ravel().tolist() == [0]
-    return corners[0].reshape(4, 2)
+    return from_opencv(corners[0].reshape(4, 2))  # mpcvs's pixels: pixel i spans [i, i + 1]
 
 
 @pytest.mark.parametrize("camera", [mpcvs.PinholeCamera(fx=320.0, fy=320.0, u0=159.5, v0=119.5, width=320, height=240),
                                     mpcvs.PinholeCamera(fx=300.0, fy=340.0, u0=150.0, v0=130.0, width=320, height=240)])
 def test_a_rendered_tag_is_the_pinhole_projection_of_the_target(camera, scenario):
-    """The detected AprilTag corners (sub-pixel) are the pinhole projections of the target's corners
-    within 1 px, with fx != fy and an off-centre principal point too, at random joints."""
+    """The detected AprilTag corners (OpenCV's sub-pixel corners, in mpcvs's pixels) are the pinhole
+    projections of the target's corners within 0.4 px, with fx != fy and an off-centre principal
+    point too, at random joints."""
     plant = MujocoPlant(scenario.rig, scenario.initial_state, 0.05, camera, scenario.target_points)
     rng = np.random.default_rng(11)
     errors = []
@@ -163,11 +165,11 @@ def test_a_rendered_tag_is_the_pinhole_projection_of_the_target(camera, scenario
         frame = plant.frame()
         assert frame.shape == (240, 320, 3) and frame.dtype == np.uint8
         errors.append(np.linalg.norm(_detect_corners(frame) - expected, axis=1).max())
-    assert max(errors) < 1.0
+    assert max(errors) < 0.4  # measured 0.22-0.23; half a pixel's convention error on both axes is 0.7
 
 
 def test_rendered_dots_are_centred_on_the_projected_points(scenario):
-    """The dot texture: each dark blob's centroid is the projection of its target point within 1 px."""
+    """The dot texture: each dark blob's centroid is the projection of its target point within 0.4 px."""
     points = np.array([[-0.08, -0.06, 0.0], [0.07, -0.05, 0.0], [0.05, 0.08, 0.0], [-0.06, 0.04, 0.0]])
     rig = MountedArm.placed(panda(), "eye-in-hand", scenario.rig.camera_mount, Q0, mpcvs.pose([0.01, -0.02, 0.45]))
     settings = MujocoSettings(arm=MjcfArm(texture="dots"))
@@ -178,10 +180,10 @@ def test_rendered_dots_are_centred_on_the_projected_points(scenario):
     cMo = pose_inverse(plant.camera_pose()) @ plant.target_pose()
     expected = scenario.camera.project(transform_points(cMo, points))
     area = stats[1:, cv2.CC_STAT_AREA]
-    blobs = centroids[1:][(area > 5) & (area < 1000)]  # the dots, not the background around the plane
+    blobs = from_opencv(centroids[1:][(area > 5) & (area < 5000)])  # the dots, not the background around the plane
     assert len(blobs) == 4
     gaps = np.linalg.norm(blobs[:, None] - expected[None], axis=2).min(axis=0)
-    assert gaps.max() < 1.0
+    assert gaps.max() < 0.4  # measured 0.26
 
 
 # --------------------------------------------------------------------------- the physics plant
@@ -232,6 +234,47 @@ def test_realistic_gains_and_gravity_converge_inside_the_limits_at_every_physics
     assert (run.joint_torque_peak[steps] <= effort + 1e-9).all()
     assert np.abs(run.joint_torque[steps]).max() > 1.0  # gravity is held by the servos
     assert np.abs(run.position_error[steps]).max() > 1e-3
+
+
+@pytest.mark.parametrize("controller", ["qp-mpc-joint", pytest.param("nmpc-joint-rti", marks=pytest.mark.slow)])
+def test_predictive_controllers_solve_the_joint_limit_task_inside_every_range(controller, problems_dir):
+    """Notebook 03's joint-limit task (a 90-degree turn about the optical axis) on the MuJoCo Panda
+    with libfranka's gains, gravity on and held by the servos, the torque limits: the joint-space
+    predictive controllers converge with every joint inside its range at every physics step and
+    the torques within their limits. The NMPC case is slow (3-16 s with its set-up, by the load):
+    the QP-MPC covers the same property by default."""
+    scenario = mpcvs.load_scenario(problems_dir / "panda-mujoco-joint-limit.toml")
+    assert scenario.physics == MujocoSettings(compensation=False)
+    run = mpcvs.simulate(scenario, make_controller(controller))
+    assert run.meta["outcome"] == "converged"
+    steps = slice(0, len(run) - 1)
+    assert (run.joint_margin_min[steps] > 0).all()
+    assert (run.joint_torque_peak[steps] <= panda().limits.effort + 1e-9).all()
+    assert run.meta["plant"]["substeps"] == 50
+
+
+def test_the_joint_margin_is_the_smallest_over_the_physics_steps(scenario):
+    """``joint_margin_min`` is measured at every physics step, not at the control steps: an
+    independent replay of the period (the same state and servo commands, 50 mj_step calls) gives
+    the same smallest distance to the ranges, and it is below both ends' (gravity not compensated:
+    the arm sags and is pulled back inside the period)."""
+    plant = MujocoPlant(scenario.rig, Q0, 0.05, scenario.camera, scenario.target_points,
+                        MujocoSettings(compensation=False))
+    replay = mujoco.MjData(plant.model)
+    mujoco.mj_copyData(replay, plant.model, plant.data)
+    low, high = plant.scene.ranges.T
+    margin = lambda q: np.minimum(q - low, high - q)  # noqa: E731
+    start = margin(plant.joints())
+    command = np.array([0.0, 0.1, 0.0, 0.1, 0.0, 0.0, 0.0])
+    plant.apply(command, command, 0.05)
+    replay.ctrl[:] = plant.data.ctrl
+    steps = []
+    for _ in range(plant.substeps):
+        mujoco.mj_step(plant.model, replay)
+        steps.append(margin(replay.qpos[plant.scene.qpos]))
+    smallest = np.min(steps, axis=0)
+    assert plant._period["joint_margin_min"] == pytest.approx(smallest, abs=1e-12)
+    assert (smallest < np.minimum(start, margin(plant.joints())) - 1e-6).any()
 
 
 def test_the_servos_hold_gravity_with_the_closed_form_offset(scenario):
