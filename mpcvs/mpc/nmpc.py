@@ -6,7 +6,8 @@ fixed by its bounds, dynamics rows :math:`z_{k+1} - F(z_k, w_k) = 0`) is handed 
 * ``solver="ipopt"``: IPOPT, warm-started from the previous primal and dual solution shifted by
   one period;
 * ``solver="fatrop"``: Fatrop, CasADi's structure-exploiting interior-point solver, with automatic
-  structure detection (the ``equality`` flags mark the dynamics rows);
+  structure detection (the ``equality`` flags mark the dynamics rows).
+
 The real-time iteration is :class:`~mpcvs.mpc.qp.QpMpc` on the global model: one condensed
 Gauss-Newton QP per period (``iterations`` of them to converge, the ``nmpc-sqp`` controller). It
 replaced CasADi's ``sqpmethod`` limited to one iteration, whose overhead on this problem (2.5 ms

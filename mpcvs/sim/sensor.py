@@ -151,7 +151,9 @@ def build_sensor(sensor: SensorSettings, camera: PinholeCamera, target_points: n
 
 
 def read_sensor(t: Table) -> SensorSettings:
-    """The scenario's ``[sensor]`` table, field by field::
+    """Read the scenario's ``[sensor]`` table.
+
+    Field by field::
 
         [sensor]
         kind = "image"            # "ideal" (default) | "image"
