@@ -110,6 +110,8 @@ class Constraints:
 
     @property
     def has_workspace(self) -> bool:
+        """Whether a workspace box on the camera position is set.
+        """
         return self.workspace_lower is not None
 
     @property
@@ -120,12 +122,39 @@ class Constraints:
         return _vector3("workspace_lower", self.workspace_lower), _vector3("workspace_upper", self.workspace_upper)
 
     def is_soft(self, name: str) -> bool:
+        """Whether the constraint ``name`` is soft.
+
+        Parameters
+        ----------
+        name : str
+            One of ``"fov"``, ``"depth"``, ``"workspace"``, ``"terminal"``.
+
+        Returns
+        -------
+        bool
+            True when it is listed in ``soft``.
+        """
         return name in self.soft
 
 
 def scale_into_box(vector: np.ndarray, bound: np.ndarray) -> tuple[np.ndarray, bool]:
     r"""Scale ``vector`` so that every :math:`|v_i| \le \bar v_i`, keeping its direction:
-    :math:`v / \max(1, \max_i |v_i| / \bar v_i)`; also returns whether it was scaled."""
+    :math:`v / \max(1, \max_i |v_i| / \bar v_i)`; also returns whether it was scaled.
+
+    Parameters
+    ----------
+    vector : numpy.ndarray, shape (n,)
+        The vector to scale.
+    bound : numpy.ndarray, shape (n,)
+        Positive per-component bounds (``inf`` for none).
+
+    Returns
+    -------
+    scaled : numpy.ndarray, shape (n,)
+        The scaled vector.
+    was_scaled : bool
+        Whether it was scaled.
+    """
     worst = float((np.abs(vector) / bound).max()) if vector.size else 0.0  # bounds are > 0
     if not worst > 1.0 + 1e-9:
         return vector, False
@@ -171,24 +200,56 @@ class ControlSpace:
     @classmethod
     def camera_twist(cls, constraints: "Constraints") -> "ControlSpace":
         """The free camera's control: the twist ``[vx, vy, vz, wx, wy, wz]`` with the bounds and
-        rate limits of ``constraints``."""
+        rate limits of ``constraints``.
+
+        Parameters
+        ----------
+        constraints : Constraints
+            Twist bounds and rate limits.
+
+        Returns
+        -------
+        ControlSpace
+            The six-component twist control.
+        """
         return cls("camera twist", ("vx", "vy", "vz", "wx", "wy", "wz"), constraints.twist_bound,
                    constraints.twist_change_bound)
 
     @property
     def dimension(self) -> int:
+        """Number of control components.
+        """
         return len(self.labels)
 
     @property
     def has_rate(self) -> bool:
+        """Whether any component has a finite rate limit.
+        """
         return self._rate_limited
 
     @property
     def has_bound(self) -> bool:
+        """Whether any component has a finite bound.
+        """
         return self._bounded
 
     def saturate(self, command: np.ndarray, previous: np.ndarray) -> tuple[np.ndarray, bool]:
-        """``(applied, saturated)``: ``command`` as a drive with these limits applies it."""
+        """``(applied, saturated)``: ``command`` as a drive with these limits applies it.
+
+        Parameters
+        ----------
+        command : numpy.ndarray, shape (n,)
+            The commanded control.
+        previous : numpy.ndarray, shape (n,)
+            The control applied in the previous period (for the rate limit).
+
+        Returns
+        -------
+        applied : numpy.ndarray, shape (n,)
+            The control the drive applies.
+        saturated : bool
+            Whether it differs from ``command``.
+        """
         applied, clipped = command, False
         if self._bounded:
             applied, clipped = scale_into_box(command, self.bound)
@@ -198,5 +259,12 @@ class ControlSpace:
         return applied, clipped
 
     def settings(self) -> dict[str, object]:
+        """The control space as plain JSON values (for a run's metadata).
+
+        Returns
+        -------
+        dict
+            ``name``, ``labels``, ``bound`` and ``rate``.
+        """
         return {"name": self.name, "labels": list(self.labels), "bound": self.bound.tolist(),
                 "rate": self.rate.tolist()}

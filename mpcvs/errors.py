@@ -35,6 +35,17 @@ class ScenarioError(MpcvsError, ValueError):
         Dotted path of the offending field, e.g. ``"camera.fx"``.
     value : object
         The value found there (``None`` when the field is missing).
+
+    Parameters
+    ----------
+    field : str
+        Dotted path of the offending field.
+    value : object
+        The value found there.
+    reason : str
+        What is wrong with it.
+    source : str, optional
+        The file or table it came from.
     """
 
     def __init__(self, field: str, value: object, reason: str, source: str | None = None):

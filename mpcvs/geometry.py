@@ -45,13 +45,35 @@ _SERIES_THETA_SQ = 1e-4
 
 
 def skew(w: Any) -> Any:
-    r"""Skew-symmetric matrix :math:`[w]_\times` with :math:`[w]_\times p = w \times p`."""
+    r"""Skew-symmetric matrix :math:`[w]_\times` with :math:`[w]_\times p = w \times p`.
+
+    Parameters
+    ----------
+    w : array_like or casadi.SX, shape (3,)
+        The vector.
+
+    Returns
+    -------
+    array_like or casadi.SX, shape (3, 3)
+        The skew-symmetric matrix, of the type of ``w``.
+    """
     ops = ops_for(w)
     return ops.matrix([[0.0, -w[2], w[1]], [w[2], 0.0, -w[0]], [-w[1], w[0], 0.0]])
 
 
 def vee(s: Any) -> Any:
-    r"""Inverse of :func:`skew` applied to the skew part of ``s``: :math:`\tfrac12(s - s^T)^\vee`."""
+    r"""Inverse of :func:`skew` applied to the skew part of ``s``: :math:`\tfrac12(s - s^T)^\vee`.
+
+    Parameters
+    ----------
+    s : array_like or casadi.SX, shape (3, 3)
+        A square matrix (only its skew part is used).
+
+    Returns
+    -------
+    array_like or casadi.SX, shape (3,)
+        The vector w with [w]x = (s - s^T)/2.
+    """
     ops = ops_for(s)
     return ops.vector([(s[2, 1] - s[1, 2]) / 2, (s[0, 2] - s[2, 0]) / 2, (s[1, 0] - s[0, 1]) / 2])
 
@@ -65,6 +87,16 @@ def rodrigues_coefficients(theta_sq: Any) -> tuple[Any, Any, Any]:
 
     so that :math:`\exp([w]_\times) = I + A[w]_\times + B[w]_\times^2` and the left Jacobian is
     :math:`V = I + B[w]_\times + C[w]_\times^2` (Murray, Li and Sastry, ch. 2).
+
+    Parameters
+    ----------
+    theta_sq : float or casadi.SX
+        The squared rotation angle :math:`\theta^2`.
+
+    Returns
+    -------
+    A, B, C : float or casadi.SX
+        The three coefficients, by their series below a small angle.
     """
     ops = ops_for(theta_sq)
     small = theta_sq < _SERIES_THETA_SQ
@@ -92,6 +124,16 @@ def rotation_from_thetau(thetau: Any) -> Any:
 
     .. math:: R = I + \sin\theta\,[u]_\times + (1-\cos\theta)[u]_\times^2
               = I + A[w]_\times + B[w]_\times^2
+
+    Parameters
+    ----------
+    thetau : array_like or casadi.SX, shape (3,)
+        Rotation vector :math:`\theta u` (rad).
+
+    Returns
+    -------
+    array_like or casadi.SX, shape (3, 3)
+        The rotation matrix.
     """
     return _exp_and_left_jacobian(thetau)[0]
 
@@ -106,6 +148,16 @@ def thetau_from_rotation(rotation: Any) -> Any:
     symmetric part :math:`\tfrac12(R + R^T) - \cos\theta I = (1-\cos\theta)uu^T` (its largest
     column), with the sign of :math:`w`. At exactly :math:`\pi` the sign is the one that makes the
     largest component of ``u`` positive.
+
+    Parameters
+    ----------
+    rotation : array_like or casadi.SX, shape (3, 3)
+        Rotation matrix.
+
+    Returns
+    -------
+    array_like or casadi.SX, shape (3,)
+        The rotation vector :math:`\theta u`, :math:`\theta \in [0, \pi]`.
     """
     ops = ops_for(rotation)
     r = rotation
@@ -138,7 +190,20 @@ def thetau_from_rotation(rotation: Any) -> Any:
 
 
 def homogeneous(rotation: Any, translation: Any) -> Any:
-    """4x4 pose from a 3x3 rotation and a translation 3-vector."""
+    """4x4 pose from a 3x3 rotation and a translation 3-vector.
+
+    Parameters
+    ----------
+    rotation : array_like or casadi.SX, shape (3, 3)
+        Rotation matrix R.
+    translation : array_like or casadi.SX, shape (3,)
+        Translation t.
+
+    Returns
+    -------
+    array_like or casadi.SX, shape (4, 4)
+        The pose (R, t).
+    """
     ops = ops_for(rotation, translation)
     r, t = rotation, translation
     return ops.matrix([[r[0, 0], r[0, 1], r[0, 2], t[0]],
@@ -148,7 +213,18 @@ def homogeneous(rotation: Any, translation: Any) -> Any:
 
 
 def pose_inverse(pose: Any) -> Any:
-    r"""Inverse of a rigid pose: :math:`(R, t)^{-1} = (R^T, -R^T t)`."""
+    """Inverse of a rigid pose: :math:`(R, t)^{-1} = (R^T, -R^T t)`.
+
+    Parameters
+    ----------
+    pose : array_like or casadi.SX, shape (4, 4)
+        Rigid pose aMb.
+
+    Returns
+    -------
+    array_like or casadi.SX, shape (4, 4)
+        The pose bMa.
+    """
     r = pose[:3, :3]
     t = pose[:3, 3]
     return homogeneous(r.T, -(r.T @ t))
@@ -160,7 +236,18 @@ def so3_left_jacobian(w: Any) -> Any:
     :math:`I + \tfrac{\theta}{2}\operatorname{sinc}^2\tfrac{\theta}{2}[u]_\times +
     (1-\operatorname{sinc}\theta)[u]_\times^2`, since
     :math:`\tfrac12\operatorname{sinc}^2\tfrac{\theta}{2} = B` and
-    :math:`(1-\operatorname{sinc}\theta)/\theta^2 = C`."""
+    :math:`(1-\operatorname{sinc}\theta)/\theta^2 = C`.
+
+    Parameters
+    ----------
+    w : array_like or casadi.SX, shape (3,)
+        Rotation vector.
+
+    Returns
+    -------
+    array_like or casadi.SX, shape (3, 3)
+        The left Jacobian V(w).
+    """
     return _exp_and_left_jacobian(w)[1]
 
 
@@ -175,6 +262,16 @@ def so3_left_jacobian_inverse(w: Any) -> Any:
     With :math:`w = \theta u` it is the matrix printed as :math:`L_{\theta u}` in seeds 002-004
     (seed 001 misprints its last :math:`[u]_\times^2` as :math:`[u]_\times`); see
     :mod:`mpcvs.features.pose` for the sign that the camera twist actually gives.
+
+    Parameters
+    ----------
+    w : array_like or casadi.SX, shape (3,)
+        Rotation vector.
+
+    Returns
+    -------
+    array_like or casadi.SX, shape (3, 3)
+        The inverse left Jacobian :math:`V^{-1}(w)`.
     """
     ops = ops_for(w)
     theta_sq = ops.dot(w, w)
@@ -198,6 +295,16 @@ def se3_exp(twist: Any) -> Any:
     with :math:`V` the left Jacobian (:func:`so3_left_jacobian`). Multiply a twist by the step
     ``dt`` first: ``se3_exp(xi * dt)`` is the exact pose ``cM_c'`` of the camera after ``dt``,
     in its frame at the start of the step.
+
+    Parameters
+    ----------
+    twist : array_like or casadi.SX, shape (6,)
+        Body twist ``[vx, vy, vz, wx, wy, wz]`` integrated over unit time.
+
+    Returns
+    -------
+    array_like or casadi.SX, shape (4, 4)
+        The pose reached, in the frame at the start.
     """
     ops = ops_for(twist)
     v = ops.vector([twist[0], twist[1], twist[2]])
@@ -207,7 +314,18 @@ def se3_exp(twist: Any) -> Any:
 
 
 def se3_log(pose: Any) -> Any:
-    r"""Twist ``xi`` with ``se3_exp(xi) == pose``: :math:`\omega = \theta u`, :math:`v = V^{-1} t`."""
+    r"""Twist ``xi`` with ``se3_exp(xi) == pose``: :math:`\omega = \theta u`, :math:`v = V^{-1} t`.
+
+    Parameters
+    ----------
+    pose : array_like or casadi.SX, shape (4, 4)
+        Rigid pose.
+
+    Returns
+    -------
+    array_like or casadi.SX, shape (6,)
+        The twist ``(v, omega)`` whose exponential is ``pose``.
+    """
     ops = ops_for(pose)
     w = thetau_from_rotation(pose[:3, :3])
     t = ops.vector([pose[0, 3], pose[1, 3], pose[2, 3]])
@@ -219,6 +337,16 @@ def twist_transform(pose: Any) -> Any:
 
     .. math:: {}^aV_b = \begin{pmatrix} R & [t]_\times R \\ 0 & R \end{pmatrix},\qquad
               \xi_a = {}^aV_b\, \xi_b
+
+    Parameters
+    ----------
+    pose : array_like or casadi.SX, shape (4, 4)
+        The pose aMb.
+
+    Returns
+    -------
+    array_like or casadi.SX, shape (6, 6)
+        The twist transformation aVb (a twist in frame b to frame a).
     """
     ops = ops_for(pose)
     r = pose[:3, :3]
@@ -230,6 +358,18 @@ def point_velocity(point: Any, twist: Any) -> Any:
     r"""Velocity of a static point in the frame of a camera moving with ``twist`` (seeds 000/001).
 
     .. math:: \dot P = -v - \omega \times P
+
+    Parameters
+    ----------
+    point : array_like or casadi.SX, shape (3,)
+        The point P in the camera frame.
+    twist : array_like or casadi.SX, shape (6,)
+        Camera twist ``(v, omega)`` in the camera frame.
+
+    Returns
+    -------
+    array_like or casadi.SX, shape (3,)
+        The velocity :math:`\dot P` in the camera frame.
     """
     ops = ops_for(point, twist)
     v = ops.vector([twist[0], twist[1], twist[2]])
@@ -238,7 +378,20 @@ def point_velocity(point: Any, twist: Any) -> Any:
 
 
 def transform_points(pose: np.ndarray, points: np.ndarray) -> np.ndarray:
-    """Apply the pose ``aMb`` to an (N, 3) array of points given in frame b (NumPy only)."""
+    """Apply the pose ``aMb`` to an (N, 3) array of points given in frame b (NumPy only).
+
+    Parameters
+    ----------
+    pose : numpy.ndarray, shape (4, 4)
+        The pose aMb.
+    points : numpy.ndarray, shape (N, 3)
+        Points in frame b.
+
+    Returns
+    -------
+    numpy.ndarray, shape (N, 3)
+        The points in frame a.
+    """
     return points @ pose[:3, :3].T + pose[:3, 3]
 
 
@@ -247,7 +400,20 @@ def rigid_transform(source: np.ndarray, destination: np.ndarray) -> np.ndarray:
     ``destination`` (frame a) in least squares (Arun, Huang and Blostein, PAMI 1987; Umeyama's sign
     correction): with the centred points :math:`H = \sum_i (s_i - \bar s)(d_i - \bar d)^T = U S V^T`,
     :math:`R = V\,\mathrm{diag}(1, 1, \det(VU^T))\,U^T` and :math:`t = \bar d - R\bar s`
-    (NumPy only)."""
+    (NumPy only).
+
+    Parameters
+    ----------
+    source : numpy.ndarray, shape (N, 3)
+        Points in frame b.
+    destination : numpy.ndarray, shape (N, 3)
+        The same points in frame a.
+
+    Returns
+    -------
+    numpy.ndarray, shape (4, 4)
+        The least-squares pose aMb.
+    """
     src, dst = np.asarray(source, dtype=float), np.asarray(destination, dtype=float)
     cs, cd = src.mean(axis=0), dst.mean(axis=0)
     u, _, vt = np.linalg.svd((src - cs).T @ (dst - cd))
@@ -257,7 +423,22 @@ def rigid_transform(source: np.ndarray, destination: np.ndarray) -> np.ndarray:
 
 
 def rotation_from_rpy(roll: float, pitch: float, yaw: float) -> np.ndarray:
-    r"""Rotation :math:`R_z(\text{yaw}) R_y(\text{pitch}) R_x(\text{roll})` (angles in radians)."""
+    r"""Rotation :math:`R_z(\text{yaw}) R_y(\text{pitch}) R_x(\text{roll})` (angles in radians).
+
+    Parameters
+    ----------
+    roll : float
+        Rotation about x (rad).
+    pitch : float
+        Rotation about y (rad).
+    yaw : float
+        Rotation about z (rad).
+
+    Returns
+    -------
+    numpy.ndarray, shape (3, 3)
+        The rotation matrix.
+    """
     cr, sr = np.cos(roll), np.sin(roll)
     cp, sp = np.cos(pitch), np.sin(pitch)
     cy, sy = np.cos(yaw), np.sin(yaw)
@@ -270,7 +451,20 @@ def rotation_from_rpy(roll: float, pitch: float, yaw: float) -> np.ndarray:
 def unit_quaternion(rotation: np.ndarray) -> tuple[float, np.ndarray]:
     r"""``(q0, qv)`` of a rotation matrix, :math:`q_0 = \cos(\theta/2) \ge 0`,
     :math:`q_v = \sin(\theta/2)\,u` (from :func:`thetau_from_rotation`; :math:`R = (q_0^2 - q_v^Tq_v)I
-    + 2q_vq_v^T + 2q_0[q_v]_\times`)."""
+    + 2q_vq_v^T + 2q_0[q_v]_\times`).
+
+    Parameters
+    ----------
+    rotation : numpy.ndarray, shape (3, 3)
+        Rotation matrix.
+
+    Returns
+    -------
+    q0 : float
+        Scalar part, >= 0.
+    qv : numpy.ndarray, shape (3,)
+        Vector part.
+    """
     thetau = np.asarray(thetau_from_rotation(np.asarray(rotation, dtype=float)), dtype=float).reshape(3)
     theta = float(np.linalg.norm(thetau))
     if theta < 1e-12:

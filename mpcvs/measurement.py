@@ -114,7 +114,30 @@ class Measurement:
         """A measurement from a sensor whose arrays are well formed by construction (the
         simulator's: float (N, 2) pixels, NaN exactly where the bool (N,) ``visible`` is false),
         built without the checks (they cost more than a classical control step). ``pixels`` and
-        ``visible`` are copied; the other arrays are taken as they are."""
+        ``visible`` are copied; the other arrays are taken as they are.
+
+        Parameters
+        ----------
+        time : float
+            Capture time (s).
+        pixels : numpy.ndarray, shape (N, 2)
+            Pixels, NaN where not visible.
+        visible : numpy.ndarray of bool, shape (N,)
+            Visibility flags.
+        joints : numpy.ndarray, optional
+            Joint readings.
+        wMc : numpy.ndarray, shape (4, 4), optional
+            Odometry of the camera.
+        applied_control : numpy.ndarray, optional
+            The control the drive applied last period.
+        camera_twist : numpy.ndarray, shape (6,), optional
+            The camera twist applied last period.
+
+        Returns
+        -------
+        Measurement
+            The measurement, built without validation.
+        """
         m = object.__new__(cls)
         for name, value in (("time", float(time)), ("pixels", pixels.copy()), ("visible", visible.copy()),
                             ("confidence", visible.astype(float)), ("joints", joints), ("wMc", wMc),
@@ -124,6 +147,8 @@ class Measurement:
 
     @property
     def n_points(self) -> int:
+        """Number of points measured (visible or not).
+        """
         return int(self.pixels.shape[0])
 
 

@@ -50,11 +50,24 @@ class View:
 
     @property
     def n_points(self) -> int:
+        """Number of points in the view.
+        """
         shape = getattr(self.x, "shape", None)
         return int(shape[0]) if shape else int(self.x.numel())
 
     def with_depths(self, z: Any) -> "View":
-        """The same view with other depths (e.g. the desired ones, as a constant estimate)."""
+        """The same view with other depths (e.g. the desired ones, as a constant estimate).
+
+        Parameters
+        ----------
+        z : array_like or casadi.SX, shape (N,)
+            The depths to use.
+
+        Returns
+        -------
+        View
+            A copy with depths ``z``.
+        """
         return View(self.x, self.y, z, self.cMo)
 
 
@@ -94,22 +107,68 @@ class FeatureSet(ABC):
 
     @abstractmethod
     def dimension(self, n_points: int) -> int:
-        """Number of components of :math:`s` (before the selection) for N points."""
+        """Number of components of :math:`s` (before the selection) for N points.
+
+        Parameters
+        ----------
+        n_points : int
+            Number of target points N.
+        """
 
     @abstractmethod
     def value(self, view: View, goal: View) -> Any:
-        """The feature vector :math:`s` (k,) seen in ``view``; ``goal`` is the view at the goal."""
+        """The feature vector :math:`s` (k,) seen in ``view``; ``goal`` is the view at the goal.
+
+        Parameters
+        ----------
+        view : View
+            The current view of the target (NumPy values or CasADi symbols).
+        goal : View
+            The view at the goal.
+        """
 
     @abstractmethod
     def interaction(self, view: View, goal: View) -> Any:
-        r"""The interaction matrix :math:`L_s` (k x 6) at ``view``."""
+        """The interaction matrix :math:`L_s` (k x 6) at ``view``.
+
+        Parameters
+        ----------
+        view : View
+            The current view of the target (NumPy values or CasADi symbols).
+        goal : View
+            The view at the goal.
+        """
 
     def error(self, s: Any, s_star: Any) -> Any:
-        """:math:`e = s - s^*` (override to wrap angles)."""
+        """:math:`e = s - s^*` (override to wrap angles).
+
+        Parameters
+        ----------
+        s : array_like or casadi.SX
+            Current value.
+        s_star : array_like or casadi.SX
+            Desired value.
+
+        Returns
+        -------
+        array_like or casadi.SX
+            The error, of the type of ``s``.
+        """
         return s - s_star
 
     def desired(self, goal: View) -> Any:
-        """:math:`s^*`: the value at the goal."""
+        """:math:`s^*`: the value at the goal.
+
+        Parameters
+        ----------
+        goal : View
+            The view at the goal.
+
+        Returns
+        -------
+        array_like or casadi.SX
+            The desired value, ``value(goal, goal)``.
+        """
         return self.value(goal, goal)
 
     def independent_rows(self, n_points: int) -> np.ndarray | None:
@@ -118,17 +177,40 @@ class FeatureSet(ABC):
         components into :math:`r` whose rows of :math:`C L_s` are linearly independent and span the
         row space of :math:`L_s` at every regular view; None (the default) when the rows of
         :math:`L_s` are independent. The proportional law uses it to invert :math:`L_s` at its known
-        rank in its compiled step (:mod:`mpcvs.laws.proportional`)."""
+        rank in its compiled step (:mod:`mpcvs.laws.proportional`).
+
+        Parameters
+        ----------
+        n_points : int
+            Number of target points N.
+        """
         return None
 
     def visibility(self, view: View) -> tuple[Any, Any] | None:
         """Normalized image coordinates ``(x, y)`` of the points the predictive controllers keep
         inside the image (their field-of-view constraint); None (the default): the target's points
-        of ``view``. Numbers or symbols."""
+        of ``view``. Numbers or symbols.
+
+        Parameters
+        ----------
+        view : View
+            The current view.
+        """
         return None
 
     def rows(self, n_points: int) -> tuple[int, ...]:
-        """The selected components, checked against the dimension."""
+        """The selected components, checked against the dimension.
+
+        Parameters
+        ----------
+        n_points : int
+            Number of target points N.
+
+        Returns
+        -------
+        tuple of int
+            Indices of the selected components.
+        """
         k = self.dimension(n_points)
         if self.selection is None:
             return tuple(range(k))
@@ -138,7 +220,13 @@ class FeatureSet(ABC):
         return self.selection
 
     def settings(self) -> dict[str, Any]:
-        """Description of the feature set for the run metadata."""
+        """Description of the feature set for the run metadata.
+
+        Returns
+        -------
+        dict
+            Name, selection, weight and the set's own options, as JSON values.
+        """
         return {"feature": self.name, "class": f"{type(self).__module__}:{type(self).__qualname__}",
                 "selection": None if self.selection is None else list(self.selection), "weight": self.weight}
 
@@ -147,7 +235,18 @@ class FeatureSet(ABC):
 
 
 def wrap_angle(angle: Any) -> Any:
-    """``angle`` wrapped into (-pi, pi] (numbers or symbols): ``atan2(sin a, cos a)``."""
+    """``angle`` wrapped into (-pi, pi] (numbers or symbols): ``atan2(sin a, cos a)``.
+
+    Parameters
+    ----------
+    angle : float, numpy.ndarray or casadi.SX
+        Angle (rad).
+
+    Returns
+    -------
+    float, numpy.ndarray or casadi.SX
+        The wrapped angle.
+    """
     ops = ops_for(angle)
     return ops.atan2(ops.sin(angle), ops.cos(angle))
 
@@ -155,7 +254,20 @@ def wrap_angle(angle: Any) -> Any:
 def pair_angle_error(s: Any, s_star: Any) -> Any:
     r""":math:`e = s - s^*` of features stacked as (magnitude, angle) pairs -- polar points
     :math:`(\rho_i, \theta_i)`, lines :math:`(\rho_i, \theta_i)` -- with every angle difference
-    (the odd components) wrapped into :math:`(-\pi, \pi]` (numbers or symbols)."""
+    (the odd components) wrapped into :math:`(-\pi, \pi]` (numbers or symbols).
+
+    Parameters
+    ----------
+    s : array_like or casadi.SX
+        Current (magnitude, angle) pairs, stacked.
+    s_star : array_like or casadi.SX
+        Desired pairs.
+
+    Returns
+    -------
+    array_like or casadi.SX
+        The error, angles wrapped.
+    """
     ops = ops_for(s, s_star)
     d = s - s_star
     if not ops.symbolic:
@@ -171,13 +283,32 @@ FEATURES: dict[str, Callable[[], FeatureSet]] = {}
 
 
 def register_feature(name: str, factory: Callable[[], FeatureSet]) -> None:
-    """Make ``factory()`` available as the feature set ``name``."""
+    """Make ``factory()`` available as the feature set ``name``.
+
+    Parameters
+    ----------
+    name : str
+        Registry name.
+    factory : callable
+        Called without arguments, returns a FeatureSet.
+    """
     FEATURES[name] = factory
 
 
 def resolve_feature(spec: str | FeatureSet) -> FeatureSet:
     """A feature set from a registered name (``"points"``, ``"pose-cdMc"``) or from
-    ``"package.module:ClassName"`` (a class or a factory in the user's own module)."""
+    ``"package.module:ClassName"`` (a class or a factory in the user's own module).
+
+    Parameters
+    ----------
+    spec : str or FeatureSet
+        A registered name, ``"module:Name"`` or an instance (returned as is).
+
+    Returns
+    -------
+    FeatureSet
+        The feature set.
+    """
     if isinstance(spec, FeatureSet):
         return spec
     if not isinstance(spec, str) or not spec.strip():
@@ -198,7 +329,20 @@ def resolve_feature(spec: str | FeatureSet) -> FeatureSet:
 
 
 def import_object(spec: str, field: str) -> Any:
-    """The object named by ``"package.module:Name"``; errors name ``field`` and the spec."""
+    """The object named by ``"package.module:Name"``; errors name ``field`` and the spec.
+
+    Parameters
+    ----------
+    spec : str
+        ``"package.module:Name"``.
+    field : str
+        The field the spec came from (for the error message).
+
+    Returns
+    -------
+    object
+        The named object.
+    """
     module_name, _, attribute = spec.partition(":")
     try:
         module = importlib.import_module(module_name)

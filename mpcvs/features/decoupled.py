@@ -143,7 +143,20 @@ class TwistJet:
         return TwistJet(q, [(a - q * b) / o.v for a, b in zip(self.d, o.d)])
 
     def map(self, value: Any, slope: Any) -> "TwistJet":
-        """:math:`g(self)` given :math:`g` and :math:`g'` at :attr:`v`."""
+        """:math:`g(self)` given :math:`g` and :math:`g'` at :attr:`v`.
+
+        Parameters
+        ----------
+        value : float or casadi.SX
+            :math:`g(v)`.
+        slope : float or casadi.SX
+            :math:`g'(v)`.
+
+        Returns
+        -------
+        TwistJet
+            :math:`g` of this jet, by the chain rule.
+        """
         return TwistJet(value, [slope * a for a in self.d])
 
 
@@ -164,8 +177,21 @@ def _check(n: int) -> None:
 
 
 def raw_moments(x: Any, y: Any, order: int) -> dict[tuple[int, int], Any]:
-    """The signed moments :math:`m_{pq}`, :math:`p + q \\le` ``order``, of the polygon with vertices
-    ``(x[i], y[i])`` in order (module docstring; numbers or symbols)."""
+    r"""The signed moments :math:`m_{pq}`, :math:`p + q \le` ``order``, of the polygon with vertices
+    ``(x[i], y[i])`` in order (module docstring; numbers or symbols).
+
+    Parameters
+    ----------
+    x, y : numpy.ndarray or casadi.SX, shape (N,)
+        Normalized coordinates of the polygon's vertices, in order.
+    order : int
+        Largest order p + q.
+
+    Returns
+    -------
+    dict
+        ``{(p, q): m_pq}``.
+    """
     n = int(x.shape[0])
     _check(n)
     out: dict[tuple[int, int], Any] = {}
@@ -183,8 +209,23 @@ def raw_moments(x: Any, y: Any, order: int) -> dict[tuple[int, int], Any]:
 
 
 def moment_interaction(m: Callable[[int, int], Any], i: int, j: int, A: Any, B: Any, C: Any) -> list[Any]:
-    r""":math:`L_{m_{ij}}` of Chaumette 2004 (module docstring); ``m(p, q)`` gives the moments (0 for
-    a negative index)."""
+    """:math:`L_{m_{ij}}` of Chaumette 2004 (module docstring); ``m(p, q)`` gives the moments (0 for
+    a negative index).
+
+    Parameters
+    ----------
+    m : callable
+        ``m(p, q)`` -> the moment :math:`m_{pq}`.
+    i, j : int
+        The moment's orders.
+    A, B, C : float or casadi.SX
+        The target plane, 1/Z = A x + B y + C.
+
+    Returns
+    -------
+    list
+        The six entries of :math:`L_{m_{ij}}`.
+    """
     k = i + j + 3
     return [-i * (A * m(i, j) + B * m(i - 1, j + 1) + C * m(i - 1, j)) - A * m(i, j),
             -j * (A * m(i + 1, j - 1) + B * m(i, j) + C * m(i, j - 1)) - B * m(i, j),
@@ -195,8 +236,19 @@ def moment_interaction(m: Callable[[int, int], Any], i: int, j: int, A: Any, B: 
 
 
 def object_plane(view: View) -> tuple[Any, Any, Any]:
-    r""":math:`(A, B, C)` of :math:`1/Z = Ax + By + C` fitted to the points of ``view`` by least
-    squares (normal equations solved by Cramer's rule; numbers or symbols)."""
+    """:math:`(A, B, C)` of :math:`1/Z = Ax + By + C` fitted to the points of ``view`` by least
+    squares (normal equations solved by Cramer's rule; numbers or symbols).
+
+    Parameters
+    ----------
+    view : View
+        The current view of the target's points.
+
+    Returns
+    -------
+    A, B, C : float or casadi.SX
+        The plane's coefficients.
+    """
     n = view.n_points
     rows = [(view.x[i], view.y[i], 1.0) for i in range(n)]
     g = [[sum(r[a] * r[b] for r in rows) for b in range(3)] for a in range(3)]
@@ -231,7 +283,26 @@ def decoupled_features(view: View, z_star: Any, a_star: Any, jacobian: bool = Tr
                        orientation: str = "axis") -> list[TwistJet]:
     r""":math:`(x_n, y_n, a_n, P_x, P_y, \alpha)` of ``view`` with their twist derivatives (the rows of
     :math:`L_s`; zero when ``jacobian`` is False), for the goal's :math:`Z^*` and area :math:`a^*`;
-    ``orientation`` chooses :math:`\alpha` (``"complex"`` or ``"axis"``, module docstring)."""
+    ``orientation`` chooses :math:`\alpha` (``"complex"`` or ``"axis"``, module docstring).
+
+    Parameters
+    ----------
+    view : View
+        The current view.
+    z_star : float or casadi.SX
+        Desired depth :math:`Z^*` (m).
+    a_star : float or casadi.SX
+        Desired area :math:`a^*`.
+    jacobian : bool, optional
+        Whether to carry the twist derivatives.
+    orientation : {'axis', 'complex'}, optional
+        Which definition of :math:`\alpha`.
+
+    Returns
+    -------
+    list of TwistJet
+        The six features with their derivatives.
+    """
     ops = ops_for(view.x, view.y, view.z)
     raw = raw_moments(view.x, view.y, 4 if jacobian else 3)
     sigma = ops.where(raw[0, 0] >= 0, 1.0, -1.0)
@@ -323,7 +394,20 @@ class DecoupledMoments(FeatureSet):
                                                                orientation=self.orientation)])
 
     def error(self, s: Any, s_star: Any) -> Any:
-        r""":math:`e = s - s^*` with :math:`\alpha - \alpha^*` wrapped into :math:`(-\pi, \pi]`."""
+        r""":math:`e = s - s^*` with :math:`\alpha - \alpha^*` wrapped into :math:`(-\pi, \pi]`.
+
+        Parameters
+        ----------
+        s : array_like or casadi.SX
+            Current value.
+        s_star : array_like or casadi.SX
+            Desired value.
+
+        Returns
+        -------
+        array_like or casadi.SX
+            The error, angles wrapped.
+        """
         ops = ops_for(s, s_star)
         d = s - s_star
         if not ops.symbolic:

@@ -115,7 +115,17 @@ def _signed_floor(ops: Any, value: Any, floor: Any) -> Any:
 
 @dataclass(frozen=True)
 class Circle:
-    """A circle of the target: centre and unit normal in the object frame, radius (m)."""
+    """A circle of the target: centre and unit normal in the object frame, radius (m).
+
+    Parameters
+    ----------
+    centre : tuple of float
+        Centre in the object frame (m).
+    normal : tuple of float
+        Unit normal in the object frame.
+    radius : float
+        Radius (m).
+    """
 
     centre: tuple[float, float, float] = (0.0, 0.0, 0.0)
     normal: tuple[float, float, float] = (0.0, 0.0, 1.0)
@@ -131,7 +141,18 @@ class Circle:
         object.__setattr__(self, "radius", _radius(self.radius))
 
     def conic(self, cMo: Any) -> list[list[Any]]:
-        """:math:`Q_{circle}` (module docstring) seen from ``cMo``, a 3 x 3 nested list."""
+        """:math:`Q_{circle}` (module docstring) seen from ``cMo``, a 3 x 3 nested list.
+
+        Parameters
+        ----------
+        cMo : numpy.ndarray or casadi.SX, shape (4, 4)
+            Pose of the object in the camera frame.
+
+        Returns
+        -------
+        list of list
+            The 3 x 3 conic of the circle's image.
+        """
         x0, n = _in_camera(cMo, self.centre, True), _in_camera(cMo, self.normal, False)
         d = sum(a * b for a, b in zip(n, x0))
         h = sum(a * a for a in x0) - self.radius ** 2
@@ -139,7 +160,18 @@ class Circle:
                  for j in range(3)] for i in range(3)]
 
     def plane(self, cMo: Any) -> tuple[Any, Any, Any]:
-        """:math:`(A, B, C) = n_c/d` of the circle's plane, :math:`1/Z = Ax + By + C`."""
+        """:math:`(A, B, C) = n_c/d` of the circle's plane, :math:`1/Z = Ax + By + C`.
+
+        Parameters
+        ----------
+        cMo : numpy.ndarray or casadi.SX, shape (4, 4)
+            Pose of the object in the camera frame.
+
+        Returns
+        -------
+        A, B, C : float or casadi.SX
+            The plane's coefficients.
+        """
         ops = ops_for(cMo)
         x0, n = _in_camera(cMo, self.centre, True), _in_camera(cMo, self.normal, False)
         d = sum(a * b for a, b in zip(n, x0))
@@ -149,13 +181,32 @@ class Circle:
     def ellipse(self, cMo: np.ndarray) -> np.ndarray:
         """The true ellipse :math:`(x_g, y_g, n_{20}, n_{11}, n_{02})` seen from the pose ``cMo``
         (NumPy); :class:`~mpcvs.errors.GeometryError` when the circle is seen edge-on or crosses
-        the camera plane."""
+        the camera plane.
+
+        Parameters
+        ----------
+        cMo : numpy.ndarray, shape (4, 4)
+            Pose of the object in the camera frame.
+
+        Returns
+        -------
+        numpy.ndarray, shape (5,)
+            The ellipse features.
+        """
         return _checked_ellipse(self.conic(np.asarray(cMo, float)), "circle")
 
 
 @dataclass(frozen=True)
 class Sphere:
-    """A sphere of the target: centre in the object frame, radius (m)."""
+    """A sphere of the target: centre in the object frame, radius (m).
+
+    Parameters
+    ----------
+    centre : tuple of float
+        Centre in the object frame (m).
+    radius : float
+        Radius (m).
+    """
 
     centre: tuple[float, float, float] = (0.0, 0.0, 0.0)
     radius: float = 0.1
@@ -165,13 +216,35 @@ class Sphere:
         object.__setattr__(self, "radius", _radius(self.radius))
 
     def conic(self, cMo: Any) -> list[list[Any]]:
-        """:math:`Q_{sphere}` (module docstring) seen from ``cMo``, a 3 x 3 nested list."""
+        """:math:`Q_{sphere}` (module docstring) seen from ``cMo``, a 3 x 3 nested list.
+
+        Parameters
+        ----------
+        cMo : numpy.ndarray or casadi.SX, shape (4, 4)
+            Pose of the object in the camera frame.
+
+        Returns
+        -------
+        list of list
+            The 3 x 3 conic of the sphere's limb.
+        """
         x0 = _in_camera(cMo, self.centre, True)
         h = sum(a * a for a in x0) - self.radius ** 2
         return [[x0[i] * x0[j] - (h if i == j else 0.0) for j in range(3)] for i in range(3)]
 
     def plane(self, cMo: Any) -> tuple[Any, Any, Any]:
-        r""":math:`(A, B, C) = X_0/(\lVert X_0\rVert^2 - R^2)` of the limb's plane."""
+        r""":math:`(A, B, C) = X_0/(\lVert X_0\rVert^2 - R^2)` of the limb's plane.
+
+        Parameters
+        ----------
+        cMo : numpy.ndarray or casadi.SX, shape (4, 4)
+            Pose of the object in the camera frame.
+
+        Returns
+        -------
+        A, B, C : float or casadi.SX
+            The plane's coefficients.
+        """
         ops = ops_for(cMo)
         x0 = _in_camera(cMo, self.centre, True)
         norm2 = sum(a * a for a in x0)
@@ -180,7 +253,18 @@ class Sphere:
 
     def ellipse(self, cMo: np.ndarray) -> np.ndarray:
         """The true ellipse seen from ``cMo`` (NumPy); :class:`~mpcvs.errors.GeometryError` when
-        the camera is inside the sphere or the sphere is not in front of it."""
+        the camera is inside the sphere or the sphere is not in front of it.
+
+        Parameters
+        ----------
+        cMo : numpy.ndarray, shape (4, 4)
+            Pose of the object in the camera frame.
+
+        Returns
+        -------
+        numpy.ndarray, shape (5,)
+            The ellipse features.
+        """
         cMo = np.asarray(cMo, float)
         x0 = np.array(_in_camera(cMo, self.centre, True))
         if x0 @ x0 <= self.radius ** 2 or x0[2] <= self.radius:
@@ -191,14 +275,36 @@ class Sphere:
 
 def ellipse_condition(q: Sequence[Sequence[Any]]) -> Any:
     r""":math:`\det M / \lVert M\rVert_F^2` of the conic ``q`` (scale-free, at most 1/2 for a circle
-    image, 0 for a segment, < 0 for a hyperbola; numbers or symbols)."""
+    image, 0 for a segment, < 0 for a hyperbola; numbers or symbols).
+
+    Parameters
+    ----------
+    q : sequence of sequence, 3 x 3
+        The conic matrix Q (numbers or symbols).
+
+    Returns
+    -------
+    float or casadi.SX
+        The scale-free condition.
+    """
     a, b, c = q[0][0], q[0][1], q[1][1]
     return (a * c - b * b) / (a * a + 2.0 * b * b + c * c + 1e-300)
 
 
 def conic_ellipse(q: Sequence[Sequence[Any]]) -> list[Any]:
-    r""":math:`(x_g, y_g, n_{20}, n_{11}, n_{02})` of the conic :math:`m^T Q m = 0` (module docstring),
-    with the guarded determinant; numbers or symbols."""
+    """:math:`(x_g, y_g, n_{20}, n_{11}, n_{02})` of the conic :math:`m^T Q m = 0` (module docstring),
+    with the guarded determinant; numbers or symbols.
+
+    Parameters
+    ----------
+    q : sequence of sequence, 3 x 3
+        The conic matrix Q (numbers or symbols).
+
+    Returns
+    -------
+    list
+        The five ellipse features.
+    """
     ops = ops_for(*[v for row in q for v in row])
     a, b, c = q[0][0], q[0][1], q[1][1]
     q0, q1, q22 = q[0][2], q[1][2], q[2][2]
@@ -219,8 +325,23 @@ def _checked_ellipse(q: list[list[float]], what: str) -> np.ndarray:
 
 def ellipse_interaction_rows(xg: Any, yg: Any, n20: Any, n11: Any, n02: Any,
                              a: Any, b: Any, c: Any) -> list[list[Any]]:
-    r"""The five rows of :math:`L_s` of the ellipse :math:`(x_g, y_g, n_{20}, n_{11}, n_{02})` with the
-    contour's plane :math:`1/Z = a x + b y + c` (module docstring), as lists."""
+    """The five rows of :math:`L_s` of the ellipse :math:`(x_g, y_g, n_{20}, n_{11}, n_{02})` with the
+    contour's plane :math:`1/Z = a x + b y + c` (module docstring), as lists.
+
+    Parameters
+    ----------
+    xg, yg : float or casadi.SX
+        Centre of the ellipse (normalized).
+    n20, n11, n02 : float or casadi.SX
+        Its normalized centred moments.
+    a, b, c : float or casadi.SX
+        The contour's plane, 1/Z = a x + b y + c.
+
+    Returns
+    -------
+    list of list
+        The five rows of :math:`L_s`.
+    """
     iz = a * xg + b * yg + c
     zero = 0.0 * xg
     an_x, an_y = a * n20 + b * n11, a * n11 + b * n02
@@ -279,9 +400,20 @@ class EllipseFeatures(FeatureSet):
         return ops.matrix(ellipse_interaction_rows(*s, *self.shape.plane(view.cMo)))
 
     def independent_rows(self, n_points: int) -> np.ndarray | None:
-        r"""The ellipse of a sphere fixes only the direction and distance of its centre: :math:`L_s`
+        """The ellipse of a sphere fixes only the direction and distance of its centre: :math:`L_s`
         has rank 3, spanned by the rows of :math:`(x_g, y_g, n_{20} + n_{02})` (ViSP servoes a sphere
-        on 3 features too); a circle's five rows are independent (None)."""
+        on 3 features too); a circle's five rows are independent (None).
+
+        Parameters
+        ----------
+        n_points : int
+            Number of target points (unused: the ellipse is one contour).
+
+        Returns
+        -------
+        numpy.ndarray or None
+            The 3 x 5 row combination for a sphere, None for a circle.
+        """
         if isinstance(self.shape, Sphere):
             return np.array([[1.0, 0, 0, 0, 0], [0, 1.0, 0, 0, 0], [0, 0, 1.0, 0, 1.0]])
         return None
@@ -291,7 +423,18 @@ class EllipseFeatures(FeatureSet):
         :math:`(x_g \pm 2\sqrt{n_{20}},\ y_g \pm 2\sqrt{n_{02}})`: the region
         :math:`u^T S u \le 1` reaches :math:`\pm\sqrt{(S^{-1})_{11}}` along x, and
         :math:`S^{-1} = 4 N` (module docstring), so the box of the contour (the limb of a sphere, the
-        circle) is exact."""
+        circle) is exact.
+
+        Parameters
+        ----------
+        view : View
+            The current view.
+
+        Returns
+        -------
+        x, y : numpy.ndarray or casadi.SX
+            The four corners of the bounding box.
+        """
         ops = ops_for(view.cMo)
         xg, yg, n20, _, n02 = conic_ellipse(self.shape.conic(view.cMo))
         dx, dy = 2.0 * ops.sqrt(ops.fmax(n20, CONIC_FLOOR)), 2.0 * ops.sqrt(ops.fmax(n02, CONIC_FLOOR))
@@ -307,13 +450,45 @@ class EllipseFeatures(FeatureSet):
 
 def circle_ellipse(centre: Sequence[float] = (0.0, 0.0, 0.0), normal: Sequence[float] = (0.0, 0.0, 1.0),
                    radius: float = 0.1, **options: Any) -> EllipseFeatures:
-    """The ellipse of a :class:`Circle` (registered as ``"ellipse-circle"``)."""
+    """The ellipse of a :class:`Circle` (registered as ``"ellipse-circle"``).
+
+    Parameters
+    ----------
+    centre : sequence of float
+        Centre of the circle in the object frame (m).
+    normal : sequence of float
+        Unit normal in the object frame.
+    radius : float
+        Radius (m).
+    **options
+        Keywords of :class:`EllipseFeatures` (selection, weight ...).
+
+    Returns
+    -------
+    EllipseFeatures
+        The feature set.
+    """
     return EllipseFeatures(Circle(centre, normal, radius), **options)
 
 
 def sphere_ellipse(centre: Sequence[float] = (0.0, 0.0, 0.0), radius: float = 0.1,
                    **options: Any) -> EllipseFeatures:
-    """The ellipse of a :class:`Sphere` (registered as ``"ellipse-sphere"``)."""
+    """The ellipse of a :class:`Sphere` (registered as ``"ellipse-sphere"``).
+
+    Parameters
+    ----------
+    centre : sequence of float
+        Centre of the sphere in the object frame (m).
+    radius : float
+        Radius (m).
+    **options
+        Keywords of :class:`EllipseFeatures` (selection, weight ...).
+
+    Returns
+    -------
+    EllipseFeatures
+        The feature set.
+    """
     return EllipseFeatures(Sphere(centre, radius), **options)
 
 

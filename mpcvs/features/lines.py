@@ -43,7 +43,20 @@ D_FLOOR = 1e-12
 
 
 def line_parameters(x1: Any, y1: Any, x2: Any, y2: Any) -> tuple[Any, Any]:
-    r""":math:`(\rho, \theta)` of the line through two points (module docstring), numbers or symbols."""
+    r""":math:`(\rho, \theta)` of the line through two points (module docstring), numbers or symbols.
+
+    Parameters
+    ----------
+    x1, y1 : float, numpy.ndarray or casadi.SX
+        Normalized coordinates of the first point.
+    x2, y2 : float, numpy.ndarray or casadi.SX
+        Normalized coordinates of the second point.
+
+    Returns
+    -------
+    rho, theta : float, numpy.ndarray or casadi.SX
+        The line's parameters.
+    """
     ops = ops_for(x1, y1, x2, y2)
     dx, dy = x2 - x1, y2 - y1
     d = ops.fmax(ops.sqrt(dx * dx + dy * dy), D_FLOOR)
@@ -51,7 +64,20 @@ def line_parameters(x1: Any, y1: Any, x2: Any, y2: Any) -> tuple[Any, Any]:
 
 
 def line_interaction_rows(x1: Any, y1: Any, z1: Any, x2: Any, y2: Any, z2: Any) -> list[list[Any]]:
-    r"""The rows :math:`L_\rho, L_\theta` of the line through two points (module docstring)."""
+    r"""The rows :math:`L_\rho, L_\theta` of the line through two points (module docstring).
+
+    Parameters
+    ----------
+    x1, y1, z1 : float, numpy.ndarray or casadi.SX
+        First point: normalized coordinates and depth.
+    x2, y2, z2 : float, numpy.ndarray or casadi.SX
+        Second point.
+
+    Returns
+    -------
+    list of list
+        The rows of :math:`\rho` and :math:`\theta`.
+    """
     ops = ops_for(x1, y1, z1, x2, y2, z2)
     dx, dy = x2 - x1, y2 - y1
     d = ops.fmax(ops.sqrt(dx * dx + dy * dy), D_FLOOR)
@@ -71,6 +97,10 @@ class Lines(FeatureSet):
     pairs : sequence of (i, j) or None
         The ordered point pairs; None takes the edges of the polygon of the points,
         ``(0, 1), (1, 2), ..., (N-1, 0)``.
+    selection : tuple of int, optional
+        Components of s kept (all by default).
+    weight : float, optional
+        Weight of the set's rows in a task.
     """
 
     name = "lines"
@@ -89,7 +119,18 @@ class Lines(FeatureSet):
         self.pairs = pairs
 
     def pairs_for(self, n_points: int) -> tuple[tuple[int, int], ...]:
-        """The pairs used for N points, checked against N."""
+        """The pairs used for N points, checked against N.
+
+        Parameters
+        ----------
+        n_points : int
+            Number of target points N.
+
+        Returns
+        -------
+        tuple of (int, int)
+            The point pairs.
+        """
         if self.pairs is None:
             if n_points < 2:
                 raise ConfigurationError(f"lines: {n_points} point(s), a line needs two")
@@ -118,7 +159,20 @@ class Lines(FeatureSet):
         return ops.matrix(rows)
 
     def error(self, s: Any, s_star: Any) -> Any:
-        r""":math:`e = s - s^*` with the :math:`\theta` components wrapped into :math:`(-\pi, \pi]`."""
+        r""":math:`e = s - s^*` with the :math:`\theta` components wrapped into :math:`(-\pi, \pi]`.
+
+        Parameters
+        ----------
+        s : array_like or casadi.SX
+            Current value.
+        s_star : array_like or casadi.SX
+            Desired value.
+
+        Returns
+        -------
+        array_like or casadi.SX
+            The error, angles wrapped.
+        """
         return pair_angle_error(s, s_star)
 
     def settings(self) -> dict[str, Any]:

@@ -108,8 +108,19 @@ def _check(n: int) -> None:
 
 
 def polygon_moments(x: Any, y: Any) -> list[Any]:
-    r"""The signed moments :math:`(m_{00}, m_{10}, m_{01}, m_{20}, m_{02}, m_{11})` of the polygon with
-    vertices ``(x[i], y[i])`` in order (module docstring; NumPy numbers or CasADi symbols)."""
+    """The signed moments :math:`(m_{00}, m_{10}, m_{01}, m_{20}, m_{02}, m_{11})` of the polygon with
+    vertices ``(x[i], y[i])`` in order (module docstring; NumPy numbers or CasADi symbols).
+
+    Parameters
+    ----------
+    x, y : numpy.ndarray or casadi.SX, shape (N,)
+        Normalized coordinates of the polygon's vertices, in order.
+
+    Returns
+    -------
+    list
+        The six moments.
+    """
     n = int(x.shape[0])
     _check(n)
     sums: list[Any] = [0.0] * 6
@@ -124,7 +135,20 @@ def polygon_moments(x: Any, y: Any) -> list[Any]:
 def moment_gradients(x: Any, y: Any) -> tuple[list[Any], list[list[Any]]]:
     r"""The moments and their gradients with respect to :math:`(x_1, y_1, \dots, x_N, y_N)`, in
     closed form edge by edge (module docstring): ``(moments, gradients)``, ``gradients[k]`` a list
-    of 2N entries for moment ``MOMENTS[k]``."""
+    of 2N entries for moment ``MOMENTS[k]``.
+
+    Parameters
+    ----------
+    x, y : numpy.ndarray or casadi.SX, shape (N,)
+        Normalized coordinates of the polygon's vertices, in order.
+
+    Returns
+    -------
+    moments : list
+        The six moments.
+    gradients : list of list
+        Their gradients (6 x 2N).
+    """
     n = int(x.shape[0])
     _check(n)
     sums: list[Any] = [0.0] * 6
@@ -150,7 +174,18 @@ def _orientation(m00: Any) -> tuple[Any, Any, Any]:
 
 
 def moment_features(x: Any, y: Any) -> list[Any]:
-    r""":math:`(x_g, y_g, a, \alpha)` of the polygon (module docstring), as a list."""
+    r""":math:`(x_g, y_g, a, \alpha)` of the polygon (module docstring), as a list.
+
+    Parameters
+    ----------
+    x, y : numpy.ndarray or casadi.SX, shape (N,)
+        Normalized coordinates of the polygon's vertices, in order.
+
+    Returns
+    -------
+    list
+        The four features.
+    """
     ops = ops_for(x, y)
     m00, m10, m01, m20, m02, m11 = polygon_moments(x, y)
     _, area, div = _orientation(m00)
@@ -161,7 +196,20 @@ def moment_features(x: Any, y: Any) -> list[Any]:
 
 def moment_feature_jacobian(x: Any, y: Any) -> tuple[list[Any], list[list[Any]]]:
     r"""The features :math:`(x_g, y_g, a, \alpha)` and the 4 x 2N Jacobian
-    :math:`\partial s / \partial (x_1, y_1, \dots, x_N, y_N)` as nested lists (module docstring)."""
+    :math:`\partial s / \partial (x_1, y_1, \dots, x_N, y_N)` as nested lists (module docstring).
+
+    Parameters
+    ----------
+    x, y : numpy.ndarray or casadi.SX, shape (N,)
+        Normalized coordinates of the polygon's vertices, in order.
+
+    Returns
+    -------
+    features : list
+        The four features.
+    jacobian : list of list
+        Their Jacobian (4 x 2N).
+    """
     ops = ops_for(x, y)
     (m00, m10, m01, m20, m02, m11), (d00, d10, d01, d20, d02, d11) = moment_gradients(x, y)
     sigma, area, div = _orientation(m00)
@@ -255,7 +303,20 @@ class PolygonMoments(FeatureSet):
 
     def error(self, s: Any, s_star: Any) -> Any:
         r""":math:`e = s - s^*` with :math:`\alpha - \alpha^*` wrapped into :math:`(-\pi/2, \pi/2]`
-        (:math:`\tfrac12\,\mathrm{wrap}(2(\alpha - \alpha^*))`: an axis is defined modulo :math:`\pi`)."""
+        (:math:`\tfrac12\,\mathrm{wrap}(2(\alpha - \alpha^*))`: an axis is defined modulo :math:`\pi`).
+
+        Parameters
+        ----------
+        s : array_like or casadi.SX
+            Current value.
+        s_star : array_like or casadi.SX
+            Desired value.
+
+        Returns
+        -------
+        array_like or casadi.SX
+            The error, angles wrapped.
+        """
         ops = ops_for(s, s_star)
         d = s - s_star
         if not ops.symbolic:

@@ -52,6 +52,18 @@ def point_interaction_rows(x: Any, y: Any, z: Any) -> list[list[Any]]:
     """The two rows of the normalized point interaction matrix (module docstring), as lists.
 
     Works entry-wise: scalars, NumPy arrays of N points, or CasADi scalars.
+
+    Parameters
+    ----------
+    x, y : float, numpy.ndarray or casadi.SX
+        Normalized coordinates of the N points.
+    z : float, numpy.ndarray or casadi.SX
+        Their depths (m).
+
+    Returns
+    -------
+    list of list
+        The two rows, entry by entry.
     """
     inv_z = 1.0 / z
     zero = 0.0 * x
@@ -60,14 +72,42 @@ def point_interaction_rows(x: Any, y: Any, z: Any) -> list[list[Any]]:
 
 
 def depth_interaction_rows(x: Any, y: Any, z: Any) -> list[Any]:
-    r"""Interaction of the depth: :math:`\dot Z = (0, 0, -1, -yZ, xZ, 0)\,\xi`."""
+    r"""Interaction of the depth: :math:`\dot Z = (0, 0, -1, -yZ, xZ, 0)\,\xi`.
+
+    Parameters
+    ----------
+    x, y : float, numpy.ndarray or casadi.SX
+        Normalized coordinates of the N points.
+    z : float, numpy.ndarray or casadi.SX
+        Their depths (m).
+
+    Returns
+    -------
+    list
+        The six entries of the row.
+    """
     zero = 0.0 * x
     return [zero, zero, zero - 1.0, -y * z, x * z, zero]
 
 
 def stack_point_rows(rows_of: Any, x: Any, y: Any, z: Any) -> Any:
     """Stack per-point rows into a (rows*N, 6) matrix, point by point: ``rows_of(x_i, y_i, z_i)``
-    gives the rows of one point (entry-wise on NumPy arrays of N points, or on CasADi scalars)."""
+    gives the rows of one point (entry-wise on NumPy arrays of N points, or on CasADi scalars).
+
+    Parameters
+    ----------
+    rows_of : callable
+        ``rows_of(x_i, y_i, z_i)`` -> the rows of one point.
+    x, y : float, numpy.ndarray or casadi.SX
+        Normalized coordinates of the N points.
+    z : float, numpy.ndarray or casadi.SX
+        Their depths (m).
+
+    Returns
+    -------
+    numpy.ndarray or casadi.SX
+        The stacked rows, point by point.
+    """
     ops = ops_for(x, y, z)
     if not ops.symbolic:
         x, y, z = np.broadcast_arrays(*(np.atleast_1d(np.asarray(v, float)) for v in (x, y, z)))
@@ -87,12 +127,40 @@ def stack_point_rows(rows_of: Any, x: Any, y: Any, z: Any) -> Any:
 
 
 def point_interaction_matrix(x: Any, y: Any, z: Any) -> Any:
-    """Stacked normalized interaction matrix (2N x 6) of N points ``x[i], y[i], z[i]``."""
+    """Stacked normalized interaction matrix (2N x 6) of N points ``x[i], y[i], z[i]``.
+
+    Parameters
+    ----------
+    x, y : float, numpy.ndarray or casadi.SX
+        Normalized coordinates of the N points.
+    z : float, numpy.ndarray or casadi.SX
+        Their depths (m).
+
+    Returns
+    -------
+    numpy.ndarray or casadi.SX, shape (2N, 6)
+        The stacked matrix :math:`L_x`.
+    """
     return stack_point_rows(point_interaction_rows, x, y, z)
 
 
 def pixel_interaction_matrix(x: Any, y: Any, z: Any, intrinsics: Intrinsics) -> Any:
-    r"""Stacked interaction matrix of the pixel coordinates, :math:`L_p = \partial p/\partial m\; L_x`."""
+    r"""Stacked interaction matrix of the pixel coordinates, :math:`L_p = \partial p/\partial m\; L_x`.
+
+    Parameters
+    ----------
+    x, y : float, numpy.ndarray or casadi.SX
+        Normalized coordinates of the N points.
+    z : float, numpy.ndarray or casadi.SX
+        Their depths (m).
+    intrinsics : tuple
+        ``(fx, fy, u0, v0, skew)``.
+
+    Returns
+    -------
+    numpy.ndarray or casadi.SX, shape (2N, 6)
+        The stacked matrix :math:`L_p`.
+    """
     fx, fy, _, _, skew = intrinsics
 
     def rows(xi: Any, yi: Any, zi: Any) -> list[list[Any]]:
@@ -103,7 +171,18 @@ def pixel_interaction_matrix(x: Any, y: Any, z: Any, intrinsics: Intrinsics) -> 
 
 
 def stack_points(x: Any, y: Any) -> Any:
-    """Feature vector ``(x1, y1, ..., xN, yN)`` from the coordinates of N points."""
+    """Feature vector ``(x1, y1, ..., xN, yN)`` from the coordinates of N points.
+
+    Parameters
+    ----------
+    x, y : numpy.ndarray or casadi.SX, shape (N,)
+        Coordinates of the points.
+
+    Returns
+    -------
+    numpy.ndarray or casadi.SX, shape (2N,)
+        The interleaved vector.
+    """
     ops = ops_for(x, y)
     if not ops.symbolic:
         return np.column_stack([np.asarray(x, float), np.asarray(y, float)]).ravel()
@@ -111,12 +190,40 @@ def stack_points(x: Any, y: Any) -> Any:
 
 
 def depth_interaction_matrix(x: Any, y: Any, z: Any) -> Any:
-    """Stacked depth rows (N x 6), see :func:`depth_interaction_rows`."""
+    """Stacked depth rows (N x 6), see :func:`depth_interaction_rows`.
+
+    Parameters
+    ----------
+    x, y : float, numpy.ndarray or casadi.SX
+        Normalized coordinates of the N points.
+    z : float, numpy.ndarray or casadi.SX
+        Their depths (m).
+
+    Returns
+    -------
+    numpy.ndarray or casadi.SX, shape (N, 6)
+        The depth rows.
+    """
     return stack_point_rows(depth_interaction_rows, x, y, z)
 
 
 def interaction_estimate(choice: str, current: Any, desired: Any) -> Any:
-    """:math:`\\widehat L` of the three choices of seed 002 from :math:`L(s)` and :math:`L(s^*)`."""
+    r""":math:`\widehat L` of the three choices of seed 002 from :math:`L(s)` and :math:`L(s^*)`.
+
+    Parameters
+    ----------
+    choice : {'current', 'desired', 'mean'}
+        Which estimate.
+    current : numpy.ndarray or casadi.SX
+        :math:`L(s)`.
+    desired : numpy.ndarray or casadi.SX
+        :math:`L(s^*)`.
+
+    Returns
+    -------
+    numpy.ndarray or casadi.SX
+        :math:`L(s)`, :math:`L(s^*)` or :math:`\tfrac12(L(s) + L(s^*))`.
+    """
     if choice == "current":
         return current
     if choice == "desired":
@@ -145,7 +252,18 @@ class PointFeatures:
 
     @classmethod
     def from_points(cls, points_camera: np.ndarray) -> "PointFeatures":
-        """Features of (N, 3) points given in the camera frame."""
+        """Features of (N, 3) points given in the camera frame.
+
+        Parameters
+        ----------
+        points_camera : numpy.ndarray, shape (N, 3)
+            Points in the camera frame.
+
+        Returns
+        -------
+        PointFeatures
+            Their normalized coordinates and depths.
+        """
         p = np.asarray(points_camera, dtype=float)
         return cls(p[:, :2] / p[:, 2:3], p[:, 2])
 
@@ -155,17 +273,42 @@ class PointFeatures:
         return self.normalized.ravel()
 
     def error(self, desired: "PointFeatures") -> np.ndarray:
-        """e = s - s*."""
+        """e = s - s*.
+
+        Parameters
+        ----------
+        desired : PointFeatures
+            The desired features.
+
+        Returns
+        -------
+        numpy.ndarray, shape (2N,)
+            The error.
+        """
         return self.value - desired.value
 
     def interaction(self) -> np.ndarray:
-        """L (2N x 6) at the current coordinates and depths."""
+        """L (2N x 6) at the current coordinates and depths.
+
+        Returns
+        -------
+        numpy.ndarray, shape (2N, 6)
+            The interaction matrix.
+        """
         return point_interaction_matrix(self.normalized[:, 0], self.normalized[:, 1], self.depths)
 
 
 class ImagePoints(FeatureSet):
     r"""The N image points as a feature set: :math:`s = (x_1, y_1, \dots, x_N, y_N)`, the stacked
-    point interaction matrix of the module docstring (ViSP ``vpFeaturePoint``, stacked)."""
+    point interaction matrix of the module docstring (ViSP ``vpFeaturePoint``, stacked).
+
+    Parameters
+    ----------
+    selection : tuple of int, optional
+        Components of s kept (all by default).
+    weight : float, optional
+        Weight of the set's rows in a task.
+    """
 
     name = "points"
     needs = frozenset({"depth"})

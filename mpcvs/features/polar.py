@@ -40,13 +40,37 @@ RHO_FLOOR = 1e-12
 
 
 def polar_coordinates(x: Any, y: Any) -> tuple[Any, Any]:
-    r""":math:`(\rho, \theta)` of normalized coordinates (entry-wise, numbers or symbols)."""
+    r""":math:`(\rho, \theta)` of normalized coordinates (entry-wise, numbers or symbols).
+
+    Parameters
+    ----------
+    x, y : float, numpy.ndarray or casadi.SX
+        Normalized coordinates.
+
+    Returns
+    -------
+    rho, theta : float, numpy.ndarray or casadi.SX
+        Radius and angle (rad).
+    """
     ops = ops_for(x, y)
     return ops.sqrt(x * x + y * y), ops.atan2(y, x)
 
 
 def polar_interaction_rows(x: Any, y: Any, z: Any) -> list[list[Any]]:
-    r"""The rows :math:`L_\rho, L_\theta` of one point (module docstring), as lists (entry-wise)."""
+    r"""The rows :math:`L_\rho, L_\theta` of one point (module docstring), as lists (entry-wise).
+
+    Parameters
+    ----------
+    x, y : float, numpy.ndarray or casadi.SX
+        Normalized coordinates of the N points.
+    z : float, numpy.ndarray or casadi.SX
+        Their depths (m).
+
+    Returns
+    -------
+    list of list
+        The rows of :math:`\rho` and :math:`\theta`.
+    """
     ops = ops_for(x, y, z)
     rho = ops.sqrt(x * x + y * y)
     safe = ops.fmax(rho, RHO_FLOOR)
@@ -59,14 +83,35 @@ def polar_interaction_rows(x: Any, y: Any, z: Any) -> list[list[Any]]:
 
 
 def polar_interaction_matrix(x: Any, y: Any, z: Any) -> Any:
-    r"""Stacked interaction matrix (2N x 6) of N points in polar coordinates, point by point."""
+    """Stacked interaction matrix (2N x 6) of N points in polar coordinates, point by point.
+
+    Parameters
+    ----------
+    x, y : float, numpy.ndarray or casadi.SX
+        Normalized coordinates of the N points.
+    z : float, numpy.ndarray or casadi.SX
+        Their depths (m).
+
+    Returns
+    -------
+    numpy.ndarray or casadi.SX, shape (2N, 6)
+        The stacked matrix.
+    """
     return stack_point_rows(polar_interaction_rows, x, y, z)
 
 
 class PolarPoints(FeatureSet):
     r"""N image points in polar coordinates, :math:`s = (\rho_1, \theta_1, \dots, \rho_N, \theta_N)`,
     with the interaction matrix of the module docstring; the error wraps each
-    :math:`\theta_i - \theta_i^*` into :math:`(-\pi, \pi]`."""
+    :math:`\theta_i - \theta_i^*` into :math:`(-\pi, \pi]`.
+
+    Parameters
+    ----------
+    selection : tuple of int, optional
+        Components of s kept (all by default).
+    weight : float, optional
+        Weight of the set's rows in a task.
+    """
 
     name = "polar"
     needs = frozenset({"depth"})
@@ -82,7 +127,20 @@ class PolarPoints(FeatureSet):
         return polar_interaction_matrix(view.x, view.y, view.z)
 
     def error(self, s: Any, s_star: Any) -> Any:
-        r""":math:`e = s - s^*` with the :math:`\theta` components wrapped into :math:`(-\pi, \pi]`."""
+        r""":math:`e = s - s^*` with the :math:`\theta` components wrapped into :math:`(-\pi, \pi]`.
+
+        Parameters
+        ----------
+        s : array_like or casadi.SX
+            Current value.
+        s_star : array_like or casadi.SX
+            Desired value.
+
+        Returns
+        -------
+        array_like or casadi.SX
+            The error, angles wrapped.
+        """
         return pair_angle_error(s, s_star)
 
 

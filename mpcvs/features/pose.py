@@ -48,12 +48,38 @@ PBVS_VARIANTS: tuple[str, ...] = ("cdMc", "cMo")
 
 def thetau_interaction(thetau: Any) -> Any:
     r""":math:`L_{\theta u}` of :math:`{}^{c^*}R_c` (module docstring): the inverse right Jacobian
-    of SO(3), :math:`J_r^{-1}(\theta u) = V^{-1}(-\theta u)`."""
+    of SO(3), :math:`J_r^{-1}(\theta u) = V^{-1}(-\theta u)`.
+
+    Parameters
+    ----------
+    thetau : numpy.ndarray or casadi.SX, shape (3,)
+        :math:`\theta u` of :math:`{}^{c^*}R_c`.
+
+    Returns
+    -------
+    numpy.ndarray or casadi.SX, shape (3, 3)
+        :math:`L_{\theta u}`.
+    """
     return so3_left_jacobian_inverse(-thetau)
 
 
 def pose_features(variant: PbvsVariant, cMo: Any, cdMo: Any) -> tuple[Any, Any]:
-    """Current and desired feature vectors ``(s, s*)`` (6 each) of a PBVS variant."""
+    """Current and desired feature vectors ``(s, s*)`` (6 each) of a PBVS variant.
+
+    Parameters
+    ----------
+    variant : {'cdMc', 'cMo'}
+        The PBVS variant.
+    cMo : numpy.ndarray or casadi.SX, shape (4, 4)
+        Current pose of the object in the camera frame.
+    cdMo : numpy.ndarray or casadi.SX, shape (4, 4)
+        The same at the goal.
+
+    Returns
+    -------
+    s, s_star : numpy.ndarray or casadi.SX, shape (6,)
+        Current and desired features.
+    """
     ops = ops_for(cMo, cdMo)
     cdMc = cdMo @ pose_inverse(cMo)
     thetau = thetau_from_rotation(cdMc[:3, :3])
@@ -69,7 +95,22 @@ def pose_features(variant: PbvsVariant, cMo: Any, cdMo: Any) -> tuple[Any, Any]:
 
 
 def pose_interaction(variant: PbvsVariant, cMo: Any, cdMo: Any) -> Any:
-    """Interaction matrix (6x6) of the PBVS features at the current pose (module docstring)."""
+    """Interaction matrix (6x6) of the PBVS features at the current pose (module docstring).
+
+    Parameters
+    ----------
+    variant : {'cdMc', 'cMo'}
+        The PBVS variant.
+    cMo : numpy.ndarray or casadi.SX, shape (4, 4)
+        Current pose of the object in the camera frame.
+    cdMo : numpy.ndarray or casadi.SX, shape (4, 4)
+        The same at the goal.
+
+    Returns
+    -------
+    numpy.ndarray or casadi.SX, shape (6, 6)
+        The interaction matrix.
+    """
     ops = ops_for(cMo, cdMo)
     cdMc = cdMo @ pose_inverse(cMo)
     l_thetau = thetau_interaction(thetau_from_rotation(cdMc[:3, :3]))

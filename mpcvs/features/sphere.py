@@ -27,14 +27,38 @@ __all__ = ["sphere_coordinates", "sphere_interaction_rows", "sphere_interaction_
 
 
 def sphere_coordinates(x: Any, y: Any) -> tuple[Any, Any, Any]:
-    r""":math:`s = (x, y, 1)/\sqrt{1+x^2+y^2}` (entry-wise, numbers or symbols)."""
+    r""":math:`s = (x, y, 1)/\sqrt{1+x^2+y^2}` (entry-wise, numbers or symbols).
+
+    Parameters
+    ----------
+    x, y : float, numpy.ndarray or casadi.SX
+        Normalized coordinates.
+
+    Returns
+    -------
+    sx, sy, sz : float, numpy.ndarray or casadi.SX
+        The point on the unit sphere.
+    """
     ops = ops_for(x, y)
     inv = 1.0 / ops.sqrt(1.0 + x * x + y * y)
     return x * inv, y * inv, inv
 
 
 def sphere_interaction_rows(x: Any, y: Any, z: Any) -> list[list[Any]]:
-    r"""The three rows of :math:`L_s` of one point (module docstring), as lists (entry-wise)."""
+    """The three rows of :math:`L_s` of one point (module docstring), as lists (entry-wise).
+
+    Parameters
+    ----------
+    x, y : float, numpy.ndarray or casadi.SX
+        Normalized coordinates of the N points.
+    z : float, numpy.ndarray or casadi.SX
+        Their depths (m).
+
+    Returns
+    -------
+    list of list
+        The three rows of one point.
+    """
     ops = ops_for(x, y, z)
     norm = z * ops.sqrt(1.0 + x * x + y * y)
     sx, sy, sz = sphere_coordinates(x, y)
@@ -45,13 +69,34 @@ def sphere_interaction_rows(x: Any, y: Any, z: Any) -> list[list[Any]]:
 
 
 def sphere_interaction_matrix(x: Any, y: Any, z: Any) -> Any:
-    """Stacked interaction matrix (3N x 6) of N points on the unit sphere, point by point."""
+    """Stacked interaction matrix (3N x 6) of N points on the unit sphere, point by point.
+
+    Parameters
+    ----------
+    x, y : float, numpy.ndarray or casadi.SX
+        Normalized coordinates of the N points.
+    z : float, numpy.ndarray or casadi.SX
+        Their depths (m).
+
+    Returns
+    -------
+    numpy.ndarray or casadi.SX, shape (3N, 6)
+        The stacked matrix.
+    """
     return stack_point_rows(sphere_interaction_rows, x, y, z)
 
 
 class SpherePoints(FeatureSet):
     r"""N points on the unit sphere, :math:`s = (s_1, \dots, s_N)`, :math:`s_i \in \mathbb R^3`,
-    with the interaction matrix of the module docstring."""
+    with the interaction matrix of the module docstring.
+
+    Parameters
+    ----------
+    selection : tuple of int, optional
+        Components of s kept (all by default).
+    weight : float, optional
+        Weight of the set's rows in a task.
+    """
 
     name = "sphere"
     needs = frozenset({"depth"})

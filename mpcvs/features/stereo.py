@@ -34,7 +34,20 @@ __all__ = ["StereoPoints", "stereo_views"]
 
 
 def stereo_views(view: View, lMr: np.ndarray) -> tuple[View, View]:
-    """The left view itself and the right camera's view of the same points (numbers or symbols)."""
+    """The left view itself and the right camera's view of the same points (numbers or symbols).
+
+    Parameters
+    ----------
+    view : View
+        The left camera's view.
+    lMr : numpy.ndarray, shape (4, 4)
+        Pose of the right camera in the left camera's frame.
+
+    Returns
+    -------
+    left, right : View
+        The two views.
+    """
     ops = ops_for(view.x, view.z)
     rMl = pose_inverse(lMr)
     X, Y, Z = view.x * view.z, view.y * view.z, view.z

@@ -52,7 +52,18 @@ class Task:
             self.features[0].selection is None
 
     def dimension(self, n_points: int) -> int:
-        """Rows of the stacked error (after the selections)."""
+        """Rows of the stacked error (after the selections).
+
+        Parameters
+        ----------
+        n_points : int
+            Number of target points N.
+
+        Returns
+        -------
+        int
+            The number of rows k.
+        """
         return sum(len(f.rows(n_points)) for f in self.features)
 
     def _stack(self, blocks: Sequence[Any], view: View) -> Any:
@@ -67,14 +78,40 @@ class Task:
         return ops.vcat(parts) if len(parts) > 1 else parts[0]
 
     def error(self, view: View, goal: View) -> Any:
-        """The stacked, selected and weighted error :math:`e` (module docstring)."""
+        """The stacked, selected and weighted error :math:`e` (module docstring).
+
+        Parameters
+        ----------
+        view : View
+            The current view.
+        goal : View
+            The view at the goal.
+
+        Returns
+        -------
+        numpy.ndarray or casadi.SX, shape (k,)
+            The error.
+        """
         n = view.n_points
         blocks = [_column(f.error(_sized(f, f.value(view, goal), n, "value"), _sized(f, f.desired(goal), n, "desired value")))
                   for f in self.features]
         return _flatten(self._stack(blocks, view))
 
     def interaction(self, view: View, goal: View) -> Any:
-        """The stacked, selected and weighted interaction matrix :math:`L` (k x 6)."""
+        """The stacked, selected and weighted interaction matrix :math:`L` (k x 6).
+
+        Parameters
+        ----------
+        view : View
+            The current view.
+        goal : View
+            The view at the goal.
+
+        Returns
+        -------
+        numpy.ndarray or casadi.SX, shape (k, 6)
+            The interaction matrix.
+        """
         n = view.n_points
         return self._stack([_sized(f, f.interaction(view, goal), n, "interaction matrix", columns=6)
                             for f in self.features], view)
@@ -82,7 +119,18 @@ class Task:
     def independent_rows(self, n_points: int) -> np.ndarray | None:
         """:meth:`FeatureSet.independent_rows` of the stacked task: the sets' matrices block by
         block (the identity for a set that declares none or has a selection), None when no set
-        declares one."""
+        declares one.
+
+        Parameters
+        ----------
+        n_points : int
+            Number of target points N.
+
+        Returns
+        -------
+        numpy.ndarray or None
+            The block-diagonal row combination, or None.
+        """
         blocks = [f.independent_rows(n_points) if f.selection is None else None for f in self.features]
         if all(b is None for b in blocks):
             return None
@@ -98,7 +146,18 @@ class Task:
     def visibility(self, view: View) -> tuple[Any, Any]:
         """Normalized coordinates of the points the task keeps in view: those the feature sets
         name (:meth:`FeatureSet.visibility`), and the target's points of ``view`` when a set names
-        none."""
+        none.
+
+        Parameters
+        ----------
+        view : View
+            The current view.
+
+        Returns
+        -------
+        x, y : numpy.ndarray or casadi.SX
+            Normalized coordinates of the points kept in view.
+        """
         ops = ops_for(view.x, view.z, view.cMo)
         named = [f.visibility(view) for f in self.features]
         xs = [v[0] for v in named if v is not None]
@@ -108,6 +167,13 @@ class Task:
         return (xs[0], ys[0]) if len(xs) == 1 else (ops.vcat(xs), ops.vcat(ys))
 
     def settings(self) -> list[dict[str, Any]]:
+        """The feature sets' settings, one dict each (for the run metadata).
+
+        Returns
+        -------
+        list of dict
+            One entry per feature set.
+        """
         return [f.settings() for f in self.features]
 
     def __repr__(self) -> str:
@@ -143,7 +209,18 @@ def _flatten(v: Any) -> Any:
 
 
 def as_task(features: "Task | FeatureSet | str | Iterable[FeatureSet | str] | None") -> Task | None:
-    """A :class:`Task` from a task, one feature set, a spec, a list of them, or None."""
+    """A :class:`Task` from a task, one feature set, a spec, a list of them, or None.
+
+    Parameters
+    ----------
+    features : Task, FeatureSet, str, iterable of them, or None
+        What to make a task of.
+
+    Returns
+    -------
+    Task or None
+        The task (None for None).
+    """
     if features is None or isinstance(features, Task):
         return features
     if isinstance(features, str):

@@ -48,7 +48,22 @@ __all__ = ["TwoHalfD", "two_half_d_interaction"]
 def two_half_d_interaction(x: Any, y: Any, z: Any, thetau: Any) -> Any:
     r"""The 6 x 6 interaction matrix :math:`\begin{pmatrix} L_v & L_{v\omega}\\ 0 & L_{\theta u}
     \end{pmatrix}` (module docstring) of a reference point at :math:`(x, y, z)` and the rotation
-    :math:`\theta u` of :math:`{}^{c^*}R_c` (numbers or symbols)."""
+    :math:`\theta u` of :math:`{}^{c^*}R_c` (numbers or symbols).
+
+    Parameters
+    ----------
+    x, y : float or casadi.SX
+        Normalized coordinates of the reference point.
+    z : float or casadi.SX
+        Its depth (m).
+    thetau : numpy.ndarray or casadi.SX, shape (3,)
+        :math:`\theta u` of :math:`{}^{c^*}R_c`.
+
+    Returns
+    -------
+    numpy.ndarray or casadi.SX, shape (6, 6)
+        The interaction matrix.
+    """
     ops = ops_for(x, y, z, thetau)
     row_x, row_y = point_interaction_rows(x, y, z)
     row_z = [c / z for c in depth_interaction_rows(x, y, z)]
