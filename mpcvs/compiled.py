@@ -55,7 +55,13 @@ _DOUBLE_P = ctypes.POINTER(ctypes.c_double)
 
 
 def cache_dir() -> Path:
-    """Folder of the compiled libraries (``MPCVS_CACHE_DIR`` or the user cache folder)."""
+    """Folder of the compiled libraries (``MPCVS_CACHE_DIR`` or the user cache folder).
+
+    Returns
+    -------
+    pathlib.Path
+        The folder (not created).
+    """
     env = os.environ.get("MPCVS_CACHE_DIR")
     if env:
         return Path(env)
@@ -64,7 +70,13 @@ def cache_dir() -> Path:
 
 
 def c_compiler() -> str | None:
-    """Path of the C compiler to use, or None when there is none."""
+    """Path of the C compiler to use, or None when there is none.
+
+    Returns
+    -------
+    str or None
+        The compiler's path (``CC`` or ``cc``/``gcc``/``clang`` on the path).
+    """
     candidates = [os.environ.get("CC"), (sysconfig.get_config_var("CC") or "").split(" ")[0], "cc", "gcc", "clang"]
     for name in candidates:
         if name and shutil.which(name):
@@ -73,6 +85,27 @@ def c_compiler() -> str | None:
 
 
 def compile_library(source: str, name: str, optimization: str = "-O2") -> Path:
+    """Compile C source into a shared library in the cache folder, once per source and flags.
+
+    Parameters
+    ----------
+    source : str
+        C source.
+    name : str
+        Base name of the library.
+    optimization : str, optional
+        Optimization flag of the compiler.
+
+    Returns
+    -------
+    pathlib.Path
+        The library (reused when it exists).
+
+    Raises
+    ------
+    CompilationError
+        No C compiler, or the compilation failed.
+    """
     compiler = c_compiler()
     if compiler is None:
         raise CompilationError("no C compiler found (set CC)")
@@ -97,7 +130,20 @@ def compile_library(source: str, name: str, optimization: str = "-O2") -> Path:
 
 def generated_source(functions: Sequence[ca.Function], options: dict[str, Any] | None = None) -> str:
     """C source of ``functions`` (CasADi's ``CodeGenerator``), as a string: nothing is written to
-    the working directory."""
+    the working directory.
+
+    Parameters
+    ----------
+    functions : sequence of casadi.Function
+        The functions to generate.
+    options : dict, optional
+        Options of ``casadi.CodeGenerator``.
+
+    Returns
+    -------
+    str
+        The C source.
+    """
     generator = ca.CodeGenerator("mpcvs_generated.c", {"with_header": False, **(options or {})})
     for function in functions:
         generator.add(function)
@@ -209,7 +255,13 @@ class CompiledFunction:
 
     def fresh(self) -> "CompiledFunction":
         """Another instance of the same function and code with its own zero buffers (no CasADi
-        queries, no compilation: what :func:`compiled` returns for a structure it has built)."""
+        queries, no compilation: what :func:`compiled` returns for a structure it has built).
+
+        Returns
+        -------
+        CompiledFunction
+            The new instance.
+        """
         other = copy.copy(self)
         other._allocate()
         return other
@@ -223,22 +275,63 @@ class CompiledFunction:
             raise KeyError(f"{self.function.name()} has no {kind} {name!r} (it has {sorted(table)})") from None
 
     def input(self, name: str) -> np.ndarray:
-        """The buffer of input ``name`` (write into it; column-major for matrices)."""
+        """The buffer of input ``name`` (write into it; column-major for matrices).
+
+        Parameters
+        ----------
+        name : str
+            Name of the input.
+
+        Returns
+        -------
+        numpy.ndarray
+            The input's buffer (its nonzeros, column-major).
+        """
         return self.inputs[self._index(self._in_index, name, "input")]
 
     def input_matrix(self, name: str) -> np.ndarray:
         """The buffer of input ``name`` seen as its matrix (a column-major view: assigning a
-        matrix into it, ``view[:] = M``, fills the buffer without a temporary copy)."""
+        matrix into it, ``view[:] = M``, fills the buffer without a temporary copy).
+
+        Parameters
+        ----------
+        name : str
+            Name of the input.
+
+        Returns
+        -------
+        numpy.ndarray
+            A column-major matrix view on the buffer.
+        """
         index = self._index(self._in_index, name, "input")
         rows, cols = self.input_shapes[index]
         return self.inputs[index].reshape((rows, cols), order="F")
 
     def output(self, name: str) -> np.ndarray:
-        """The buffer of output ``name`` after :meth:`evaluate` (reused by the next call)."""
+        """The buffer of output ``name`` after :meth:`evaluate` (reused by the next call).
+
+        Parameters
+        ----------
+        name : str
+            Name of the output.
+
+        Returns
+        -------
+        numpy.ndarray
+            The output's buffer.
+        """
         return self.outputs[self._index(self._out_index, name, "output")]
 
     def set(self, name: str, value: Any) -> None:
-        """Copy ``value`` into input ``name`` (matrices are stored column by column)."""
+        """Copy ``value`` into input ``name`` (matrices are stored column by column).
+
+        Parameters
+        ----------
+        name : str
+            Name of the input.
+        value : array_like
+            The value, of the input's shape.
+        """
         arr = np.asarray(value, dtype=float)
         self.input(name)[:] = arr.ravel(order="F") if arr.ndim > 1 else arr
 
@@ -250,7 +343,13 @@ class CompiledFunction:
         return self.evaluate()
 
     def evaluate(self) -> list[np.ndarray]:
-        """Evaluate on the current contents of :attr:`inputs`; returns :attr:`outputs`."""
+        """Evaluate on the current contents of :attr:`inputs`; returns :attr:`outputs`.
+
+        Returns
+        -------
+        list of numpy.ndarray
+            The output buffers.
+        """
         if self.native is not None:
             self.native.symbol(self._arg, self._res, self._iw, self._w_ptr, 0)
         else:
@@ -261,14 +360,40 @@ class CompiledFunction:
         return self.outputs
 
     def output_matrix(self, name: str | int) -> np.ndarray:
-        """Dense output ``name`` reshaped to its matrix shape (a view on the buffer)."""
+        """Dense output ``name`` reshaped to its matrix shape (a view on the buffer).
+
+        Parameters
+        ----------
+        name : str or int
+            Name or index of the output.
+
+        Returns
+        -------
+        numpy.ndarray
+            The dense output as a matrix view.
+        """
         index = self._index(self._out_index, name, "output")
         rows, cols = self.output_shapes[index]
         return self.outputs[index].reshape((rows, cols), order="F")
 
     def output_sparsity(self, name: str | int) -> tuple[tuple[int, int], np.ndarray, np.ndarray]:
         """``(shape, colind, row)``: the CSC pattern of output ``index`` (its buffer holds the
-        nonzeros in this order, as ``scipy.sparse.csc_matrix((data, row, colind), shape)`` reads them)."""
+        nonzeros in this order, as ``scipy.sparse.csc_matrix((data, row, colind), shape)`` reads them).
+
+        Parameters
+        ----------
+        name : str or int
+            Name or index of the output.
+
+        Returns
+        -------
+        shape : tuple of int
+            The output's shape.
+        colind : numpy.ndarray
+            CSC column pointers.
+        row : numpy.ndarray
+            CSC row indices.
+        """
         sp = self.function.sparsity_out(self._index(self._out_index, name, "output"))
         return (sp.size1(), sp.size2()), np.array(sp.colind(), dtype=np.int64), np.array(sp.row(), dtype=np.int64)
 
@@ -290,6 +415,16 @@ def fingerprint(value: Any) -> Hashable:
     qualified name, defaults and closure), bound methods (their object and function), dataclasses
     and plain objects (their type and every public attribute). Two values with equal fingerprints
     build the same CasADi Function when given to the same pure builder.
+
+    Parameters
+    ----------
+    value : object
+        Any argument of a builder.
+
+    Returns
+    -------
+    collections.abc.Hashable
+        Equal for values of equal structure.
     """
     if value is None or isinstance(value, (bool, int, float, str, bytes, complex)):
         return (type(value).__name__, value)
@@ -338,6 +473,22 @@ def compiled(build: Callable[..., ca.Function], *args: Any, backend: Backend = "
     :func:`fingerprint` (in this process) reuse the Function and its loaded library and only
     allocate fresh buffers (:meth:`CompiledFunction.fresh`), so a controller's ``reset`` costs
     microseconds, not a compilation.
+
+    Parameters
+    ----------
+    build : callable
+        Pure function of ``args`` returning a ``casadi.Function``.
+    *args : object
+        Its arguments; their :func:`fingerprint` keys the cache.
+    backend : {'auto', 'c', 'casadi'}, optional
+        Generated C (``'c'``), CasADi's virtual machine (``'casadi'``) or C when a compiler is there.
+    sparse_outputs : bool, optional
+        Keep the outputs' nonzeros only (see :meth:`CompiledFunction.output_sparsity`).
+
+    Returns
+    -------
+    CompiledFunction
+        The function with its own buffers.
     """
     cache_key = (fingerprint(build), fingerprint(args), backend, sparse_outputs)
     if cache_key not in _BUILT:

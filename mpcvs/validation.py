@@ -22,7 +22,17 @@ __all__ = ["MAX_PERIOD", "check_period", "numeric_array", "check_array", "fail",
 
 
 def fail(name: str, value: Any, reason: str) -> None:
-    """Raise the :class:`~mpcvs.errors.ConfigurationError` of field ``name`` holding ``value``."""
+    """Raise the :class:`~mpcvs.errors.ConfigurationError` of field ``name`` holding ``value``.
+
+    Parameters
+    ----------
+    name : str
+        The field's name (for the error message).
+    value : object
+        The value to check.
+    reason : str
+        What is wrong.
+    """
     raise ConfigurationError(f"{name} = {value!r}: {reason}")
 
 
@@ -31,7 +41,22 @@ def _is_bool(value: Any) -> bool:
 
 
 def check_integer(name: str, value: Any, minimum: int | None = None, maximum: int | None = None) -> int:
-    """An integer (``int`` or NumPy integer, never a bool or a float) in ``[minimum, maximum]``."""
+    """An integer (``int`` or NumPy integer, never a bool or a float) in ``[minimum, maximum]``.
+
+    Parameters
+    ----------
+    name : str
+        The field's name (for the error message).
+    value : object
+        The value to check.
+    minimum, maximum : int, optional
+        Inclusive bounds.
+
+    Returns
+    -------
+    int
+        The integer.
+    """
     bounds = _bounds_text(minimum, maximum)
     if _is_bool(value) or not isinstance(value, numbers.Integral):
         fail(name, value, "must be an integer" + bounds)
@@ -42,7 +67,22 @@ def check_integer(name: str, value: Any, minimum: int | None = None, maximum: in
 
 def check_optional_integer(name: str, value: Any, minimum: int | None = None,
                            maximum: int | None = None) -> int | None:
-    """None, or :func:`check_integer`."""
+    """None, or :func:`check_integer`.
+
+    Parameters
+    ----------
+    name : str
+        The field's name (for the error message).
+    value : object
+        The value to check.
+    minimum, maximum : int, optional
+        Inclusive bounds.
+
+    Returns
+    -------
+    int or None
+        The integer, or None.
+    """
     if value is None:
         return None
     try:
@@ -57,6 +97,24 @@ def check_number(name: str, value: Any, *, minimum: float | None = None, maximum
     """A real number (never a bool, a string or NaN), finite unless ``allow_inf``.
 
     ``minimum`` and ``maximum`` are inclusive; ``positive`` asks for ``value > 0``.
+
+    Parameters
+    ----------
+    name : str
+        The field's name (for the error message).
+    value : object
+        The value to check.
+    minimum, maximum : float, optional
+        Inclusive bounds.
+    positive : bool, optional
+        Require ``value > 0``.
+    allow_inf : bool, optional
+        Accept infinities.
+
+    Returns
+    -------
+    float
+        The number.
     """
     what = ("a number" if allow_inf else "a finite number") + _bounds_text(minimum, maximum) + \
         (" > 0" if positive else "")
@@ -82,7 +140,18 @@ def _not_a_number(value: Any) -> bool:
 
 def numeric_array(value: Any) -> np.ndarray:
     """``value`` as a float array when it holds numbers only (integers, floats, their NumPy types);
-    raises TypeError for strings, bools, objects or ragged nesting."""
+    raises TypeError for strings, bools, objects or ragged nesting.
+
+    Parameters
+    ----------
+    value : object
+        Number, sequence or array.
+
+    Returns
+    -------
+    numpy.ndarray
+        The float array.
+    """
     if _not_a_number(value) or (isinstance(value, np.ndarray) and value.dtype.kind not in "iuf"):
         raise TypeError("not an array of numbers")
     try:
@@ -94,7 +163,24 @@ def numeric_array(value: Any) -> np.ndarray:
 def check_array(name: str, value: Any, shape: tuple[int | None, ...] | None = None, *,
                 finite: bool = True) -> np.ndarray:
     """A float array of numbers only (:func:`numeric_array`), of ``shape`` (None: any length of
-    that axis) when given, finite when ``finite``; errors name ``name`` and the value."""
+    that axis) when given, finite when ``finite``; errors name ``name`` and the value.
+
+    Parameters
+    ----------
+    name : str
+        The field's name (for the error message).
+    value : object
+        The value to check.
+    shape : tuple of (int or None), optional
+        Required shape, None for any length of an axis.
+    finite : bool, optional
+        Refuse NaN and infinities.
+
+    Returns
+    -------
+    numpy.ndarray
+        The float array.
+    """
     want = "an array of numbers" if shape is None else \
         "an array of numbers of shape (" + ", ".join("N" if s is None else str(s) for s in shape) + ")"
     try:
@@ -114,7 +200,20 @@ MAX_PERIOD = 10.0
 
 
 def check_period(name: str, value: Any) -> float:
-    """A control period: a finite number of seconds in ``(0, MAX_PERIOD]``."""
+    """A control period: a finite number of seconds in ``(0, MAX_PERIOD]``.
+
+    Parameters
+    ----------
+    name : str
+        The field's name (for the error message).
+    value : object
+        The value to check.
+
+    Returns
+    -------
+    float
+        The period (s).
+    """
     check_number(name, value, positive=True)
     if float(value) > MAX_PERIOD:
         fail(name, value, f"must be a control period in (0, {MAX_PERIOD:g}] s")
@@ -122,7 +221,22 @@ def check_period(name: str, value: Any) -> float:
 
 
 def check_optional_positive(name: str, value: Any, *, allow_inf: bool = False) -> float | None:
-    """None, or a number > 0 (finite unless ``allow_inf``)."""
+    """None, or a number > 0 (finite unless ``allow_inf``).
+
+    Parameters
+    ----------
+    name : str
+        The field's name (for the error message).
+    value : object
+        The value to check.
+    allow_inf : bool, optional
+        Accept infinity.
+
+    Returns
+    -------
+    float or None
+        The number, or None.
+    """
     if value is None:
         return None
     what = "a number > 0" if allow_inf else "a finite number > 0"
@@ -133,14 +247,42 @@ def check_optional_positive(name: str, value: Any, *, allow_inf: bool = False) -
 
 
 def check_bool(name: str, value: Any) -> bool:
-    """``True`` or ``False`` (a string such as ``"no"`` or a number is refused)."""
+    """``True`` or ``False`` (a string such as ``"no"`` or a number is refused).
+
+    Parameters
+    ----------
+    name : str
+        The field's name (for the error message).
+    value : object
+        The value to check.
+
+    Returns
+    -------
+    bool
+        The value.
+    """
     if not _is_bool(value):
         fail(name, value, "must be true or false")
     return bool(value)
 
 
 def check_string(name: str, value: Any, *, optional: bool = False) -> str | None:
-    """A non-empty string (or None when ``optional``)."""
+    """A non-empty string (or None when ``optional``).
+
+    Parameters
+    ----------
+    name : str
+        The field's name (for the error message).
+    value : object
+        The value to check.
+    optional : bool, optional
+        Accept None.
+
+    Returns
+    -------
+    str or None
+        The string.
+    """
     if value is None and optional:
         return None
     if not isinstance(value, str) or not value.strip():
@@ -149,7 +291,22 @@ def check_string(name: str, value: Any, *, optional: bool = False) -> str | None
 
 
 def check_choice(name: str, value: Any, choices: Collection[Any]) -> Any:
-    """One of ``choices`` (compared by type and value, so ``True`` is not ``1``)."""
+    """One of ``choices`` (compared by type and value, so ``True`` is not ``1``).
+
+    Parameters
+    ----------
+    name : str
+        The field's name (for the error message).
+    value : object
+        The value to check.
+    choices : collection
+        The allowed values.
+
+    Returns
+    -------
+    object
+        The value.
+    """
     for choice in choices:
         if type(value) is type(choice) and value == choice:
             return value

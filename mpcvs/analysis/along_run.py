@@ -43,7 +43,23 @@ __all__ = ["RunStability", "stability_along_run", "stability_indicators"]
 
 @dataclass(frozen=True)
 class RunStability:
-    """Stability indicators at each step of a run (module docstring)."""
+    """Stability indicators at each step of a run (module docstring).
+
+    Parameters
+    ----------
+    time : numpy.ndarray, shape (K,)
+        Times (s).
+    min_eigenvalue : numpy.ndarray, shape (K,)
+        Smallest eigenvalue of the symmetric part of the product.
+    condition : numpy.ndarray, shape (K,)
+        Condition number of the estimate.
+    range_fraction : numpy.ndarray, shape (K,)
+        Fraction of the error in the range of the estimate.
+    local_minimum : numpy.ndarray of bool, shape (K,)
+        Steps at a local minimum.
+    product : str
+        Which product (``'L L_hat^+'`` or ``'L_hat^+ L'``).
+    """
 
     time: np.ndarray
     min_eigenvalue: np.ndarray
@@ -53,6 +69,13 @@ class RunStability:
     product: str
 
     def to_pandas(self) -> Any:
+        """The indicators as a pandas DataFrame, one row per step.
+
+        Returns
+        -------
+        pandas.DataFrame
+            Columns ``time``, ``min_eigenvalue``, ``condition``, ``range_fraction``, ``local_minimum``.
+        """
         import pandas as pd
 
         return pd.DataFrame({"time": self.time, "min_eigenvalue": self.min_eigenvalue, "condition": self.condition,
@@ -60,9 +83,23 @@ class RunStability:
 
 
 def stability_indicators(true: np.ndarray, estimate: np.ndarray, error: np.ndarray) -> tuple[float, float, float]:
-    """``(min_eigenvalue, condition, range_fraction)`` of one step (module docstring).
+    r"""``(min_eigenvalue, condition, range_fraction)`` of one step (module docstring).
 
-    ``true`` and ``estimate`` are the k x 6 matrices :math:`L` and :math:`\\widehat L`, ``error`` e.
+    ``true`` and ``estimate`` are the k x 6 matrices :math:`L` and :math:`\widehat L`, ``error`` e.
+
+    Parameters
+    ----------
+    true : numpy.ndarray, shape (k, 6)
+        :math:`L`.
+    estimate : numpy.ndarray, shape (k, 6)
+        :math:`\widehat L`.
+    error : numpy.ndarray, shape (k,)
+        The error e.
+
+    Returns
+    -------
+    min_eigenvalue, condition, range_fraction : float
+        The three indicators.
     """
     pinv = np.linalg.pinv(estimate)
     product = true @ pinv if true.shape[0] == 6 else pinv @ true
@@ -76,7 +113,7 @@ def stability_indicators(true: np.ndarray, estimate: np.ndarray, error: np.ndarr
 
 def stability_along_run(run: Run, scenario: Scenario, interaction: str | None = None,
                         tolerance: float = 1e-3) -> RunStability:
-    """The indicators of a point-feature proportional law along ``run`` (module docstring).
+    r"""The indicators of a point-feature proportional law along ``run`` (module docstring).
 
     Parameters
     ----------
@@ -85,11 +122,16 @@ def stability_along_run(run: Run, scenario: Scenario, interaction: str | None = 
     scenario : Scenario
         The scenario the run was simulated on (for a sweep: the sample's scenario).
     interaction : {"current", "desired", "mean"}, optional
-        :math:`\\widehat L`; by default the run controller's setting, else ``"current"`` (for a
+        :math:`\widehat L`; by default the run controller's setting, else ``"current"`` (for a
         controller without one, e.g. the NMPC: the indicators of that law along its trajectory).
     tolerance : float
         ``range_fraction`` below this, with the pixel error above the run's tolerance, is a local
         minimum.
+
+    Returns
+    -------
+    RunStability
+        The indicators at each step.
     """
     settings = run.meta.get("settings", {}) or {}
     choice = interaction or settings.get("interaction", "current")

@@ -43,7 +43,18 @@ TIMING_COLUMNS: tuple[str, ...] = ("compute_median_ms", "compute_p95_ms", "solve
 
 
 def is_success(metrics: Metrics | dict[str, Any]) -> bool:
-    """Converged, no image-border violation, no point behind the camera, no limit violated."""
+    """Converged, no image-border violation, no point behind the camera, no limit violated.
+
+    Parameters
+    ----------
+    metrics : Metrics or dict
+        A run's metrics.
+
+    Returns
+    -------
+    bool
+        Whether the run is a success.
+    """
     m = metrics.as_dict() if isinstance(metrics, Metrics) else metrics
     return bool(m["converged"] and m["border_violation_px"] <= 0.0 and m["min_depth"] > 0.0
                 and max(m["twist_bound_excess"], m["twist_change_excess"], m["workspace_excess"]) <= LIMIT_TOLERANCE)
@@ -51,7 +62,18 @@ def is_success(metrics: Metrics | dict[str, Any]) -> bool:
 
 def run_row(run: Run) -> dict[str, Any]:
     """The campaign row of a run: its metrics (those the harness stored, else computed),
-    ``success`` and ``min_border_px``."""
+    ``success`` and ``min_border_px``.
+
+    Parameters
+    ----------
+    run : Run
+        A simulated run.
+
+    Returns
+    -------
+    dict
+        The row.
+    """
     metrics = run.meta.get("metrics") or compute_metrics(run).as_dict()
     camera = run.meta["camera"]
     u, v = run.pixels[..., 0], run.pixels[..., 1]
@@ -69,6 +91,20 @@ def compare(scenarios: Sequence[Scenario], specs: Sequence[str], *, duration: fl
     Every controller is built before anything is simulated, so a bad spec fails first. Each
     controller is built once and reused across the scenarios (its solver is set up again only
     when the problem's structure changes).
+
+
+    Parameters
+    ----------
+    scenarios : sequence of Scenario
+        The scenarios.
+    specs : sequence of str
+        Controller specs.
+    duration : float, optional
+        Simulated time per run (s; the scenarios' by default).
+    progress : bool, optional
+        Show a progress bar (None: when on a terminal).
+    gain : float, optional
+        The common rate (1/s).
 
     Returns
     -------
@@ -102,7 +138,20 @@ def _cell(value: Any) -> str:
 
 
 def markdown_table(frame: Any, columns: Iterable[str] | None = None) -> str:
-    """A GitHub-flavoured markdown table of ``frame`` (all columns, or ``columns``)."""
+    """A GitHub-flavoured markdown table of ``frame`` (all columns, or ``columns``).
+
+    Parameters
+    ----------
+    frame : pandas.DataFrame
+        The table.
+    columns : iterable of str, optional
+        The columns shown.
+
+    Returns
+    -------
+    str
+        The markdown.
+    """
     cols = list(frame.columns if columns is None else columns)
     lines = ["| " + " | ".join(cols) + " |", "|" + "|".join("---" for _ in cols) + "|"]
     for _, row in frame[cols].iterrows():
@@ -117,7 +166,22 @@ MARKDOWN_COLUMNS = ("scenario", "controller", "success", "outcome", "time_to_con
 
 
 def write_comparison(frame: Any, out: str | Path, stem: str = "compare") -> tuple[Path, Path]:
-    """Write ``<out>/<stem>.md`` (the main columns) and ``<out>/<stem>.csv`` (all), atomically."""
+    """Write ``<out>/<stem>.md`` (the main columns) and ``<out>/<stem>.csv`` (all), atomically.
+
+    Parameters
+    ----------
+    frame : pandas.DataFrame
+        The comparison.
+    out : str or pathlib.Path
+        Output folder.
+    stem : str, optional
+        Base name of the files.
+
+    Returns
+    -------
+    markdown, csv : pathlib.Path
+        The files written.
+    """
     out = Path(out)
     md, csv = out / f"{stem}.md", out / f"{stem}.csv"
     text = markdown_table(frame, [c for c in MARKDOWN_COLUMNS if c in frame.columns])

@@ -36,7 +36,20 @@ def _controllers(frame: Any) -> list[str]:
 
 
 def plot_success_rates(summary: Any, ax: Axes) -> Axes:
-    """Bars of ``success_rate`` per controller, error bars from ``success_low`` to ``success_high``."""
+    """Bars of ``success_rate`` per controller, error bars from ``success_low`` to ``success_high``.
+
+    Parameters
+    ----------
+    summary : pandas.DataFrame
+        A :func:`~mpcvs.analysis.summary.summarize` table.
+    ax : matplotlib.axes.Axes
+        Where to draw.
+
+    Returns
+    -------
+    matplotlib.axes.Axes
+        ``ax``.
+    """
     rates = summary["success_rate"].to_numpy(float)
     low, high = summary["success_low"].to_numpy(float), summary["success_high"].to_numpy(float)
     x = np.arange(len(summary))
@@ -49,7 +62,24 @@ def plot_success_rates(summary: Any, ax: Axes) -> Axes:
 
 
 def plot_distribution(frame: Any, column: str, ax: Axes, *, only_converged: bool = False) -> Axes:
-    """Box plot of ``frame[column]`` per controller (converged runs only, if asked)."""
+    """Box plot of ``frame[column]`` per controller (converged runs only, if asked).
+
+    Parameters
+    ----------
+    frame : pandas.DataFrame
+        A sweep or comparison table.
+    column : str
+        The column drawn.
+    ax : matplotlib.axes.Axes
+        Where to draw.
+    only_converged : bool, optional
+        Keep the converged runs only.
+
+    Returns
+    -------
+    matplotlib.axes.Axes
+        ``ax``.
+    """
     if column not in frame.columns:
         raise ConfigurationError(f"column = {column!r}: not in the table ({', '.join(frame.columns)})")
     names = _controllers(frame)
@@ -68,7 +98,22 @@ def plot_distribution(frame: Any, column: str, ax: Axes, *, only_converged: bool
 
 
 def plot_step_time_cdf(frame: Any, ax: Axes, column: str = "compute_median_ms") -> Axes:
-    """Empirical CDF of a step-time column (ms) per controller, on a log time axis."""
+    """Empirical CDF of a step-time column (ms) per controller, on a log time axis.
+
+    Parameters
+    ----------
+    frame : pandas.DataFrame
+        A sweep or comparison table.
+    ax : matplotlib.axes.Axes
+        Where to draw.
+    column : str, optional
+        The step-time column (ms).
+
+    Returns
+    -------
+    matplotlib.axes.Axes
+        ``ax``.
+    """
     for i, name in enumerate(_controllers(frame)):
         values = np.sort(frame.loc[frame["controller"] == name, column].to_numpy(float))
         values = values[values > 0]
@@ -84,7 +129,20 @@ def plot_step_time_cdf(frame: Any, ax: Axes, column: str = "compute_median_ms") 
 
 def plot_stability_along_run(result: RunStability, axes: tuple[Axes, Axes]) -> tuple[Axes, Axes]:
     """The smallest eigenvalue of the symmetric product (left axis) and ``cond(L_hat)`` (right
-    axis, log) against time; local minima as red crosses."""
+    axis, log) against time; local minima as red crosses.
+
+    Parameters
+    ----------
+    result : RunStability
+        The indicators of a run.
+    axes : tuple of matplotlib.axes.Axes
+        The left and right axes.
+
+    Returns
+    -------
+    tuple of matplotlib.axes.Axes
+        ``axes``.
+    """
     eig_ax, cond_ax = axes
     eig_ax.plot(result.time, result.min_eigenvalue, color="C0")
     eig_ax.axhline(0.0, color="k", lw=0.8, ls=":")
@@ -102,8 +160,27 @@ def plot_stability_along_run(result: RunStability, axes: tuple[Axes, Axes]) -> t
 
 def plot_spectral_radius(gains_dt: np.ndarray, radius: np.ndarray, ax: Axes, *, bound: float | None = None,
                          label: str | None = None) -> Axes:
-    """Largest pole modulus against :math:`\\lambda\\Delta t`; the unit circle dotted, the largest
-    stable :math:`\\lambda\\Delta t` (if given) dashed."""
+    r"""Largest pole modulus against :math:`\lambda\Delta t`; the unit circle dotted, the largest
+    stable :math:`\lambda\Delta t` (if given) dashed.
+
+    Parameters
+    ----------
+    gains_dt : numpy.ndarray
+        Values of :math:`\lambda\Delta t`.
+    radius : numpy.ndarray
+        The spectral radius at each.
+    ax : matplotlib.axes.Axes
+        Where to draw.
+    bound : float, optional
+        The largest stable :math:`\lambda\Delta t`.
+    label : str, optional
+        Legend label.
+
+    Returns
+    -------
+    matplotlib.axes.Axes
+        ``ax``.
+    """
     ax.plot(gains_dt, radius, label=label)
     ax.axhline(1.0, color="k", lw=0.8, ls=":")
     if bound is not None and bound > 0:
@@ -118,7 +195,18 @@ def plot_spectral_radius(gains_dt: np.ndarray, radius: np.ndarray, ax: Axes, *, 
 def campaign_figures(frame: Any) -> dict[str, Figure]:
     """The figures of a sweep or comparison table: ``"success"`` (rates with Wilson intervals),
     ``"distributions"`` (convergence time of the converged runs, path length, worst border
-    margin) and ``"step_time_cdf"``."""
+    margin) and ``"step_time_cdf"``.
+
+    Parameters
+    ----------
+    frame : pandas.DataFrame
+        A sweep or comparison table.
+
+    Returns
+    -------
+    dict of str to matplotlib.figure.Figure
+        The figures by name.
+    """
     success = Figure(figsize=(6.0, 4.5), layout="constrained")
     plot_success_rates(summarize(frame), success.add_subplot()).set_title("success rate")
     distributions = Figure(figsize=(13.0, 4.5), layout="constrained")

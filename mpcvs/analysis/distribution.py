@@ -106,10 +106,30 @@ class SweepDistribution:
         check_integer("distribution.max_tries", self.max_tries, minimum=1)
 
     def settings(self) -> dict[str, Any]:
+        """The distribution as plain JSON values (for a sweep's metadata).
+
+        Returns
+        -------
+        dict
+            Its fields.
+        """
         return asdict(self)
 
     def noise(self, scenario: Scenario, seed: int) -> Noise:
-        """The noise of a run: these levels (the scenario's where None) and ``seed``."""
+        """The noise of a run: these levels (the scenario's where None) and ``seed``.
+
+        Parameters
+        ----------
+        scenario : Scenario
+            The scenario swept.
+        seed : int
+            Seed of the run's noise streams.
+
+        Returns
+        -------
+        Noise
+            The run's noise.
+        """
         levels = {name: getattr(scenario.noise, name) if getattr(self, name) is None else getattr(self, name)
                   for name in _LEVELS}
         return Noise(**levels, seed=seed)
@@ -118,7 +138,21 @@ class SweepDistribution:
 @dataclass(frozen=True)
 class Sample:
     """One draw of a sweep: its index, the pose offsets (m, degrees), the initial pose and the
-    noise seed."""
+    noise seed.
+
+    Parameters
+    ----------
+    index : int
+        Index of the draw.
+    offset : tuple of float
+        Pose offsets (m for translation, degrees for rotation).
+    initial_pose : numpy.ndarray, shape (4, 4)
+        The initial pose drawn.
+    noise_seed : int
+        Seed of its noise.
+    tries : int
+        Draws it took (rejected draws included).
+    """
 
     index: int
     offset: tuple[float, float, float, float, float, float]
@@ -137,10 +171,27 @@ def _visible(scenario: Scenario, cMo: np.ndarray, margin: float) -> bool:
 def draw_sample(scenario: Scenario, distribution: SweepDistribution, seed: int, index: int) -> Sample:
     """Sample ``index`` of a sweep with ``seed`` (module docstring); the same for every call.
 
+
+    Parameters
+    ----------
+    scenario : Scenario
+        The scenario swept.
+    distribution : SweepDistribution
+        What is drawn.
+    seed : int
+        Seed of the sweep.
+    index : int
+        Index of the sample.
+
     Raises
     ------
     ConfigurationError
         Naming the distribution when ``max_tries`` draws all hid a feature.
+
+    Returns
+    -------
+    Sample
+        The sample.
     """
     rng = np.random.default_rng(np.random.SeedSequence(seed, spawn_key=(index, 0)))
     noise_seed = int(np.random.SeedSequence(seed, spawn_key=(index, 1)).generate_state(1)[0])
@@ -159,14 +210,44 @@ def draw_sample(scenario: Scenario, distribution: SweepDistribution, seed: int, 
 
 
 def draw_samples(scenario: Scenario, distribution: SweepDistribution, seed: int, count: int) -> list[Sample]:
-    """Samples ``0 .. count-1`` (:func:`draw_sample`)."""
+    """Samples ``0 .. count-1`` (:func:`draw_sample`).
+
+    Parameters
+    ----------
+    scenario : Scenario
+        The scenario swept.
+    distribution : SweepDistribution
+        What is drawn.
+    seed : int
+        Seed of the sweep.
+    count : int
+        Number of samples.
+
+    Returns
+    -------
+    list of Sample
+        The samples.
+    """
     check_integer("samples", count, minimum=1)
     check_integer("seed", seed, minimum=0)
     return [draw_sample(scenario, distribution, seed, i) for i in range(count)]
 
 
 def distribution_from_dict(data: Any, source: str | None = None) -> SweepDistribution:
-    """A :class:`SweepDistribution` from the ``[distribution]`` table (module docstring)."""
+    """A :class:`SweepDistribution` from the ``[distribution]`` table (module docstring).
+
+    Parameters
+    ----------
+    data : dict
+        The table.
+    source : str, optional
+        Where it came from (for the error messages).
+
+    Returns
+    -------
+    SweepDistribution
+        The distribution.
+    """
     t = Table(data, "distribution", source)
     kwargs: dict[str, Any] = {
         "translation": tuple(t.array("translation", np.zeros(3), shape=(3,))),
@@ -185,7 +266,18 @@ def distribution_from_dict(data: Any, source: str | None = None) -> SweepDistrib
 
 
 def load_distribution(path: str | Path) -> SweepDistribution:
-    """Read the ``[distribution]`` table of a TOML file; errors name the file and the field."""
+    """Read the ``[distribution]`` table of a TOML file; errors name the file and the field.
+
+    Parameters
+    ----------
+    path : str or pathlib.Path
+        The TOML file.
+
+    Returns
+    -------
+    SweepDistribution
+        The distribution.
+    """
     source = str(path)
     try:
         data = tomllib.loads(Path(path).read_text(encoding="utf-8"))

@@ -316,6 +316,11 @@ def plot_joint_trajectories(runs: Run | Iterable[Run], axes: Sequence[Axes]) -> 
         Runs of the same arm.
     axes : sequence of Axes
         At least as many as the arm has joints.
+
+    Returns
+    -------
+    sequence of matplotlib.axes.Axes
+        ``axes``.
     """
     runs = _as_runs(runs)
     for run in runs:
@@ -347,7 +352,20 @@ def detection_errors(run: Run) -> tuple[np.ndarray, np.ndarray]:
     """``(measured, error)`` of a run with a camera sensor (``run.meta["sensor"]``): the pixels the
     controller got at each step (K, N, 2; NaN where missing) and their distance (K, N; px) to the
     true projection of the same step (a delayed measurement is compared with the truth of its
-    step, so latency shows as error)."""
+    step, so latency shows as error).
+
+    Parameters
+    ----------
+    run : Run
+        A run with a camera sensor.
+
+    Returns
+    -------
+    measured : numpy.ndarray, shape (K, N, 2)
+        The pixels the controller got.
+    error : numpy.ndarray, shape (K, N)
+        Their distance to the true projections (px).
+    """
     sensor = run.meta.get("sensor")
     if not isinstance(sensor, dict) or "measured" not in sensor:
         raise ConfigurationError(f"run {run.meta.get('controller')!r}: has no measured pixels "
@@ -359,7 +377,20 @@ def detection_errors(run: Run) -> tuple[np.ndarray, np.ndarray]:
 
 def plot_detections(run: Run, ax: Axes) -> Axes:
     """The true image trajectories of the features (lines) and what the sensor measured (dots),
-    in the image rectangle; the title gives the RMS and largest distance between them."""
+    in the image rectangle; the title gives the RMS and largest distance between them.
+
+    Parameters
+    ----------
+    run : Run
+        A run with a camera sensor.
+    ax : matplotlib.axes.Axes
+        Where to draw.
+
+    Returns
+    -------
+    matplotlib.axes.Axes
+        ``ax``.
+    """
     measured, error = detection_errors(run)
     width, height = _image_size(run)
     ax.add_patch(Rectangle((0, 0), width, height, fill=False, color="0.4"))

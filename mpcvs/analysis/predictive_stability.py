@@ -55,7 +55,17 @@ __all__ = ["PredictiveGain", "predictive_gain_at_goal", "predictive_closed_loop_
 
 @dataclass(frozen=True)
 class PredictiveGain:
-    """The unconstrained feedback at the goal: :math:`u = K_x x + K_u u_{-1}` (module docstring)."""
+    """The unconstrained feedback at the goal: :math:`u = K_x x + K_u u_{-1}` (module docstring).
+
+    Parameters
+    ----------
+    pose_gain : numpy.ndarray
+        :math:`K_x`.
+    previous_gain : numpy.ndarray
+        :math:`K_u`.
+    dt : float
+        Period (s).
+    """
 
     pose_gain: np.ndarray
     previous_gain: np.ndarray
@@ -64,7 +74,22 @@ class PredictiveGain:
 
 def predictive_gain_at_goal(scenario: Scenario, controller: PredictiveController,
                             step: float = 1e-6) -> PredictiveGain:
-    """:math:`K_x, K_u` of ``controller`` on ``scenario`` at the goal (module docstring)."""
+    """:math:`K_x, K_u` of ``controller`` on ``scenario`` at the goal (module docstring).
+
+    Parameters
+    ----------
+    scenario : Scenario
+        The scenario.
+    controller : PredictiveController
+        A predictive controller.
+    step : float, optional
+        Finite-difference step of the linearization.
+
+    Returns
+    -------
+    PredictiveGain
+        The feedback gains.
+    """
     if not isinstance(controller, PredictiveController):
         raise ConfigurationError(f"controller = {controller!r}: must be a predictive controller (QpMpc, Nmpc)")
     check_number("step", step, positive=True)
@@ -110,7 +135,22 @@ def predictive_gain_at_goal(scenario: Scenario, controller: PredictiveController
 
 def predictive_closed_loop_at_goal(scenario: Scenario, controller: PredictiveController,
                                    step: float = 1e-6) -> LocalStability:
-    """The 12-state linearized closed loop of ``controller`` at the goal, its poles and rate."""
+    """The 12-state linearized closed loop of ``controller`` at the goal, its poles and rate.
+
+    Parameters
+    ----------
+    scenario : Scenario
+        The scenario.
+    controller : PredictiveController
+        A predictive controller.
+    step : float, optional
+        Finite-difference step of the linearization.
+
+    Returns
+    -------
+    LocalStability
+        The linearized closed loop.
+    """
     gain = predictive_gain_at_goal(scenario, controller, step)
     kx, ku, dt = gain.pose_gain, gain.previous_gain, gain.dt
     a = np.block([[np.eye(6) + dt * kx, dt * ku], [kx, ku]])

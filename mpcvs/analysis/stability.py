@@ -55,7 +55,24 @@ class LocalStability:
 
 def closed_loop_at_goal(true_interaction: np.ndarray, estimate: np.ndarray, gain: float,
                         dt: float) -> LocalStability:
-    r""":math:`x_{k+1} = (I - \lambda\Delta t\,\widehat L^{+} L)x_k` from the true L and the estimate."""
+    r""":math:`x_{k+1} = (I - \lambda\Delta t\,\widehat L^{+} L)x_k` from the true L and the estimate.
+
+    Parameters
+    ----------
+    true_interaction : numpy.ndarray, shape (k, 6)
+        The true L at the goal.
+    estimate : numpy.ndarray, shape (k, 6)
+        The controller's estimate.
+    gain : float
+        :math:`\lambda` (1/s).
+    dt : float
+        Period (s).
+
+    Returns
+    -------
+    LocalStability
+        The system, its poles and rate.
+    """
     a = np.eye(6) - gain * dt * np.linalg.pinv(estimate) @ true_interaction
     system = control.ss(a, np.zeros((6, 1)), np.eye(6), np.zeros((6, 1)), dt)
     poles = np.asarray(control.poles(system))
@@ -72,6 +89,18 @@ def largest_stable_step(true_interaction: np.ndarray, estimate: np.ndarray) -> f
     :math:`\lambda\Delta t < 2 \operatorname{Re}\mu / |\mu|^2`; the bound is the smallest of these
     (0 when some :math:`\operatorname{Re}\mu \le 0`: no gain is stable). With :math:`\widehat L = L`
     of full rank every :math:`\mu = 1` and the bound is 2.
+
+    Parameters
+    ----------
+    true_interaction : numpy.ndarray, shape (k, 6)
+        The true L at the goal.
+    estimate : numpy.ndarray, shape (k, 6)
+        The controller's estimate.
+
+    Returns
+    -------
+    float
+        The supremum (inf when every gain is stable).
     """
     mu = np.linalg.eigvals(np.linalg.pinv(estimate) @ true_interaction)
     if (mu.real <= 0).any():
@@ -81,7 +110,24 @@ def largest_stable_step(true_interaction: np.ndarray, estimate: np.ndarray) -> f
 
 def spectral_radius_against_gain(true_interaction: np.ndarray, estimate: np.ndarray, gains: np.ndarray,
                                  dt: float) -> np.ndarray:
-    """The largest pole modulus of :func:`closed_loop_at_goal` for each gain (for plots against lambda)."""
+    r"""The largest pole modulus of :func:`closed_loop_at_goal` for each gain (for plots against lambda).
+
+    Parameters
+    ----------
+    true_interaction : numpy.ndarray, shape (k, 6)
+        The true L at the goal.
+    estimate : numpy.ndarray, shape (k, 6)
+        The controller's estimate.
+    gains : numpy.ndarray
+        Gains :math:`\lambda` (1/s).
+    dt : float
+        Period (s).
+
+    Returns
+    -------
+    numpy.ndarray
+        The spectral radius for each gain.
+    """
     return np.array([np.abs(closed_loop_at_goal(true_interaction, estimate, float(g), dt).poles).max()
                      for g in np.asarray(gains, dtype=float)])
 
@@ -89,7 +135,24 @@ def spectral_radius_against_gain(true_interaction: np.ndarray, estimate: np.ndar
 def goal_interactions(scenario: Scenario, interaction: str = "current",
                       seed: int | None = None) -> tuple[np.ndarray, np.ndarray]:
     """``(L, L_hat)`` at the goal: the true interaction matrix in the controller's coordinates and
-    the controller's estimate (see :func:`local_stability`)."""
+    the controller's estimate (see :func:`local_stability`).
+
+    Parameters
+    ----------
+    scenario : Scenario
+        The scenario.
+    interaction : {'current', 'desired', 'mean'}, optional
+        The controller's choice of L.
+    seed : int, optional
+        Seed of the controller's errors.
+
+    Returns
+    -------
+    L : numpy.ndarray, shape (k, 6)
+        The true matrix.
+    L_hat : numpy.ndarray, shape (k, 6)
+        The estimate.
+    """
     streams = noise_streams(scenario.noise.seed if seed is None else seed)
     camera, depth_estimator, _ = scenario.controller_view(streams)
     points = transform_points(scenario.desired_pose, scenario.target_points)
@@ -106,11 +169,27 @@ def goal_interactions(scenario: Scenario, interaction: str = "current",
 
 def local_stability(scenario: Scenario, interaction: str = "current", gain: float = 0.5,
                     seed: int | None = None) -> LocalStability:
-    """Local stability at the goal of IBVS with ``interaction`` on ``scenario``.
+    r"""Local stability at the goal of IBVS with ``interaction`` on ``scenario``.
 
     The controller's view (camera model and depth estimates at the goal) is drawn from the
     scenario's noise settings as :func:`mpcvs.simulate` draws it (same ``seed``, by default the
     scenario's).
+
+    Parameters
+    ----------
+    scenario : Scenario
+        The scenario.
+    interaction : {'current', 'desired', 'mean'}, optional
+        The controller's choice of L.
+    gain : float, optional
+        :math:`\lambda` (1/s).
+    seed : int, optional
+        Seed of the calibration and depth errors (the scenario's by default).
+
+    Returns
+    -------
+    LocalStability
+        The linearized closed loop.
     """
     true, estimate = goal_interactions(scenario, interaction, seed)
     return closed_loop_at_goal(true, estimate, gain, scenario.simulation.dt)

@@ -27,7 +27,22 @@ __all__ = ["wilson_interval", "summarize"]
 
 
 def wilson_interval(successes: int, trials: int, confidence: float = 0.95) -> tuple[float, float]:
-    """The Wilson score interval of a binomial proportion (module docstring)."""
+    """The Wilson score interval of a binomial proportion (module docstring).
+
+    Parameters
+    ----------
+    successes : int
+        Number of successes.
+    trials : int
+        Number of trials.
+    confidence : float, optional
+        Confidence level.
+
+    Returns
+    -------
+    low, high : float
+        The interval.
+    """
     check_integer("trials", trials, minimum=1)
     check_integer("successes", successes, minimum=0, maximum=trials)
     check_number("confidence", confidence, minimum=0.0, maximum=1.0)
@@ -46,6 +61,14 @@ def _quantile(values: np.ndarray, q: float) -> float:
 def summarize(frame: Any, confidence: float = 0.95) -> Any:
     """One row per controller of a sweep table (:func:`~mpcvs.analysis.sweep.run_sweep`) or a
     comparison (:func:`~mpcvs.analysis.campaign.compare`), in the order the controllers appear.
+
+
+    Parameters
+    ----------
+    frame : pandas.DataFrame
+        A sweep or comparison table.
+    confidence : float, optional
+        Confidence level of the Wilson intervals.
 
     Returns
     -------

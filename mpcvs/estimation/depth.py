@@ -39,16 +39,47 @@ class DepthEstimator(ABC):
     def observe(self, pixels: np.ndarray, visible: np.ndarray, twist: np.ndarray, dt: float) -> None:
         """Take the measured ``pixels`` (N, 2) and the camera ``twist`` held over the last ``dt``
         seconds (called by :class:`mpcvs.Servo` before :meth:`measure`; estimators from motion use
-        it). A point not ``visible`` keeps its estimate."""
+        it). A point not ``visible`` keeps its estimate.
+
+        Parameters
+        ----------
+        pixels : numpy.ndarray, shape (N, 2)
+            Measured pixels.
+        visible : numpy.ndarray of bool, shape (N,)
+            Visibility flags.
+        twist : numpy.ndarray, shape (6,)
+            Camera twist held over the last period.
+        dt : float
+            The period (s).
+        """
 
     @abstractmethod
     def estimate(self, true_depths: np.ndarray | None) -> np.ndarray:
         """Depth estimates (N,) the estimator gives when the true depths are ``true_depths`` (read by
-        oracle estimators only: the analyses evaluate an estimator on chosen configurations)."""
+        oracle estimators only: the analyses evaluate an estimator on chosen configurations).
+
+        Parameters
+        ----------
+        true_depths : numpy.ndarray or None, shape (N,)
+            The true depths (read by oracle estimators only).
+        """
 
     def measure(self, measured: np.ndarray, visible: np.ndarray) -> np.ndarray:
         """Depth estimates (N,) of this step's measured pixels (what :class:`mpcvs.Servo` calls);
-        estimators that read the image override it, the others ignore the pixels."""
+        estimators that read the image override it, the others ignore the pixels.
+
+        Parameters
+        ----------
+        measured : numpy.ndarray, shape (N, 2)
+            Measured pixels (NaN where not visible).
+        visible : numpy.ndarray of bool, shape (N,)
+            Visibility flags.
+
+        Returns
+        -------
+        numpy.ndarray, shape (N,)
+            Depth estimates (m).
+        """
         return self.estimate(None)
 
     @abstractmethod
@@ -77,12 +108,30 @@ class TrueDepth(DepthEstimator):
     @classmethod
     def with_error(cls, n_points: int, depth_error: float, rng: np.random.Generator,
                    truth: Truth | None = None) -> "TrueDepth":
-        """Factors ``max(1 + depth_error * N(0, 1), 0.1)`` drawn from ``rng`` (ones without error)."""
+        """Factors ``max(1 + depth_error * N(0, 1), 0.1)`` drawn from ``rng`` (ones without error).
+
+        Parameters
+        ----------
+        n_points : int
+            Number of points N.
+        depth_error : float
+            Relative standard deviation of the factors.
+        rng : numpy.random.Generator
+            Stream of the draws.
+        truth : Truth, optional
+            The truth to read the depths from (bound later otherwise).
+        """
         draws = rng.standard_normal(n_points)
         return cls(np.maximum(1.0 + depth_error * draws, 0.1) if depth_error > 0 else np.ones(n_points), truth)
 
     def bind(self, truth: Truth) -> None:
-        """Read the true depths from ``truth`` (the simulated world, or a recorded run)."""
+        """Read the true depths from ``truth`` (the simulated world, or a recorded run).
+
+        Parameters
+        ----------
+        truth : Truth
+            The simulated world's truth, or a recorded run's.
+        """
         self.truth = truth
 
     def estimate(self, true_depths: np.ndarray | None) -> np.ndarray:
@@ -100,7 +149,13 @@ class TrueDepth(DepthEstimator):
 
 
 class DesiredDepth(DepthEstimator):
-    """The depths at the goal, held constant."""
+    """The depths at the goal, held constant.
+
+    Parameters
+    ----------
+    desired_depths : numpy.ndarray, shape (N,)
+        The depths at the goal (m).
+    """
 
     def __init__(self, desired_depths: np.ndarray):
         self.depths = np.asarray(desired_depths, dtype=float).copy()
@@ -113,7 +168,15 @@ class DesiredDepth(DepthEstimator):
 
 
 class ConstantDepth(DepthEstimator):
-    """One constant depth (m) for every point."""
+    """One constant depth (m) for every point.
+
+    Parameters
+    ----------
+    value : float
+        The depth (m).
+    n_points : int
+        Number of points N.
+    """
 
     def __init__(self, value: float, n_points: int):
         require(isinstance(value, (int, float)) and not isinstance(value, bool) and math.isfinite(value)

@@ -38,9 +38,24 @@ __all__ = ["HomographyEstimator", "HomographyPose", "HomographyDepth", "plane_of
 
 
 def plane_of(cdMo: np.ndarray, target_points: np.ndarray) -> tuple[np.ndarray, float]:
-    r"""Unit normal :math:`n^*` (in the desired camera frame, pointing away from the camera) and
+    """Unit normal :math:`n^*` (in the desired camera frame, pointing away from the camera) and
     distance :math:`d^* > 0` of the plane of a planar target at the goal; ConfigurationError for
-    fewer than four, collinear or non-coplanar points."""
+    fewer than four, collinear or non-coplanar points.
+
+    Parameters
+    ----------
+    cdMo : numpy.ndarray, shape (4, 4)
+        Pose of the object in the desired camera frame.
+    target_points : numpy.ndarray, shape (N, 3)
+        The planar target's points in the object frame.
+
+    Returns
+    -------
+    normal : numpy.ndarray, shape (3,)
+        Unit normal :math:`n^*`.
+    distance : float
+        Distance :math:`d^*` (m).
+    """
     points = transform_points(cdMo, np.asarray(target_points, float))
     centred = points - points.mean(axis=0)
     _, sv, vt = np.linalg.svd(centred)
@@ -97,7 +112,15 @@ class HomographyEstimator:
         self.failures = 0
 
     def update(self, measured: np.ndarray, visible: np.ndarray) -> None:
-        """Decompose the homography of ``measured`` (once per new measurement)."""
+        """Decompose the homography of ``measured`` (once per new measurement).
+
+        Parameters
+        ----------
+        measured : numpy.ndarray, shape (N, 2)
+            Measured pixels (NaN where not visible).
+        visible : numpy.ndarray of bool, shape (N,)
+            Visibility flags.
+        """
         if np.array_equal(measured, self._pixels):
             return
         self._pixels = np.array(measured, float)
@@ -121,11 +144,24 @@ class HomographyEstimator:
         self.depths = self.desired_depths / dec.depth_ratios
 
     def settings(self) -> dict[str, Any]:
+        """Description of the estimator for the run metadata.
+
+        Returns
+        -------
+        dict
+            Its settings as JSON values.
+        """
         return {"distance": "desired" if self.distance_given else self.distance}
 
 
 class HomographyPose(PoseEstimator):
-    """``cMo`` from the homography (module docstring)."""
+    """``cMo`` from the homography (module docstring).
+
+    Parameters
+    ----------
+    estimator : HomographyEstimator
+        The shared homography estimator.
+    """
 
     def __init__(self, estimator: HomographyEstimator):
         self.homography = estimator
@@ -135,11 +171,26 @@ class HomographyPose(PoseEstimator):
         return self.homography.cMo
 
     def settings(self) -> dict[str, Any]:
+        """Description of the estimator for the run metadata.
+
+        Returns
+        -------
+        dict
+            Its settings as JSON values.
+        """
         return {"pose": "homography", "oracle": False, **self.homography.settings()}
 
 
 class HomographyDepth(DepthEstimator):
-    r"""Depths :math:`\hat z_i = \hat z_i^*/\alpha_i` from the homography (module docstring)."""
+    r"""Depths :math:`\hat z_i = \hat z_i^*/\alpha_i` from the homography (module docstring).
+
+    Parameters
+    ----------
+    estimator : HomographyEstimator
+        The shared homography estimator.
+    true_desired_depths : numpy.ndarray, shape (N,)
+        The depths at the goal :math:`z_i^*` (m).
+    """
 
     def __init__(self, estimator: HomographyEstimator, true_desired_depths: np.ndarray):
         self.homography = estimator
@@ -151,7 +202,18 @@ class HomographyDepth(DepthEstimator):
         return self.homography.depths
 
     def estimate(self, true_depths: np.ndarray | None) -> np.ndarray:
-        """The depths of the last measurement (:meth:`measure`)."""
+        """The depths of the last measurement (:meth:`measure`).
+
+        Parameters
+        ----------
+        true_depths : numpy.ndarray or None, shape (N,)
+            The true depths (read by oracle estimators only).
+
+        Returns
+        -------
+        numpy.ndarray, shape (N,)
+            The estimated depths (m).
+        """
         return self.homography.depths
 
     def settings(self) -> dict[str, Any]:

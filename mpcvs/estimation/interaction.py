@@ -60,6 +60,20 @@ def least_squares_interaction(motions: np.ndarray, changes: np.ndarray, rcond: f
     r""":math:`\widehat L = B A^+` (k x 6) from N >= 6 motions ``motions`` (6, N) and ``changes`` (k, N).
 
     GeometryError when the motions do not span the six directions (rank of A below 6).
+
+    Parameters
+    ----------
+    motions : numpy.ndarray, shape (6, N)
+        Camera motions :math:`\Delta\xi`, one per column.
+    changes : numpy.ndarray, shape (k, N)
+        The feature changes :math:`\Delta s` they caused.
+    rcond : float, optional
+        Relative cut-off of the pseudo-inverse.
+
+    Returns
+    -------
+    numpy.ndarray, shape (k, 6)
+        The estimate.
     """
     a, b = _motions_and_changes(motions, changes, 6, "the least-squares interaction matrix")
     sv = np.linalg.svd(a, compute_uv=False)
@@ -74,6 +88,20 @@ def least_squares_inverse(motions: np.ndarray, changes: np.ndarray, rcond: float
     :math:`B^+` is the pseudo-inverse truncated at ``rcond`` times the largest singular value
     (B = L A has rank at most 6, its other singular values come from the second-order terms and
     the noise). GeometryError when N <= k or B has rank below 6.
+
+    Parameters
+    ----------
+    motions : numpy.ndarray, shape (6, N)
+        Camera motions :math:`\Delta\xi`, one per column.
+    changes : numpy.ndarray, shape (k, N)
+        The feature changes :math:`\Delta s` they caused.
+    rcond : float, optional
+        Relative cut-off of the pseudo-inverse.
+
+    Returns
+    -------
+    numpy.ndarray, shape (6, k)
+        The estimate of :math:`L^+`.
     """
     a, b = _motions_and_changes(motions, changes, 1, "the least-squares pseudo-inverse")
     if a.shape[1] <= b.shape[0]:
@@ -87,7 +115,20 @@ def least_squares_inverse(motions: np.ndarray, changes: np.ndarray, rcond: float
 
 def broyden_function(k: int, n: int = 6) -> ca.Function:
     """Broyden's update for a k x n estimate: ``estimate, motion (n), change (k), settings = (alpha,
-    min_motion^2)`` -> ``updated, flag`` (1 updated, 0 held: no excitation or a non-finite result)."""
+    min_motion^2)`` -> ``updated, flag`` (1 updated, 0 held: no excitation or a non-finite result).
+
+    Parameters
+    ----------
+    k : int
+        Rows of the estimate.
+    n : int, optional
+        Columns of the estimate.
+
+    Returns
+    -------
+    casadi.Function
+        The update.
+    """
     est, motion, change = ca.SX.sym("estimate", k, n), ca.SX.sym("motion", n), ca.SX.sym("change", k)
     par = ca.SX.sym("settings", 2)
     norm = ca.dot(motion, motion)
@@ -100,7 +141,22 @@ def broyden_function(k: int, n: int = 6) -> ca.Function:
 def rls_function(k: int, n: int, n_motion: int = 6) -> ca.Function:
     """Weighted RLS for a k x n estimate: ``estimate, covariance (n x n), regressor (n), change (k),
     settings = (forgetting, min_motion^2, max_covariance)`` -> ``updated, covariance_out, flag``;
-    the excitation is measured on the first ``n_motion`` entries of the regressor (the motion)."""
+    the excitation is measured on the first ``n_motion`` entries of the regressor (the motion).
+
+    Parameters
+    ----------
+    k : int
+        Rows of the estimate.
+    n : int
+        Columns of the estimate.
+    n_motion : int, optional
+        Length of the motion.
+
+    Returns
+    -------
+    casadi.Function
+        The update.
+    """
     est, cov = ca.SX.sym("estimate", k, n), ca.SX.sym("covariance", n, n)
     phi, change, par = ca.SX.sym("regressor", n), ca.SX.sym("change", k), ca.SX.sym("settings", 3)
     excitation = ca.dot(phi[:n_motion], phi[:n_motion])
@@ -177,7 +233,20 @@ class BroydenEstimator(_Recursive):
         self.updates = self.held = 0
 
     def update(self, motion: np.ndarray, change: np.ndarray) -> bool:
-        r"""One update with :math:`\Delta\xi` (6,) and :math:`\Delta s` (k,); False when held."""
+        r"""One update with :math:`\Delta\xi` (6,) and :math:`\Delta s` (k,); False when held.
+
+        Parameters
+        ----------
+        motion : numpy.ndarray, shape (6,)
+            Camera motion :math:`\Delta\xi`.
+        change : numpy.ndarray, shape (k,)
+            Feature change :math:`\Delta s`.
+
+        Returns
+        -------
+        bool
+            Whether the estimate was updated.
+        """
         self._motion[:] = motion
         self._change[:] = change
         self._f.evaluate()
@@ -250,7 +319,22 @@ class RlsEstimator(_Recursive):
         return self._estimate[:, -1] if self.time_varying else np.zeros(self.initial.shape[0])
 
     def update(self, motion: np.ndarray, change: np.ndarray, dt: float = 0.0) -> bool:
-        r"""One update with :math:`\Delta\xi` (6,), :math:`\Delta s` (k,) over ``dt`` s; False when held."""
+        r"""One update with :math:`\Delta\xi` (6,), :math:`\Delta s` (k,) over ``dt`` s; False when held.
+
+        Parameters
+        ----------
+        motion : numpy.ndarray, shape (6,)
+            Camera motion :math:`\Delta\xi`.
+        change : numpy.ndarray, shape (k,)
+            Feature change :math:`\Delta s`.
+        dt : float, optional
+            Time over which the motion happened (s).
+
+        Returns
+        -------
+        bool
+            Whether the estimate was updated.
+        """
         self._phi[:self.n_motion] = motion
         if self.time_varying:
             self._phi[-1] = dt

@@ -78,6 +78,16 @@ def motion_depth_function(n: int) -> ca.Function:
 
     Inputs ``rho, P (N), previous, pixels (2N, u1 v1 u2 v2 ...), twist (6), dt, intrinsics (5),
     settings = (q, r, rho_min, rho_max, P_max)``; outputs ``rho, P, depths (N)``.
+
+    Parameters
+    ----------
+    n : int
+        Number of points N.
+
+    Returns
+    -------
+    casadi.Function
+        One filter step.
     """
     rho, cov = ca.SX.sym("rho", n), ca.SX.sym("P", n)
     prev, pix = ca.SX.sym("previous", 2 * n), ca.SX.sym("pixels", 2 * n)
@@ -184,7 +194,19 @@ class MotionDepth(DepthEstimator):
         return self._cov_in
 
     def observe(self, pixels: np.ndarray, visible: np.ndarray, twist: np.ndarray, dt: float) -> None:
-        """One filter step: ``pixels`` (N, 2) measured now, ``twist`` held since the previous image."""
+        """One filter step: ``pixels`` (N, 2) measured now, ``twist`` held since the previous image.
+
+        Parameters
+        ----------
+        pixels : numpy.ndarray, shape (N, 2)
+            Measured pixels.
+        visible : numpy.ndarray of bool, shape (N,)
+            Visibility flags.
+        twist : numpy.ndarray, shape (6,)
+            Camera twist held over the last period.
+        dt : float
+            The period (s).
+        """
         if self._has_previous:
             self._pix[:] = pixels.reshape(-1)
             self._twist[:] = twist

@@ -36,14 +36,37 @@ class PoseEstimator(ABC):
 
     @abstractmethod
     def estimate(self, measured: np.ndarray, visible: np.ndarray) -> np.ndarray:
-        """``cMo`` (4x4, NaN when it cannot be estimated) from the measured pixels (N, 2)."""
+        """``cMo`` (4x4, NaN when it cannot be estimated) from the measured pixels (N, 2).
+
+        Parameters
+        ----------
+        measured : numpy.ndarray, shape (N, 2)
+            Measured pixels (NaN where not visible).
+        visible : numpy.ndarray of bool, shape (N,)
+            Visibility flags.
+        """
 
     def settings(self) -> dict[str, Any]:
+        """Description of the estimator for the run metadata.
+
+        Returns
+        -------
+        dict
+            Its settings as JSON values.
+        """
         return {"pose": "oracle" if self.oracle else "pnp", "oracle": self.oracle}
 
 
 class PnpPose(PoseEstimator):
-    """PnP from the measured pixels with the controller's camera model."""
+    """PnP from the measured pixels with the controller's camera model.
+
+    Parameters
+    ----------
+    camera : PinholeCamera
+        The controller's camera model.
+    target_points : numpy.ndarray, shape (N, 3)
+        The target's points in the object frame.
+    """
 
     def __init__(self, camera: PinholeCamera, target_points: np.ndarray):
         from ..vision.pose import is_planar
@@ -71,7 +94,13 @@ class PnpPose(PoseEstimator):
 
 
 class OraclePose(PoseEstimator):
-    """The simulator's ground truth (simulation only), read from ``truth`` (:meth:`bind`)."""
+    """The simulator's ground truth (simulation only), read from ``truth`` (:meth:`bind`).
+
+    Parameters
+    ----------
+    truth : Truth, optional
+        The truth to read (bound later otherwise).
+    """
 
     oracle = True
 
@@ -79,7 +108,13 @@ class OraclePose(PoseEstimator):
         self.truth = truth
 
     def bind(self, truth: Truth) -> None:
-        """Read the true pose from ``truth`` (the simulated world, or a recorded run)."""
+        """Read the true pose from ``truth`` (the simulated world, or a recorded run).
+
+        Parameters
+        ----------
+        truth : Truth
+            The simulated world's truth, or a recorded run's.
+        """
         self.truth = truth
 
     def estimate(self, measured: np.ndarray, visible: np.ndarray) -> np.ndarray:

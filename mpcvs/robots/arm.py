@@ -59,6 +59,31 @@ class JointLimits:
     @classmethod
     def create(cls, n: int, lower: Any, upper: Any, velocity: Any, acceleration: Any = np.inf,
                effort: Any = None) -> "JointLimits":
+        """Joint limits from scalars or per-joint values, broadcast and checked.
+
+        Parameters
+        ----------
+        n : int
+            Number of joints.
+        lower, upper : float or array_like
+            Position bounds.
+        velocity : float or array_like
+            Speed bounds (> 0).
+        acceleration : float or array_like, optional
+            Acceleration bounds (> 0).
+        effort : float or array_like, optional
+            Torque or force bounds.
+
+        Returns
+        -------
+        JointLimits
+            The limits.
+
+        Raises
+        ------
+        ConfigurationError
+            A shape, a sign or an order is wrong.
+        """
         lo, up = _vector("lower", lower, n), _vector("upper", upper, n)
         vel, acc = _vector("velocity", velocity, n), _vector("acceleration", acceleration, n)
         eff = None if effort is None else _vector("effort", effort, n)
@@ -73,7 +98,26 @@ class JointLimits:
               dt: float) -> tuple[np.ndarray, DriveClips]:
         """The velocity a drive holds over the next period inside the speed, acceleration and
         position limits (braking before a position limit) and the clips that acted
-        (:func:`~mpcvs.robots.joints.drive_velocity`)."""
+        (:func:`~mpcvs.robots.joints.drive_velocity`).
+
+        Parameters
+        ----------
+        q : numpy.ndarray, shape (n,)
+            Joint positions now.
+        previous : numpy.ndarray, shape (n,)
+            Velocity held over the last period.
+        command : numpy.ndarray, shape (n,)
+            Commanded velocity.
+        dt : float
+            The period (s).
+
+        Returns
+        -------
+        velocity : numpy.ndarray, shape (n,)
+            The velocity held over the next period.
+        clips : DriveClips
+            Which limits acted.
+        """
         return drive_velocity(q, previous, command, dt, self.lower, self.upper, self.velocity, self.acceleration)
 
 
@@ -142,28 +186,89 @@ class SerialArm:
 
     # numeric path -------------------------------------------------------------------------
     def forward_kinematics(self, q: Any) -> np.ndarray:
-        """:math:`{}^bM_e(q)`, 4 x 4."""
+        """:math:`{}^bM_e(q)`, 4 x 4.
+
+        Parameters
+        ----------
+        q : array_like or casadi.SX, shape (n,)
+            Joint positions (rad or m).
+
+        Returns
+        -------
+        numpy.ndarray, shape (4, 4)
+            The pose bMe.
+        """
         return forward_kinematics(self.joints, self._q(q), self.base, self.tool)
 
     def kinematics(self, q: Any) -> Kinematics:
-        """``(bMe, bJe, eJe)`` at ``q`` from one pass over the chain."""
+        """``(bMe, bJe, eJe)`` at ``q`` from one pass over the chain.
+
+        Parameters
+        ----------
+        q : array_like or casadi.SX, shape (n,)
+            Joint positions (rad or m).
+
+        Returns
+        -------
+        Kinematics
+            bMe, bJe and eJe.
+        """
         return kinematics(self.joints, self._q(q), self.base, self.tool)
 
     def jacobian_base(self, q: Any) -> np.ndarray:
-        """:math:`{}^bJ_e(q)`, 6 x n."""
+        """:math:`{}^bJ_e(q)`, 6 x n.
+
+        Parameters
+        ----------
+        q : array_like or casadi.SX, shape (n,)
+            Joint positions (rad or m).
+
+        Returns
+        -------
+        numpy.ndarray, shape (6, n)
+            The Jacobian bJe.
+        """
         return self.kinematics(q).bJe
 
     def jacobian_end_effector(self, q: Any) -> np.ndarray:
-        """:math:`{}^eJ_e(q)`, 6 x n."""
+        """:math:`{}^eJ_e(q)`, 6 x n.
+
+        Parameters
+        ----------
+        q : array_like or casadi.SX, shape (n,)
+            Joint positions (rad or m).
+
+        Returns
+        -------
+        numpy.ndarray, shape (6, n)
+            The Jacobian eJe.
+        """
         return self.kinematics(q).eJe
 
     # symbolic path ------------------------------------------------------------------------
     def symbolic_kinematics(self, q: Any) -> Kinematics:
-        """The same expressions for a CasADi column ``q`` (SX or MX, n x 1)."""
+        """The same expressions for a CasADi column ``q`` (SX or MX, n x 1).
+
+        Parameters
+        ----------
+        q : casadi.SX or casadi.MX, shape (n, 1)
+            Symbolic joint positions.
+
+        Returns
+        -------
+        Kinematics
+            The symbolic expressions.
+        """
         return kinematics(self.joints, q, self.base, self.tool)
 
     def kinematics_function(self) -> ca.Function:
-        """``casadi.Function`` ``q -> (bMe, eJe, bJe)``, built on first use and cached."""
+        """``casadi.Function`` ``q -> (bMe, eJe, bJe)``, built on first use and cached.
+
+        Returns
+        -------
+        casadi.Function
+            The kinematics.
+        """
         if self._function is None:
             q = ca.SX.sym("q", self.dof)
             k = self.symbolic_kinematics(q)
@@ -174,12 +279,36 @@ class SerialArm:
 
     # limits -------------------------------------------------------------------------------
     def within_limits(self, q: Any, tol: float = 0.0) -> bool:
-        """True when every joint is within its position bounds (widened by ``tol``)."""
+        """True when every joint is within its position bounds (widened by ``tol``).
+
+        Parameters
+        ----------
+        q : array_like or casadi.SX, shape (n,)
+            Joint positions (rad or m).
+        tol : float, optional
+            Widening of the bounds.
+
+        Returns
+        -------
+        bool
+            Whether every joint is inside.
+        """
         q = self._q(q)
         return bool(np.all(q >= self.limits.lower - tol) and np.all(q <= self.limits.upper + tol))
 
     def random_configuration(self, rng: np.random.Generator) -> np.ndarray:
-        """A configuration drawn uniformly within the position limits (infinite ones as +-pi)."""
+        """A configuration drawn uniformly within the position limits (infinite ones as +-pi).
+
+        Parameters
+        ----------
+        rng : numpy.random.Generator
+            Stream of the draw.
+
+        Returns
+        -------
+        numpy.ndarray, shape (n,)
+            The configuration.
+        """
         lo = np.where(np.isfinite(self.limits.lower), self.limits.lower, -np.pi)
         up = np.where(np.isfinite(self.limits.upper), self.limits.upper, np.pi)
         return rng.uniform(lo, up)

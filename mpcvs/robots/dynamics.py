@@ -39,7 +39,23 @@ __all__ = ["TwoLinkParameters", "PELICAN", "two_link_terms", "TorqueArm", "arm_s
 
 @dataclass(frozen=True)
 class TwoLinkParameters:
-    """Inertial parameters of a planar two-link arm (SI units)."""
+    """Inertial parameters of a planar two-link arm (SI units).
+
+    Parameters
+    ----------
+    l1, l2 : float
+        Link lengths (m).
+    lc1, lc2 : float
+        Distances of the centres of mass from the joints (m).
+    m1, m2 : float
+        Masses (kg).
+    i1, i2 : float
+        Inertias about the centres of mass (kg m^2).
+    gravity : float, optional
+        Gravity (m/s^2).
+    source : str, optional
+        Where the numbers come from.
+    """
 
     l1: float
     l2: float
@@ -67,7 +83,20 @@ PELICAN = TwoLinkParameters(l1=0.26, l2=0.26, lc1=0.0983, lc2=0.0229, m1=6.5225,
 
 def two_link_terms(p: TwoLinkParameters, q: ca.SX, dq: ca.SX) -> dict[str, ca.SX]:
     """``H``, ``C``, ``g`` (module docstring), the tip position ``x`` (homogeneous, 4) and its
-    Jacobian ``J`` (4 x 2), as CasADi expressions of ``q`` and ``dq``."""
+    Jacobian ``J`` (4 x 2), as CasADi expressions of ``q`` and ``dq``.
+
+    Parameters
+    ----------
+    p : TwoLinkParameters
+        Inertial parameters.
+    q, dq : casadi.SX, shape (2,)
+        Joint positions and speeds.
+
+    Returns
+    -------
+    dict of str to casadi.SX
+        ``H``, ``C``, ``g``, ``x`` and ``J``.
+    """
     c2, s2 = ca.cos(q[1]), ca.sin(q[1])
     s1, c1 = ca.sin(q[0]), ca.cos(q[0])
     s12, c12 = ca.sin(q[0] + q[1]), ca.cos(q[0] + q[1])
@@ -83,7 +112,22 @@ def two_link_terms(p: TwoLinkParameters, q: ca.SX, dq: ca.SX) -> dict[str, ca.SX
 
 
 def arm_step_function(p: TwoLinkParameters, dt: float, substeps: int) -> ca.Function:
-    """``state (4) = (q, dq)``, ``tau (2)`` -> the state after ``dt`` s (RK4, ``substeps`` sub-steps)."""
+    """``state (4) = (q, dq)``, ``tau (2)`` -> the state after ``dt`` s (RK4, ``substeps`` sub-steps).
+
+    Parameters
+    ----------
+    p : TwoLinkParameters
+        Inertial parameters.
+    dt : float
+        Period (s).
+    substeps : int
+        RK4 sub-steps per period.
+
+    Returns
+    -------
+    casadi.Function
+        The step.
+    """
     q, dq, tau = ca.SX.sym("q", 2), ca.SX.sym("dq", 2), ca.SX.sym("tau", 2)
     t = two_link_terms(p, q, dq)
     ddq = ca.solve(t["H"], tau - t["C"] @ dq - t["g"])
@@ -95,7 +139,18 @@ def arm_step_function(p: TwoLinkParameters, dt: float, substeps: int) -> ca.Func
 
 
 def arm_terms_function(p: TwoLinkParameters) -> ca.Function:
-    """``q, dq`` -> ``g (2), x (4), J (4 x 2), H (2 x 2)`` of :func:`two_link_terms`."""
+    """``q, dq`` -> ``g (2), x (4), J (4 x 2), H (2 x 2)`` of :func:`two_link_terms`.
+
+    Parameters
+    ----------
+    p : TwoLinkParameters
+        Inertial parameters.
+
+    Returns
+    -------
+    casadi.Function
+        The terms.
+    """
     q, dq = ca.SX.sym("q", 2), ca.SX.sym("dq", 2)
     t = two_link_terms(p, q, dq)
     return ca.Function("arm_terms", [q, dq], [t["g"], t["x"], t["J"], t["H"]], ["q", "dq"], ["g", "x", "J", "H"])
@@ -130,14 +185,30 @@ class TorqueArm:
 
     @property
     def q(self) -> np.ndarray:
+        """Joint positions now (rad, a copy).
+        """
         return self.state[:2]
 
     @property
     def dq(self) -> np.ndarray:
+        """Joint speeds now (rad/s, a copy).
+        """
         return self.state[2:]
 
     def terms(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-        """``(g(q), x(q) homogeneous (4,), J(q) (4, 2), H(q) (2, 2))`` now (copies)."""
+        """``(g(q), x(q) homogeneous (4,), J(q) (4, 2), H(q) (2, 2))`` now (copies).
+
+        Returns
+        -------
+        g : numpy.ndarray, shape (2,)
+            Gravity torques.
+        x : numpy.ndarray, shape (4,)
+            Tip position, homogeneous.
+        J : numpy.ndarray, shape (4, 2)
+            Its Jacobian.
+        H : numpy.ndarray, shape (2, 2)
+            Inertia matrix.
+        """
         f = self._terms
         f.input("q")[:] = self.state[:2]
         f.input("dq")[:] = self.state[2:]
@@ -146,14 +217,31 @@ class TorqueArm:
                 f.output_matrix("H").copy())
 
     def energy(self) -> float:
-        """Kinetic plus potential energy (J), for checks: :math:`\\tfrac12\\dot q^THq + U(q)`."""
+        r"""Kinetic plus potential energy (J), for checks: :math:`\tfrac12\dot q^THq + U(q)`.
+
+        Returns
+        -------
+        float
+            The energy (J).
+        """
         p = self.parameters
         q1, q12 = self.state[0], self.state[0] + self.state[1]
         potential = -p.gravity * ((p.m1 * p.lc1 + p.m2 * p.l1) * np.cos(q1) + p.m2 * p.lc2 * np.cos(q12))
         return float(0.5 * self.dq @ self.terms()[3] @ self.dq + potential)
 
     def advance(self, tau: np.ndarray) -> np.ndarray:
-        """Hold ``tau`` (clipped to ``max_torque``) for one period; returns the applied torque."""
+        """Hold ``tau`` (clipped to ``max_torque``) for one period; returns the applied torque.
+
+        Parameters
+        ----------
+        tau : numpy.ndarray, shape (2,)
+            Joint torques (N m).
+
+        Returns
+        -------
+        numpy.ndarray, shape (2,)
+            The torque applied.
+        """
         applied = np.asarray(tau, float)
         if self.max_torque < np.inf:
             applied = np.clip(applied, -self.max_torque, self.max_torque)

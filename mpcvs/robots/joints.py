@@ -48,19 +48,52 @@ _NOISE = 1e-15
 
 
 def rot_x(angle: float) -> np.ndarray:
-    """Pose :math:`R_x(\\alpha)` (NumPy, constant parameters)."""
+    r"""Pose :math:`R_x(\alpha)` (NumPy, constant parameters).
+
+    Parameters
+    ----------
+    angle : float
+        Angle (rad).
+
+    Returns
+    -------
+    numpy.ndarray, shape (4, 4)
+        The pose.
+    """
     c, s = np.cos(angle), np.sin(angle)
     return np.array([[1.0, 0, 0, 0], [0, c, -s, 0], [0, s, c, 0], [0, 0, 0, 1.0]])
 
 
 def rot_z(angle: float) -> np.ndarray:
-    """Pose :math:`R_z(\\theta)` (NumPy, constant parameters)."""
+    r"""Pose :math:`R_z(\theta)` (NumPy, constant parameters).
+
+    Parameters
+    ----------
+    angle : float
+        Angle (rad).
+
+    Returns
+    -------
+    numpy.ndarray, shape (4, 4)
+        The pose.
+    """
     c, s = np.cos(angle), np.sin(angle)
     return np.array([[c, -s, 0, 0], [s, c, 0, 0], [0, 0, 1.0, 0], [0, 0, 0, 1.0]])
 
 
 def translation(x: float = 0.0, y: float = 0.0, z: float = 0.0) -> np.ndarray:
-    """Pure translation pose :math:`T(x, y, z)`."""
+    """Pure translation pose :math:`T(x, y, z)`.
+
+    Parameters
+    ----------
+    x, y, z : float, optional
+        Translation (m).
+
+    Returns
+    -------
+    numpy.ndarray, shape (4, 4)
+        The pose.
+    """
     m = np.eye(4)
     m[:3, 3] = (x, y, z)
     return m
@@ -73,7 +106,20 @@ def _clean(m: np.ndarray) -> np.ndarray:
 
 
 def constant(m: np.ndarray, symbolic: bool) -> Any:
-    """A constant matrix for the back end: itself (NumPy) or a sparse constant ``SX`` (CasADi)."""
+    """A constant matrix for the back end: itself (NumPy) or a sparse constant ``SX`` (CasADi).
+
+    Parameters
+    ----------
+    m : numpy.ndarray
+        The matrix.
+    symbolic : bool
+        Whether the CasADi back end is used.
+
+    Returns
+    -------
+    numpy.ndarray or casadi.SX
+        The constant.
+    """
     return ca.SX(ca.sparsify(ca.DM(m))) if symbolic else m
 
 
@@ -117,13 +163,28 @@ class Joint:
 
     @property
     def revolute(self) -> bool:
+        """Whether the joint turns (else it slides).
+        """
         return self.kind == "revolute"
 
 
 def joint_motion(joint: Joint, q: Any) -> Any:
     r"""The motion :math:`J(q + o)` of a joint: rotation by Rodrigues' formula
     :math:`R = I + \sin\theta\,[u]_\times + (1-\cos\theta)[u]_\times^2` or translation
-    :math:`(q + o)\,u`. ``q`` is a float or a CasADi scalar."""
+    :math:`(q + o)\,u`. ``q`` is a float or a CasADi scalar.
+
+    Parameters
+    ----------
+    joint : Joint
+        The joint (axis, kind, offset o).
+    q : float or casadi.SX
+        Its position.
+
+    Returns
+    -------
+    numpy.ndarray or casadi.SX, shape (4, 4)
+        The joint's motion.
+    """
     ops = ops_for(q)
     value = q + joint.offset
     u = joint.axis
@@ -174,7 +235,13 @@ class DHLink:
             raise ConfigurationError(f"DH link {self.name!r}: non-finite parameter in {values}")
 
     def to_joint(self) -> Joint:
-        """The :class:`Joint` with the same transform."""
+        """The :class:`Joint` with the same transform.
+
+        Returns
+        -------
+        Joint
+            The equivalent joint.
+        """
         a, alpha, d, theta = self.a, self.alpha, self.d, self.theta
         rev = self.kind == "revolute"
         offset = theta if rev else d
@@ -197,6 +264,18 @@ def dh_matrix(link: DHLink, q: Any) -> Any:
 
     modified: :math:`\begin{pmatrix} c & -s & 0 & a\\ s c_\alpha & c c_\alpha & -s_\alpha & -d s_\alpha\\
     s s_\alpha & c s_\alpha & c_\alpha & d c_\alpha\\ 0&0&0&1\end{pmatrix}`.
+
+    Parameters
+    ----------
+    link : DHLink
+        The link's DH parameters.
+    q : float or casadi.SX
+        Joint position.
+
+    Returns
+    -------
+    numpy.ndarray or casadi.SX, shape (4, 4)
+        The link transform.
     """
     ops = ops_for(q)
     rev = link.kind == "revolute"
@@ -231,7 +310,22 @@ def braking_speed(distance: np.ndarray, acceleration: np.ndarray, dt: float) -> 
     ends at the limit (:math:`m = 0`: :math:`V = d/\Delta t`, the last period). As
     :math:`\Delta t \to 0`, :math:`V \to \sqrt{2ad}`: the braking distance :math:`v^2/(2a)`.
     ``distance`` below 0 counts as 0; an infinite one (no limit) gives ``inf``; an infinite
-    acceleration :math:`d/\Delta t` (the limit reached in one period)."""
+    acceleration :math:`d/\Delta t` (the limit reached in one period).
+
+    Parameters
+    ----------
+    distance : numpy.ndarray, shape (n,)
+        Distance to the position limit (>= 0).
+    acceleration : numpy.ndarray, shape (n,)
+        Acceleration bound.
+    dt : float
+        The period (s).
+
+    Returns
+    -------
+    numpy.ndarray, shape (n,)
+        The largest speed toward the limit.
+    """
     d = np.maximum(np.asarray(distance, dtype=float), 0.0)
     step = np.asarray(acceleration, dtype=float) * dt
     with np.errstate(invalid="ignore", divide="ignore"):
@@ -261,6 +355,8 @@ class DriveClips:
 
     @property
     def any(self) -> bool:
+        """Whether any limit acted.
+        """
         return bool(self.velocity or self.acceleration or self.position.any())
 
 
@@ -278,7 +374,32 @@ def drive_velocity(q: np.ndarray, previous: np.ndarray, command: np.ndarray, dt:
     Step 3 only lowers :math:`|v_i|`, so the speed bound holds; and when ``previous`` itself
     respected the braking bound (as every velocity this function returned does, from rest inside the
     limits) :math:`V \ge \dot q_{k-1,i} - \ddot q_i^{max}\Delta t`, so the acceleration bound holds
-    too and :math:`q + \Delta t\, v` stays within the limits. Pure: NumPy in, NumPy out."""
+    too and :math:`q + \Delta t\, v` stays within the limits. Pure: NumPy in, NumPy out.
+
+    Parameters
+    ----------
+    q : numpy.ndarray, shape (n,)
+        Joint positions now.
+    previous : numpy.ndarray, shape (n,)
+        Velocity held over the last period.
+    command : numpy.ndarray, shape (n,)
+        Commanded velocity.
+    dt : float
+        The period (s).
+    lower, upper : numpy.ndarray, shape (n,)
+        Position limits.
+    velocity : numpy.ndarray, shape (n,)
+        Speed limits.
+    acceleration : numpy.ndarray, shape (n,)
+        Acceleration limits.
+
+    Returns
+    -------
+    velocity : numpy.ndarray, shape (n,)
+        The velocity held over the next period.
+    clips : DriveClips
+        Which limits acted.
+    """
     bounded, velocity_clipped = scale_into_box(command, velocity)
     change, acceleration_clipped = scale_into_box(bounded - previous, acceleration * dt)
     v = previous + change if acceleration_clipped else bounded

@@ -35,7 +35,17 @@ __all__ = ["Kinematics", "joint_frames", "forward_kinematics", "jacobian_base",
 
 
 class Kinematics(NamedTuple):
-    """Pose of the end effector in the base ``bMe`` and its Jacobians ``bJe``, ``eJe`` (6 x n)."""
+    """Pose of the end effector in the base ``bMe`` and its Jacobians ``bJe``, ``eJe`` (6 x n).
+
+    Parameters
+    ----------
+    bMe : numpy.ndarray or casadi.SX, shape (4, 4)
+        Pose of the end effector in the base.
+    bJe : numpy.ndarray or casadi.SX, shape (6, n)
+        Jacobian in the base frame.
+    eJe : numpy.ndarray or casadi.SX, shape (6, n)
+        Jacobian in the end-effector frame.
+    """
 
     bMe: Any
     bJe: Any
@@ -57,7 +67,26 @@ def _constants(joints: Sequence[Joint], base: np.ndarray | None, tool: np.ndarra
 
 def joint_frames(joints: Sequence[Joint], q: Any, base: np.ndarray | None = None,
                  tool: np.ndarray | None = None) -> tuple[list[Any], Any]:
-    """Frames :math:`F_i` in which the joints act (in the base frame) and :math:`{}^bM_e`."""
+    """Frames :math:`F_i` in which the joints act (in the base frame) and :math:`{}^bM_e`.
+
+    Parameters
+    ----------
+    joints : sequence of Joint
+        The chain, base to tool.
+    q : array_like or casadi.SX, shape (n,)
+        Joint positions (rad or m).
+    base : numpy.ndarray, shape (4, 4), optional
+        Pose of the first joint's frame in the base.
+    tool : numpy.ndarray, shape (4, 4), optional
+        Pose of the tool in the last joint's frame.
+
+    Returns
+    -------
+    frames : list
+        The frames :math:`F_i` (4 x 4 each).
+    bMe : numpy.ndarray or casadi.SX, shape (4, 4)
+        The tool pose.
+    """
     ops = ops_for(q)
     consts = [constant(c, ops.symbolic) for c in _constants(joints, base, tool)]
     pose = consts[0]
@@ -70,7 +99,24 @@ def joint_frames(joints: Sequence[Joint], q: Any, base: np.ndarray | None = None
 
 def forward_kinematics(joints: Sequence[Joint], q: Any, base: np.ndarray | None = None,
                        tool: np.ndarray | None = None) -> Any:
-    """Pose :math:`{}^bM_e(q)` of the tool frame in the base frame (4 x 4)."""
+    """Pose :math:`{}^bM_e(q)` of the tool frame in the base frame (4 x 4).
+
+    Parameters
+    ----------
+    joints : sequence of Joint
+        The chain, base to tool.
+    q : array_like or casadi.SX, shape (n,)
+        Joint positions (rad or m).
+    base : numpy.ndarray, shape (4, 4), optional
+        Pose of the first joint's frame in the base.
+    tool : numpy.ndarray, shape (4, 4), optional
+        Pose of the tool in the last joint's frame.
+
+    Returns
+    -------
+    numpy.ndarray or casadi.SX, shape (4, 4)
+        The pose bMe.
+    """
     return joint_frames(joints, q, base, tool)[1]
 
 
@@ -92,7 +138,24 @@ def _columns(ops: Any, joints: Sequence[Joint], frames: list[Any], pose: Any) ->
 
 def jacobian_base(joints: Sequence[Joint], q: Any, base: np.ndarray | None = None,
                   tool: np.ndarray | None = None) -> Any:
-    """Geometric Jacobian :math:`{}^bJ_e(q)` (6 x n, module docstring)."""
+    """Geometric Jacobian :math:`{}^bJ_e(q)` (6 x n, module docstring).
+
+    Parameters
+    ----------
+    joints : sequence of Joint
+        The chain, base to tool.
+    q : array_like or casadi.SX, shape (n,)
+        Joint positions (rad or m).
+    base : numpy.ndarray, shape (4, 4), optional
+        Pose of the first joint's frame in the base.
+    tool : numpy.ndarray, shape (4, 4), optional
+        Pose of the tool in the last joint's frame.
+
+    Returns
+    -------
+    numpy.ndarray or casadi.SX, shape (6, n)
+        The Jacobian bJe.
+    """
     return kinematics(joints, q, base, tool).bJe
 
 
@@ -104,13 +167,47 @@ def _to_end_effector(ops: Any, pose: Any, jac: Any) -> Any:
 
 def jacobian_end_effector(joints: Sequence[Joint], q: Any, base: np.ndarray | None = None,
                           tool: np.ndarray | None = None) -> Any:
-    """Jacobian :math:`{}^eJ_e(q)` of the end-effector body twist (6 x n, module docstring)."""
+    """Jacobian :math:`{}^eJ_e(q)` of the end-effector body twist (6 x n, module docstring).
+
+    Parameters
+    ----------
+    joints : sequence of Joint
+        The chain, base to tool.
+    q : array_like or casadi.SX, shape (n,)
+        Joint positions (rad or m).
+    base : numpy.ndarray, shape (4, 4), optional
+        Pose of the first joint's frame in the base.
+    tool : numpy.ndarray, shape (4, 4), optional
+        Pose of the tool in the last joint's frame.
+
+    Returns
+    -------
+    numpy.ndarray or casadi.SX, shape (6, n)
+        The Jacobian eJe.
+    """
     return kinematics(joints, q, base, tool).eJe
 
 
 def kinematics(joints: Sequence[Joint], q: Any, base: np.ndarray | None = None,
                tool: np.ndarray | None = None) -> Kinematics:
-    """``bMe``, ``bJe`` and ``eJe`` from one pass over the chain."""
+    """``bMe``, ``bJe`` and ``eJe`` from one pass over the chain.
+
+    Parameters
+    ----------
+    joints : sequence of Joint
+        The chain, base to tool.
+    q : array_like or casadi.SX, shape (n,)
+        Joint positions (rad or m).
+    base : numpy.ndarray, shape (4, 4), optional
+        Pose of the first joint's frame in the base.
+    tool : numpy.ndarray, shape (4, 4), optional
+        Pose of the tool in the last joint's frame.
+
+    Returns
+    -------
+    Kinematics
+        bMe, bJe and eJe.
+    """
     ops = ops_for(q)
     frames, pose = joint_frames(joints, q, base, tool)
     b_j_e = _columns(ops, joints, frames, pose)

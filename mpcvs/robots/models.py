@@ -35,6 +35,20 @@ def planar_2r(l1: float = 0.5, l2: float = 0.5, velocity: float = 1.0,
     Source: seed 002 (the form of J as printed there). The seed gives no numbers: the lengths
     (0.5 m each), the joint range :math:`\pm\pi` and the speed and acceleration bounds are
     illustrative defaults, not a product's data.
+
+    Parameters
+    ----------
+    l1, l2 : float, optional
+        Link lengths (m).
+    velocity : float, optional
+        Joint speed bound (rad/s).
+    acceleration : float, optional
+        Joint acceleration bound (rad/s^2).
+
+    Returns
+    -------
+    SerialArm
+        The arm.
     """
     links = [DHLink(a=l1, name="joint1"), DHLink(a=l2, name="joint2")]
     limits = JointLimits.create(2, -np.pi, np.pi, velocity, acceleration)
@@ -63,6 +77,16 @@ def ur5(acceleration: float | np.ndarray = np.inf) -> SerialArm:
     ``ur_description`` joint limits. UR publishes no joint acceleration bound: it is ``inf``
     unless given (``acceleration``). Note that Corke's toolbox models (MATLAB ``mdl_ur5``,
     ``roboticstoolbox.models.DH.UR5``) use d1 = 0.089459, not UR's 0.089159.
+
+    Parameters
+    ----------
+    acceleration : float or numpy.ndarray, optional
+        Joint acceleration bounds (rad/s^2).
+
+    Returns
+    -------
+    SerialArm
+        The arm.
     """
     a = [0.0, -0.425, -0.39225, 0.0, 0.0, 0.0]
     d = [0.089159, 0.0, 0.0, 0.10915, 0.09465, 0.0823]
@@ -77,7 +101,7 @@ def ur5(acceleration: float | np.ndarray = np.inf) -> SerialArm:
 
 
 def panda(tool: np.ndarray | None = None) -> SerialArm:
-    r"""Franka Emika Panda, modified (Craig) DH, end effector at the flange.
+    """Franka Emika Panda, modified (Craig) DH, end effector at the flange.
 
     =======  ========  =========  ===========
     joint    a (m)     d (m)      alpha (rad)
@@ -104,6 +128,16 @@ def panda(tool: np.ndarray | None = None) -> SerialArm:
     (kinematic parameters table, "Limits for Panda"). These are the Panda's (FER) values; the
     later FR3 has different limits. ``tool`` is a pose on the flange, appended to it: pass
     ``PANDA_HAND_TCP`` for the Franka Hand's TCP (the toolbox's ``models.DH.Panda`` default).
+
+    Parameters
+    ----------
+    tool : numpy.ndarray, shape (4, 4), optional
+        Pose of a tool on the flange (the flange itself by default).
+
+    Returns
+    -------
+    SerialArm
+        The arm.
     """
     a = [0.0, 0.0, 0.0, 0.0825, -0.0825, 0.0, 0.088]
     d = [0.333, 0.0, 0.316, 0.0, 0.384, 0.0, 0.0]

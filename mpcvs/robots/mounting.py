@@ -57,32 +57,105 @@ def _lift(*values: Any) -> tuple[Any, ...]:
 
 
 def camera_jacobian(eJe: Any, eMc: Any) -> Any:
-    r"""Eye-in-hand camera-frame Jacobian :math:`{}^cJ = {}^cV_e\,{}^eJ_e` (6 x n)."""
+    r"""Eye-in-hand camera-frame Jacobian :math:`{}^cJ = {}^cV_e\,{}^eJ_e` (6 x n).
+
+    Parameters
+    ----------
+    eJe : numpy.ndarray or casadi.SX, shape (6, n)
+        Arm Jacobian in the end-effector frame.
+    eMc : numpy.ndarray, shape (4, 4)
+        Pose of the camera on the end effector.
+
+    Returns
+    -------
+    numpy.ndarray or casadi.SX, shape (6, n)
+        The camera-frame Jacobian.
+    """
     eJe, eMc = _lift(eJe, eMc)
     return twist_transform(pose_inverse(eMc)) @ eJe
 
 
 def eye_in_hand_feature_jacobian(L: Any, eJe: Any, eMc: Any) -> Any:
-    r"""Feature Jacobian :math:`J_s = L_s\,{}^cV_e\,{}^eJ_e(q)` of seed 002 (k x n)."""
+    r"""Feature Jacobian :math:`J_s = L_s\,{}^cV_e\,{}^eJ_e(q)` of seed 002 (k x n).
+
+    Parameters
+    ----------
+    L : numpy.ndarray or casadi.SX, shape (k, 6)
+        Interaction matrix.
+    eJe : numpy.ndarray or casadi.SX, shape (6, n)
+        Arm Jacobian in the end-effector frame.
+    eMc : numpy.ndarray, shape (4, 4)
+        Pose of the camera on the end effector.
+
+    Returns
+    -------
+    numpy.ndarray or casadi.SX, shape (k, n)
+        The feature Jacobian.
+    """
     L, eJe, eMc = _lift(L, eJe, eMc)
     return L @ camera_jacobian(eJe, eMc)
 
 
 def eye_to_hand_twist_jacobian(bMc: Any, bMe: Any, eJe: Any) -> Any:
     r""":math:`{}^cV_e(q)\,{}^eJ_e(q)` with :math:`{}^cM_e = ({}^bM_c)^{-1}{}^bM_e(q)`: the twist of the
-    end effector's motion expressed in the fixed camera frame (module docstring)."""
+    end effector's motion expressed in the fixed camera frame (module docstring).
+
+    Parameters
+    ----------
+    bMc : numpy.ndarray, shape (4, 4)
+        Pose of the fixed camera in the base.
+    bMe : numpy.ndarray or casadi.SX, shape (4, 4)
+        Pose of the end effector in the base.
+    eJe : numpy.ndarray or casadi.SX, shape (6, n)
+        Arm Jacobian in the end-effector frame.
+
+    Returns
+    -------
+    numpy.ndarray or casadi.SX, shape (6, n)
+        The Jacobian in the camera frame.
+    """
     bMc, bMe, eJe = _lift(bMc, bMe, eJe)
     return twist_transform(pose_inverse(bMc) @ bMe) @ eJe
 
 
 def eye_to_hand_feature_jacobian(L: Any, bMc: Any, bMe: Any, eJe: Any) -> Any:
-    r"""Feature Jacobian :math:`J_s = -L_s\,{}^cV_e(q)\,{}^eJ_e(q)` of a fixed camera (k x n)."""
+    r"""Feature Jacobian :math:`J_s = -L_s\,{}^cV_e(q)\,{}^eJ_e(q)` of a fixed camera (k x n).
+
+    Parameters
+    ----------
+    L : numpy.ndarray or casadi.SX, shape (k, 6)
+        Interaction matrix.
+    bMc : numpy.ndarray, shape (4, 4)
+        Pose of the fixed camera in the base.
+    bMe : numpy.ndarray or casadi.SX, shape (4, 4)
+        Pose of the end effector in the base.
+    eJe : numpy.ndarray or casadi.SX, shape (6, n)
+        Arm Jacobian in the end-effector frame.
+
+    Returns
+    -------
+    numpy.ndarray or casadi.SX, shape (k, n)
+        The feature Jacobian.
+    """
     L, bMc, bMe, eJe = _lift(L, bMc, bMe, eJe)
     return -(L @ eye_to_hand_twist_jacobian(bMc, bMe, eJe))
 
 
 def points_in_camera(cMa: Any, points: np.ndarray) -> Any:
-    """Coordinates in the camera frame (3 x N) of N points given in frame a as an (N, 3) array."""
+    """Coordinates in the camera frame (3 x N) of N points given in frame a as an (N, 3) array.
+
+    Parameters
+    ----------
+    cMa : numpy.ndarray or casadi.SX, shape (4, 4)
+        Pose of frame a in the camera frame.
+    points : numpy.ndarray, shape (N, 3)
+        Points in frame a.
+
+    Returns
+    -------
+    numpy.ndarray or casadi.SX, shape (3, N)
+        The points in the camera frame.
+    """
     pts = np.asarray(points, dtype=float).reshape(-1, 3)
     ops = ops_for(cMa)
     if ops.symbolic:
@@ -101,7 +174,26 @@ def _features(p_c: Any) -> tuple[Any, Any, Any, Any]:
 
 def eye_in_hand_points(bMe: Any, eJe: Any, eMc: Any, points_base: np.ndarray) -> tuple[Any, Any]:
     r"""Features :math:`s = (x_1, y_1, \dots)` of static points ``bP`` (N, 3) seen by the camera on
-    the flange, and their Jacobian :math:`J_s = L_s\,{}^cV_e\,{}^eJ_e` (2N x n)."""
+    the flange, and their Jacobian :math:`J_s = L_s\,{}^cV_e\,{}^eJ_e` (2N x n).
+
+    Parameters
+    ----------
+    bMe : numpy.ndarray or casadi.SX, shape (4, 4)
+        Pose of the end effector in the base.
+    eJe : numpy.ndarray or casadi.SX, shape (6, n)
+        Arm Jacobian in the end-effector frame.
+    eMc : numpy.ndarray, shape (4, 4)
+        Pose of the camera on the end effector.
+    points_base : numpy.ndarray, shape (N, 3)
+        Static points in the base frame.
+
+    Returns
+    -------
+    s : numpy.ndarray or casadi.SX, shape (2N,)
+        The point features.
+    Js : numpy.ndarray or casadi.SX, shape (2N, n)
+        Their Jacobian.
+    """
     bMe, eJe, eMc = _lift(bMe, eJe, eMc)
     c_m_b = pose_inverse(bMe @ eMc)
     s, x, y, z = _features(points_in_camera(c_m_b, points_base))
@@ -110,7 +202,26 @@ def eye_in_hand_points(bMe: Any, eJe: Any, eMc: Any, points_base: np.ndarray) ->
 
 def eye_to_hand_points(bMc: Any, bMe: Any, eJe: Any, points_ee: np.ndarray) -> tuple[Any, Any]:
     r"""Features of points ``eP`` (N, 3) fixed on the end effector, seen by the camera fixed at
-    ``bMc``, and their Jacobian :math:`J_s = -L_s\,{}^cV_e(q)\,{}^eJ_e(q)` (2N x n)."""
+    ``bMc``, and their Jacobian :math:`J_s = -L_s\,{}^cV_e(q)\,{}^eJ_e(q)` (2N x n).
+
+    Parameters
+    ----------
+    bMc : numpy.ndarray, shape (4, 4)
+        Pose of the fixed camera in the base.
+    bMe : numpy.ndarray or casadi.SX, shape (4, 4)
+        Pose of the end effector in the base.
+    eJe : numpy.ndarray or casadi.SX, shape (6, n)
+        Arm Jacobian in the end-effector frame.
+    points_ee : numpy.ndarray, shape (N, 3)
+        Points fixed on the end effector.
+
+    Returns
+    -------
+    s : numpy.ndarray or casadi.SX, shape (2N,)
+        The point features.
+    Js : numpy.ndarray or casadi.SX, shape (2N, n)
+        Their Jacobian.
+    """
     bMc, bMe, eJe = _lift(bMc, bMe, eJe)
     c_m_e = pose_inverse(bMc) @ bMe
     s, x, y, z = _features(points_in_camera(c_m_e, points_ee))

@@ -50,7 +50,17 @@ MAX_EVALUATIONS = 60
 
 @dataclass(frozen=True)
 class Reach:
-    """The answer of :func:`reach`: ``reachable``, the best joints found and their residual norm."""
+    """The answer of :func:`reach`: ``reachable``, the best joints found and their residual norm.
+
+    Parameters
+    ----------
+    reachable : bool
+        Whether joints inside the limits reach the goal.
+    joints : numpy.ndarray, shape (n,)
+        The best joints found.
+    residual : float
+        Their residual norm.
+    """
 
     reachable: bool
     joints: np.ndarray
@@ -58,14 +68,44 @@ class Reach:
 
 
 def pose_residual(q: np.ndarray, rig: ArmRig, goal: np.ndarray) -> np.ndarray:
-    """:math:`r(q)` of the module docstring (6,)."""
+    """:math:`r(q)` of the module docstring (6,).
+
+    Parameters
+    ----------
+    q : numpy.ndarray, shape (n,)
+        Joint positions.
+    rig : ArmRig
+        The arm rig.
+    goal : numpy.ndarray, shape (4, 4)
+        The desired pose :math:`{}^{c^*}M_o`.
+
+    Returns
+    -------
+    numpy.ndarray, shape (6,)
+        The residual.
+    """
     cMo = np.asarray(rig.camera_target(q), dtype=float)
     rotation = cMo[:3, :3] @ goal[:3, :3].T
     return np.concatenate([cMo[:3, 3] - goal[:3, 3], np.asarray(thetau_from_rotation(rotation), float).reshape(3)])
 
 
 def pose_residual_jacobian(q: np.ndarray, rig: ArmRig, goal: np.ndarray) -> np.ndarray:
-    """:math:`\\partial r / \\partial q` of the module docstring (6 x n)."""
+    r""":math:`\partial r / \partial q` of the module docstring (6 x n).
+
+    Parameters
+    ----------
+    q : numpy.ndarray, shape (n,)
+        Joint positions.
+    rig : ArmRig
+        The arm rig.
+    goal : numpy.ndarray, shape (4, 4)
+        The desired pose :math:`{}^{c^*}M_o`.
+
+    Returns
+    -------
+    numpy.ndarray, shape (6, n)
+        Its Jacobian.
+    """
     cMo = np.asarray(rig.camera_target(q), dtype=float)
     thetau = np.asarray(thetau_from_rotation(cMo[:3, :3] @ goal[:3, :3].T), float).reshape(3)
     motion = np.zeros((6, 6))
@@ -76,7 +116,26 @@ def pose_residual_jacobian(q: np.ndarray, rig: ArmRig, goal: np.ndarray) -> np.n
 
 def reach(rig: ArmRig, goal: np.ndarray, starts: Sequence[np.ndarray] = (), tolerance: float = REACH_TOLERANCE,
           seed: int = 0) -> Reach:
-    """Search joints inside the limits that put ``goal`` (:math:`{}^{c^*}M_o`) in view (module docstring)."""
+    """Search joints inside the limits that put ``goal`` (:math:`{}^{c^*}M_o`) in view (module docstring).
+
+    Parameters
+    ----------
+    rig : ArmRig
+        The arm rig.
+    goal : numpy.ndarray, shape (4, 4)
+        The desired pose :math:`{}^{c^*}M_o`.
+    starts : sequence of numpy.ndarray, optional
+        Joint configurations to start the search from (besides generated ones).
+    tolerance : float, optional
+        Residual norm taken as reached.
+    seed : int, optional
+        Seed of the generated starts.
+
+    Returns
+    -------
+    Reach
+        The answer.
+    """
     limits = rig.arm.limits
     lower, upper = limits.lower, limits.upper
     inner_lo = np.where(np.isfinite(lower), lower + 1e-9 * (upper - lower), -np.inf)

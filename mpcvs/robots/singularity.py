@@ -38,12 +38,40 @@ def _select(jacobian: Any, rows: Sequence[int] | None) -> np.ndarray:
 
 
 def singular_values(jacobian: Any, rows: Sequence[int] | None = None) -> np.ndarray:
-    """Singular values, largest first (``min(m, n)`` of them)."""
+    """Singular values, largest first (``min(m, n)`` of them).
+
+    Parameters
+    ----------
+    jacobian : numpy.ndarray or casadi.SX, shape (m, n)
+        The Jacobian.
+    rows : sequence of int, optional
+        Rows kept (all by default).
+
+    Returns
+    -------
+    numpy.ndarray
+        The singular values.
+    """
     return np.linalg.svd(_select(jacobian, rows), compute_uv=False)
 
 
 def jacobian_rank(jacobian: Any, rows: Sequence[int] | None = None, rtol: float = DEFAULT_RTOL) -> int:
-    r"""Number of singular values above :math:`\text{rtol}\;\sigma_{max}`."""
+    r"""Number of singular values above :math:`\text{rtol}\;\sigma_{max}`.
+
+    Parameters
+    ----------
+    jacobian : numpy.ndarray or casadi.SX, shape (m, n)
+        The Jacobian.
+    rows : sequence of int, optional
+        Rows kept (all by default).
+    rtol : float, optional
+        Relative tolerance on :math:`\sigma_{max}`.
+
+    Returns
+    -------
+    int
+        The numerical rank.
+    """
     sigma = singular_values(jacobian, rows)
     if sigma.size == 0 or sigma[0] == 0.0:
         return 0
@@ -51,13 +79,41 @@ def jacobian_rank(jacobian: Any, rows: Sequence[int] | None = None, rtol: float 
 
 
 def is_singular(jacobian: Any, rows: Sequence[int] | None = None, rtol: float = DEFAULT_RTOL) -> bool:
-    """True when the (selected) Jacobian has lost rank: rank < min(m, n)."""
+    r"""True when the (selected) Jacobian has lost rank: rank < min(m, n).
+
+    Parameters
+    ----------
+    jacobian : numpy.ndarray or casadi.SX, shape (m, n)
+        The Jacobian.
+    rows : sequence of int, optional
+        Rows kept (all by default).
+    rtol : float, optional
+        Relative tolerance on :math:`\sigma_{max}`.
+
+    Returns
+    -------
+    bool
+        Whether rank < min(m, n).
+    """
     j = _select(jacobian, rows)
     return jacobian_rank(j, None, rtol) < min(j.shape)
 
 
 def manipulability(jacobian: Any, rows: Sequence[int] | None = None) -> Any:
-    """Yoshikawa's measure (module docstring); a CasADi expression for a symbolic Jacobian."""
+    r"""Yoshikawa's measure (module docstring); a CasADi expression for a symbolic Jacobian.
+
+    Parameters
+    ----------
+    jacobian : numpy.ndarray or casadi.SX, shape (m, n)
+        The Jacobian.
+    rows : sequence of int, optional
+        Rows kept (all by default).
+
+    Returns
+    -------
+    float or casadi.SX
+        :math:`\sqrt{\det(J J^T)}`.
+    """
     if is_symbolic(jacobian):
         j = jacobian if rows is None else jacobian[list(rows), :]
         m, n = j.shape
@@ -67,7 +123,20 @@ def manipulability(jacobian: Any, rows: Sequence[int] | None = None) -> Any:
 
 
 def condition_number(jacobian: Any, rows: Sequence[int] | None = None) -> float:
-    r""":math:`\sigma_{max}/\sigma_{min}`; ``inf`` (not NaN) at a singularity."""
+    r""":math:`\sigma_{max}/\sigma_{min}`; ``inf`` (not NaN) at a singularity.
+
+    Parameters
+    ----------
+    jacobian : numpy.ndarray or casadi.SX, shape (m, n)
+        The Jacobian.
+    rows : sequence of int, optional
+        Rows kept (all by default).
+
+    Returns
+    -------
+    float
+        The condition number.
+    """
     sigma = singular_values(jacobian, rows)
     if sigma.size == 0 or sigma[-1] <= DEFAULT_RTOL * max(sigma[0], np.finfo(float).tiny):
         return float("inf")

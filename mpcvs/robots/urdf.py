@@ -48,7 +48,20 @@ def _floats(text: str | None, default: tuple[float, ...], what: str) -> np.ndarr
 
 
 def urdf_origin(element: ET.Element | None, what: str = "origin") -> np.ndarray:
-    """Pose of an ``<origin xyz=".." rpy=".."/>`` element (identity when absent)."""
+    """Pose of an ``<origin xyz=".." rpy=".."/>`` element (identity when absent).
+
+    Parameters
+    ----------
+    element : xml.etree.ElementTree.Element or None
+        The element holding the origin.
+    what : str, optional
+        Its tag.
+
+    Returns
+    -------
+    numpy.ndarray, shape (4, 4)
+        The pose.
+    """
     pose = np.eye(4)
     if element is None:
         return pose
@@ -177,6 +190,16 @@ def load_urdf(source: str | Path, tip: str | None = None, base: str | None = Non
               acceleration: Any = np.inf, name: str | None = None) -> SerialArm:
     """A :class:`SerialArm` from the chain of a URDF file (or XML string) from ``base`` to ``tip``.
 
+    Position bounds come from ``<limit lower upper>`` (``+-inf`` for continuous joints), speed and
+    effort from ``velocity`` and ``effort``. A missing ``velocity`` or ``effort``, and the
+    placeholder ``"0"`` that many published URDFs carry, mean "no limit given": the bound is then
+    ``inf`` (the arm's drive does not limit that joint's speed; a controller that needs a finite
+    speed bound must get it from elsewhere). A limit that is not a number (or NaN), a negative speed
+    or effort, or non-finite or crossed position bounds are refused with a
+    :class:`~mpcvs.errors.ConfigurationError` naming the joint and the field. The links must form
+    one tree (one root, no link the child of two joints, every joint's links declared): a kinematic
+    cycle is reported, never followed.
+
     Parameters
     ----------
     source : path or str
@@ -188,15 +211,10 @@ def load_urdf(source: str | Path, tip: str | None = None, base: str | None = Non
     name : str, optional
         Arm name (default the ``<robot name>``).
 
-    Position bounds come from ``<limit lower upper>`` (``+-inf`` for continuous joints), speed and
-    effort from ``velocity`` and ``effort``. A missing ``velocity`` or ``effort``, and the
-    placeholder ``"0"`` that many published URDFs carry, mean "no limit given": the bound is then
-    ``inf`` (the arm's drive does not limit that joint's speed; a controller that needs a finite
-    speed bound must get it from elsewhere). A limit that is not a number (or NaN), a negative speed
-    or effort, or non-finite or crossed position bounds are refused with a
-    :class:`~mpcvs.errors.ConfigurationError` naming the joint and the field. The links must form
-    one tree (one root, no link the child of two joints, every joint's links declared): a kinematic
-    cycle is reported, never followed.
+    Returns
+    -------
+    SerialArm
+        The arm of the chain, with its limits.
     """
     root, where = _read_root(source)
     joints: list[Joint] = []

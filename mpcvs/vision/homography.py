@@ -101,7 +101,23 @@ def collineation(current: np.ndarray, desired: np.ndarray, t_cur: np.ndarray, t_
 
 @dataclass(frozen=True)
 class Candidate:
-    """One solution of the decomposition, whether it is physically valid, and why."""
+    """One solution of the decomposition, whether it is physically valid, and why.
+
+    Parameters
+    ----------
+    rotation : numpy.ndarray, shape (3, 3)
+        :math:`R`.
+    translation : numpy.ndarray, shape (3,)
+        :math:`x_f/d^*`.
+    normal : numpy.ndarray, shape (3,)
+        :math:`n^*`.
+    valid : bool
+        Whether it is physically valid.
+    note : str
+        Why (not).
+    score : float, optional
+        Its score against the prior.
+    """
 
     rotation: np.ndarray
     translation: np.ndarray
@@ -143,7 +159,19 @@ def _choose(candidates: list[Candidate], prior: np.ndarray,
 class HomographyFit:
     """A fit: ``euclidean`` H = A^-1 G A (middle singular value 1, all alpha_i > 0), ``projective``
     G (pixels), and the RMS / largest symmetric transfer error (px) between p_i and G p*_i and
-    between p*_i and G^-1 p_i, the planarity residual (always 0 for exactly 4 points)."""
+    between p*_i and G^-1 p_i, the planarity residual (always 0 for exactly 4 points).
+
+    Parameters
+    ----------
+    euclidean : numpy.ndarray, shape (3, 3)
+        :math:`H = A^{-1} G A`.
+    projective : numpy.ndarray, shape (3, 3)
+        :math:`G` (pixels).
+    transfer_rms_px : float
+        RMS symmetric transfer error (px).
+    transfer_max_px : float
+        Largest transfer error (px).
+    """
 
     euclidean: np.ndarray
     projective: np.ndarray
@@ -160,6 +188,25 @@ class HomographyDecomposition:
     :math:`\alpha_i = z_i^*/z_i`, ``homography`` the normalized H, ``candidates`` every OpenCV
     solution marked valid or not with the reason and its score, ``reason`` how the chosen one was
     told apart from the other valid one, ``ambiguous`` True when the two scores are within 1e-3.
+
+    Parameters
+    ----------
+    rotation : numpy.ndarray, shape (3, 3)
+        :math:`{}^{c}R_{c^*}`.
+    translation : numpy.ndarray, shape (3,)
+        :math:`x_f/d^*`.
+    normal : numpy.ndarray, shape (3,)
+        :math:`n^*`.
+    depth_ratios : numpy.ndarray, shape (N,)
+        :math:`\alpha_i`.
+    homography : numpy.ndarray, shape (3, 3)
+        The normalized H.
+    candidates : tuple of Candidate
+        Every solution.
+    reason : str
+        How the chosen one was told apart.
+    ambiguous : bool
+        Whether the two valid ones scored alike.
     """
 
     rotation: np.ndarray
@@ -187,6 +234,22 @@ def estimate_homography(current: np.ndarray, desired: np.ndarray, camera: Pinhol
     it the points are not coplanar (4 points always fit). GeometryError for fewer than 4 pairs,
     non-finite, coincident or collinear points, three of four collinear (rank-deficient DLT),
     non-coplanar points, or depth ratios of both signs.
+
+    Parameters
+    ----------
+    current : numpy.ndarray, shape (N, 2)
+        Pixels now.
+    desired : numpy.ndarray, shape (N, 2)
+        Pixels at the goal.
+    camera : PinholeCamera
+        The camera model (A).
+    max_transfer_px : float, optional
+        Largest transfer error accepted (px).
+
+    Returns
+    -------
+    HomographyFit
+        The fit.
     """
     cur, des = check_pairs(current, desired, minimum=4, what="the homography")
     m = homogeneous_normalized(cur, camera)
@@ -229,6 +292,20 @@ def depth_ratios(h: np.ndarray, current_m: np.ndarray, desired_m: np.ndarray) ->
     Least squares on each point, :math:`\alpha_i = m_i^T H m_i^* / \|H m_i^*\|^2` (equal to
     :math:`1/(h_3^T m_i^*)`, the third row of eq. 5, for exact data). ``current_m`` and
     ``desired_m`` are (N, 3) homogeneous normalized coordinates.
+
+    Parameters
+    ----------
+    h : numpy.ndarray, shape (3, 3)
+        Euclidean homography.
+    current_m : numpy.ndarray, shape (N, 3)
+        Homogeneous normalized coordinates now.
+    desired_m : numpy.ndarray, shape (N, 3)
+        The same at the goal.
+
+    Returns
+    -------
+    numpy.ndarray, shape (N,)
+        :math:`\alpha_i`.
     """
     mapped = desired_m @ h.T
     return np.einsum("ij,ij->i", current_m, mapped) / np.einsum("ij,ij->i", mapped, mapped)
@@ -263,6 +340,24 @@ def decompose_homography(h: np.ndarray, current_m: np.ndarray, desired_m: np.nda
     ``h`` is the normalized H of :func:`estimate_homography`, ``current_m`` and ``desired_m`` the
     (N, 3) homogeneous normalized :math:`m_i`, :math:`m_i^*`; ``normal_prior`` need not be unit.
     GeometryError when no solution passes the visibility test (noise too large, mismatches).
+
+    Parameters
+    ----------
+    h : numpy.ndarray, shape (3, 3)
+        Euclidean homography.
+    current_m : numpy.ndarray, shape (N, 3)
+        Homogeneous normalized coordinates now.
+    desired_m : numpy.ndarray, shape (N, 3)
+        The same at the goal.
+    normal_prior : numpy.ndarray, shape (3,), optional
+        Expected plane normal.
+    previous : tuple of numpy.ndarray, optional
+        The previous step's (rotation, normal), for continuity.
+
+    Returns
+    -------
+    HomographyDecomposition
+        The chosen solution and the alternatives.
     """
     import cv2
 
@@ -298,7 +393,28 @@ def homography_from_pixels(current: np.ndarray, desired: np.ndarray, camera: Pin
                            normal_prior: np.ndarray | None = None,
                            previous: tuple[np.ndarray, np.ndarray] | None = None,
                            max_transfer_px: float = 5.0) -> HomographyDecomposition:
-    """:func:`estimate_homography` then :func:`decompose_homography` (see both for the maths)."""
+    """:func:`estimate_homography` then :func:`decompose_homography` (see both for the maths).
+
+    Parameters
+    ----------
+    current : numpy.ndarray, shape (N, 2)
+        Pixels now.
+    desired : numpy.ndarray, shape (N, 2)
+        Pixels at the goal.
+    camera : PinholeCamera
+        The camera model.
+    normal_prior : numpy.ndarray, shape (3,), optional
+        Expected plane normal.
+    previous : tuple of numpy.ndarray, optional
+        The previous step's (rotation, normal).
+    max_transfer_px : float, optional
+        Largest transfer error accepted (px).
+
+    Returns
+    -------
+    HomographyDecomposition
+        The decomposition.
+    """
     fit = estimate_homography(current, desired, camera, max_transfer_px=max_transfer_px)
     m, m_star = (homogeneous_normalized(np.asarray(p, float), camera) for p in (current, desired))
     return decompose_homography(fit.euclidean, m, m_star, normal_prior=normal_prior, previous=previous)

@@ -18,7 +18,20 @@ __all__ = ["estimate_pose", "is_planar"]
 
 def is_planar(points: np.ndarray, tol: float = 1e-9) -> bool:
     """Whether the (N, 3) points lie in one plane (smallest singular value of the centred points
-    below ``tol`` times the largest)."""
+    below ``tol`` times the largest).
+
+    Parameters
+    ----------
+    points : numpy.ndarray, shape (N, 3)
+        The points.
+    tol : float, optional
+        Relative tolerance on the smallest singular value.
+
+    Returns
+    -------
+    bool
+        Whether they are coplanar.
+    """
     centred = points - points.mean(axis=0)
     singular = np.linalg.svd(centred, compute_uv=False)
     return singular[-1] <= tol * max(singular[0], 1e-300)
@@ -38,6 +51,13 @@ def estimate_pose(target_points: np.ndarray, pixels: np.ndarray, camera: Pinhole
         The camera that sees them.
     planar : bool or None
         Whether the target is planar (IPPE first); None tests it (pass it when calling often).
+
+    Returns
+    -------
+    cMo : numpy.ndarray, shape (4, 4)
+        The pose.
+    error_px : float
+        The largest reprojection error (px).
     """
     import cv2
 

@@ -38,7 +38,20 @@ def _cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
 
 def line_intersection(p1: np.ndarray, p2: np.ndarray, p3: np.ndarray, p4: np.ndarray) -> np.ndarray:
     """Unit homogeneous intersection (3,) of the image lines (p1, p2) and (p3, p4) (pixels): the
-    vanishing point of two parallel 3D lines (third entry 0 when their images are parallel)."""
+    vanishing point of two parallel 3D lines (third entry 0 when their images are parallel).
+
+    Parameters
+    ----------
+    p1, p2 : numpy.ndarray, shape (2,)
+        Two pixels of the first line.
+    p3, p4 : numpy.ndarray, shape (2,)
+        Two pixels of the second line.
+
+    Returns
+    -------
+    numpy.ndarray, shape (3,)
+        The unit homogeneous intersection.
+    """
     h = [(float(p[0]), float(p[1]), 1.0) for p in (p1, p2, p3, p4)]
     point = _cross(_cross(h[0], h[1]), _cross(h[2], h[3]))
     norm = float(np.linalg.norm(point))
@@ -51,7 +64,22 @@ def line_intersection(p1: np.ndarray, p2: np.ndarray, p3: np.ndarray, p4: np.nda
 def rotation_from_vanishing_points(current: np.ndarray, desired: np.ndarray, scale: float = 1000.0) -> np.ndarray:
     r""":math:`\bar R = ARA^{-1}` (eq. 87-92) from four (or more) vanishing points, homogeneous (N, 3)
     pixels in the current and the desired image; ``scale`` (px) conditions the system. GeometryError
-    when three of them are collinear or :math:`\det\bar R_n` vanishes."""
+    when three of them are collinear or :math:`\det\bar R_n` vanishes.
+
+    Parameters
+    ----------
+    current : numpy.ndarray, shape (N, 3)
+        Homogeneous vanishing points now (pixels).
+    desired : numpy.ndarray, shape (N, 3)
+        The same at the goal.
+    scale : float, optional
+        Conditioning scale (px).
+
+    Returns
+    -------
+    numpy.ndarray, shape (3, 3)
+        :math:`\bar R`.
+    """
     cur, des = np.asarray(current, float), np.asarray(desired, float)
     if cur.shape != des.shape or cur.ndim != 2 or cur.shape[1] != 3 or len(cur) < 4 \
             or not (np.isfinite(cur).all() and np.isfinite(des).all()):
@@ -66,7 +94,20 @@ def rotation_from_vanishing_points(current: np.ndarray, desired: np.ndarray, sca
 
 
 def similar_quaternion(rbar: np.ndarray) -> tuple[float, np.ndarray]:
-    r"""``(q0_bar, qv_bar)`` of eq. 96 from :math:`\bar R` (module docstring for the sign)."""
+    r"""``(q0_bar, qv_bar)`` of eq. 96 from :math:`\bar R` (module docstring for the sign).
+
+    Parameters
+    ----------
+    rbar : numpy.ndarray, shape (3, 3)
+        :math:`\bar R`.
+
+    Returns
+    -------
+    q0_bar : float
+        Scalar part.
+    qv_bar : numpy.ndarray, shape (3,)
+        Vector part.
+    """
     rbar = np.asarray(rbar, float)
     trace = float(np.trace(rbar))
     q0 = 0.5 * np.sqrt(max(1.0 + trace, 0.0))
@@ -86,7 +127,22 @@ def similar_quaternion(rbar: np.ndarray) -> tuple[float, np.ndarray]:
 def projective_depth_ratios(current: np.ndarray, desired: np.ndarray, rbar: np.ndarray) -> np.ndarray:
     r""":math:`\alpha_i = z_i^*/z_i` of the coplanar points (pixels (N, 2), N >= 4) from the
     projective homography scaled by :math:`\bar R` (module docstring). GeometryError when the
-    points are degenerate or :math:`\alpha_i` are not all positive."""
+    points are degenerate or :math:`\alpha_i` are not all positive.
+
+    Parameters
+    ----------
+    current : numpy.ndarray, shape (N, 2)
+        Pixels now.
+    desired : numpy.ndarray, shape (N, 2)
+        Pixels at the goal.
+    rbar : numpy.ndarray, shape (3, 3)
+        :math:`\bar R`.
+
+    Returns
+    -------
+    numpy.ndarray, shape (N,)
+        :math:`\alpha_i`.
+    """
     cur, des = check_pairs(current, desired, minimum=4, what="the projective homography")
     ch, dh = (np.column_stack([p, np.ones(len(p))]) for p in (cur, des))
     g = collineation(ch, dh, hartley_normalization(ch), hartley_normalization(dh),
