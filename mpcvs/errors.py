@@ -29,13 +29,6 @@ class ConfigurationError(MpcvsError, ValueError):
 class ScenarioError(MpcvsError, ValueError):
     """A scenario file or table has a missing, mistyped or out-of-range field.
 
-    Attributes
-    ----------
-    field : str
-        Dotted path of the offending field, e.g. ``"camera.fx"``.
-    value : object
-        The value found there (``None`` when the field is missing).
-
     Parameters
     ----------
     field : str
@@ -46,6 +39,13 @@ class ScenarioError(MpcvsError, ValueError):
         What is wrong with it.
     source : str, optional
         The file or table it came from.
+
+    Attributes
+    ----------
+    field : str
+        Dotted path of the offending field, e.g. ``"camera.fx"``.
+    value : object
+        The value found there (``None`` when the field is missing).
     """
 
     def __init__(self, field: str, value: object, reason: str, source: str | None = None):

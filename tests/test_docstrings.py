@@ -93,6 +93,9 @@ def public_definitions(module_name: str) -> list[tuple[str, frozenset[str]]]:
             for attribute, value in vars(obj).items():
                 if attribute.startswith("_") or _inherits_its_docstring(obj, attribute, value):
                     continue
+                function = getattr(value, "__func__", value)
+                if not str(getattr(function, "__module__", None) or "mpcvs").startswith("mpcvs"):
+                    continue  # an alias of a library's function (NumpyOps.sin = numpy.sin): its docs
                 if isinstance(value, property):
                     found.append((f"{module_name}.{name}.{attribute}", PROPERTY_CODES))
                 elif isinstance(value, (staticmethod, classmethod)) or inspect.isfunction(value):
@@ -117,9 +120,14 @@ def docstring_errors(dotted: str, codes: frozenset[str]) -> list[str]:
     A class's constructor parameters may be documented in its Parameters or, the dataclass way,
     its Attributes section (a field is both); a protocol's ``*args, **kwargs`` need no entry.
     """
-    result = numpydoc_validate.validate(dotted)
-    errors = [(code, message) for code, message in result["errors"] if code in codes]
     obj = numpydoc_validate.Validator._load_obj(dotted)
+    if isinstance(obj, property) and not obj.__doc__:
+        return ["GL08 The object does not have a docstring"]  # numpydoc fails on a lambda's source
+    try:
+        result = numpydoc_validate.validate(dotted)
+    except Exception as exc:  # an object numpydoc cannot read is reported, not skipped
+        return [f"ERROR numpydoc could not validate it: {exc!r}"]
+    errors = [(code, message) for code, message in result["errors"] if code in codes]
     if inspect.isclass(obj) and any(code == "PR01" for code, _ in errors):
         validator = numpydoc_validate.Validator(numpydoc_validate.get_doc_object(obj))
         attributes = {name.strip() for a in validator.doc["Attributes"] for name in a.name.split(",")}
@@ -178,3 +186,14 @@ def test_validator_catches_a_bad_docstring():
 def test_public_definition_has_a_numpydoc_docstring(dotted, codes):
     errors = docstring_errors(dotted, codes)
     assert not errors, f"{dotted}:\n  " + "\n  ".join(errors)
+
+
+if __name__ == "__main__":  # python tests/test_docstrings.py: the failing definitions, pending ones too
+    failing = 0
+    for module in module_names():
+        for dotted, codes in public_definitions(module):
+            errors = docstring_errors(dotted, codes)
+            if errors:
+                failing += 1
+                print(f"{dotted}{' (pending)' if _pending(module) else ''}: {'; '.join(errors)}")
+    print(f"{failing} of {len(all_definitions())} public definitions fail ({len(DEFINITIONS)} checked now)")

@@ -92,7 +92,6 @@ def compare(scenarios: Sequence[Scenario], specs: Sequence[str], *, duration: fl
     controller is built once and reused across the scenarios (its solver is set up again only
     when the problem's structure changes).
 
-
     Parameters
     ----------
     scenarios : sequence of Scenario

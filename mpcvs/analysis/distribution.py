@@ -171,7 +171,6 @@ def _visible(scenario: Scenario, cMo: np.ndarray, margin: float) -> bool:
 def draw_sample(scenario: Scenario, distribution: SweepDistribution, seed: int, index: int) -> Sample:
     """Sample ``index`` of a sweep with ``seed`` (module docstring); the same for every call.
 
-
     Parameters
     ----------
     scenario : Scenario
@@ -183,15 +182,15 @@ def draw_sample(scenario: Scenario, distribution: SweepDistribution, seed: int, 
     index : int
         Index of the sample.
 
-    Raises
-    ------
-    ConfigurationError
-        Naming the distribution when ``max_tries`` draws all hid a feature.
-
     Returns
     -------
     Sample
         The sample.
+
+    Raises
+    ------
+    ConfigurationError
+        Naming the distribution when ``max_tries`` draws all hid a feature.
     """
     rng = np.random.default_rng(np.random.SeedSequence(seed, spawn_key=(index, 0)))
     noise_seed = int(np.random.SeedSequence(seed, spawn_key=(index, 1)).generate_state(1)[0])

@@ -62,7 +62,6 @@ def summarize(frame: Any, confidence: float = 0.95) -> Any:
     """One row per controller of a sweep table (:func:`~mpcvs.analysis.sweep.run_sweep`) or a
     comparison (:func:`~mpcvs.analysis.campaign.compare`), in the order the controllers appear.
 
-
     Parameters
     ----------
     frame : pandas.DataFrame
