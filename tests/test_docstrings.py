@@ -114,13 +114,28 @@ def checked_definitions() -> list[tuple[str, frozenset[str]]]:
             for item in public_definitions(module)]
 
 
+def _load(dotted: str) -> object:
+    """The object of a dotted name: the longest importable module prefix, then attributes (a
+    class's own ``__dict__`` entry, so that a property is the property object)."""
+    parts = dotted.split(".")
+    for cut in range(len(parts), 0, -1):
+        try:
+            obj = importlib.import_module(".".join(parts[:cut]))
+        except ImportError:
+            continue
+        for name in parts[cut:]:
+            obj = vars(obj)[name] if inspect.isclass(obj) and name in vars(obj) else getattr(obj, name)
+        return obj
+    raise ImportError(dotted)
+
+
 def docstring_errors(dotted: str, codes: frozenset[str]) -> list[str]:
     """The numpydoc errors of one definition among ``codes``, each as ``'CODE message'``.
 
     A class's constructor parameters may be documented in its Parameters or, the dataclass way,
     its Attributes section (a field is both); a protocol's ``*args, **kwargs`` need no entry.
     """
-    obj = numpydoc_validate.Validator._load_obj(dotted)
+    obj = _load(dotted)
     if isinstance(obj, property) and not obj.__doc__:
         return ["GL08 The object does not have a docstring"]  # numpydoc fails on a lambda's source
     try:
