@@ -29,6 +29,17 @@ class ConfigurationError(MpcvsError, ValueError):
 class ScenarioError(MpcvsError, ValueError):
     """A scenario file or table has a missing, mistyped or out-of-range field.
 
+    Parameters
+    ----------
+    field : str
+        Dotted path of the offending field.
+    value : object
+        The value found there.
+    reason : str
+        What is wrong with it.
+    source : str, optional
+        The file or table it came from.
+
     Attributes
     ----------
     field : str
