@@ -104,6 +104,10 @@ class ServoTask:
     rig : Rig
         What carries the camera (:mod:`mpcvs.rigs`): its control is the plant's, its Jacobian
         maps it to the camera twist, its model predicts (the free camera by default).
+    latency : float
+        The known image-to-command latency (s, >= 0): how much older than the current period a
+        measurement is when it arrives (the scenario's ``sensor.latency_frames`` frame periods);
+        the predictive controllers compensate it (:mod:`mpcvs.mpc.latency`).
     """
 
     camera: PinholeCamera
@@ -116,9 +120,13 @@ class ServoTask:
     features: Any = field(default_factory=lambda: _point_task())
     constraints: Constraints = field(default_factory=Constraints)
     rig: Any = field(default_factory=lambda: _free_camera())
+    latency: float = 0.0
 
     def __post_init__(self) -> None:
         check_period("task.dt", self.dt)
+        require(isinstance(self.latency, (int, float)) and not isinstance(self.latency, bool)
+                and math.isfinite(self.latency) and self.latency >= 0, "task.latency", self.latency,
+                "must be a finite number of seconds >= 0")
 
     @property
     def n_points(self) -> int:

@@ -10,7 +10,9 @@ A controller defined in the user's own module is named ``"package.module:ClassNa
 :class:`~mpcvs.controller.Controller` subclass or a factory returning one), with keywords after a
 second colon: ``"mylab.servo:MyLaw:gain=2"``. Feature sets are given to any controller that takes
 ``features=`` the same way: ``"ibvs-current:features=mylab.features:Centroid"`` (several joined
-by ``+``).
+by ``+``). Every controller takes ``latency_compensation=true|false``: the predictive ones
+propagate each observation over the task's latency before the solve (on by default when the
+scenario's sensor declares one), any other is wrapped in :class:`~mpcvs.mpc.latency.LatencyCompensated`.
 """
 
 from __future__ import annotations
@@ -27,6 +29,7 @@ from .features.stereo import StereoPoints
 from .laws import IBVS, PBVS, PartitionedIBVS, PotentialFieldIBVS, SwitchedLaw, TwoHalfDLaw
 from .laws.joint_space import JointSpaceLaw
 from .mpc import MpcWeights, Nmpc, QpMpc
+from .mpc.latency import with_latency_option
 from .mpc.models import JointSpaceModel
 from .validation import check_bool, check_number
 
@@ -108,8 +111,11 @@ def make_controller(spec: str) -> Controller:
     else:
         raise ConfigurationError(f"unknown controller {name!r}; available: {', '.join(sorted(CONTROLLERS))} "
                                  "(or 'package.module:Name')")
+    latency = kwargs.pop("latency_compensation", None)  # any controller (mpcvs.mpc.latency)
     try:
-        controller = factory(name=name if not kwargs else spec, **kwargs)
+        controller = factory(name=name if not kwargs and latency is None else spec, **kwargs)
+        if latency is not None:
+            controller = with_latency_option(controller, latency)
     except (TypeError, ConfigurationError) as exc:
         raise ConfigurationError(f"controller spec {spec!r}: {exc}") from None
     except Exception as exc:  # a constructor (the user's, say) that fails: named, without a traceback

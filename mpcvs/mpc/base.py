@@ -23,6 +23,7 @@ from ..controller import Command, Controller, Observation, ServoTask, Status, re
 from ..features.task import as_task
 from ..laws.ibvs import IBVS
 from ..validation import check_choice, check_integer, check_number, check_string
+from .latency import compensator_for
 from .models import ObservationPacker, PredictionModel, task_vector
 from .ocp import Extension, PredictiveProblem, ProblemStructure
 from .weights import MpcWeights
@@ -135,6 +136,9 @@ class PredictiveController(Controller):
         self.name = name
         self.problem: PredictiveProblem | None = None
         self._plan: np.ndarray | None = None
+        #: Propagate each observation over the task's latency before the solve (mpcvs.mpc.latency):
+        #: True, False, or None (on when the task declares a latency).
+        self.latency_compensation: bool | None = None
 
     # -- set-up ---------------------------------------------------------------------------
     def serves(self, rig: Any) -> str:
@@ -162,6 +166,8 @@ class PredictiveController(Controller):
         self._bound = task.control.bound
         self._change = task.control.rate
         self._plan = self._plan_before = None
+        self.latency_compensator = compensator_for(self._structure.model, task, self.latency_compensation,
+                                                   self.backend)
         self._setup(task)
         # what the solver reads (the NMPC's initial guess may read more: it copes without); the pose
         # must be usable only when the features servo on it (the global model carries it along)
@@ -234,6 +240,8 @@ class PredictiveController(Controller):
 
     def step(self, observation: Observation) -> Command:
         self._plan_before = self._plan
+        if self.latency_compensator is not None:  # where the camera will be when this command acts
+            observation = self.latency_compensator.advance(observation)
         observation, predicted = self.predict_lost(observation)
         problem = _unusable(observation, self._needs, self._structure.model.n_joints > 0)
         if problem:
@@ -284,5 +292,6 @@ class PredictiveController(Controller):
                 "features": None if self.features is None else self.features.settings(),
                 "extensions": [f"{getattr(e, '__module__', '?')}:{getattr(e, '__qualname__', type(e).__name__)}"
                                for e in self.extensions],
-                "weights": {k: v for k, v in vars(self.weights).items()}, "backend": self.backend}
+                "weights": {k: v for k, v in vars(self.weights).items()}, "backend": self.backend,
+                "latency_compensation": self.latency_compensation}
 

@@ -149,7 +149,9 @@ def simulate(scenario: Scenario, controller: Controller, *, duration: float | No
     if video is not None and getattr(sensor, "source", None) is None:
         raise ConfigurationError(f"video = {video!r}: needs rendered frames (sensor.kind = 'image')")
     last_frame = None
-    servo = scenario_servo(scenario, controller, streams, truth=sensor, deadline=deadline)
+    # the oracles read the truth of the delivered measurement's capture (delayed sensors)
+    servo = scenario_servo(scenario, controller, streams, truth=getattr(sensor, "captured", sensor),
+                           deadline=deadline)
     task, needs = servo.task, servo.needs
     estimators = {**servo.depth.settings(), **servo.pose.settings(), "pose_estimated": "pose" in needs}
 

@@ -391,7 +391,8 @@ class Scenario:
                          desired_depths=desired_points[:, 2] * factors,
                          cdMo=self.desired_pose.copy(), target_points=self.target_points.copy(),
                          dt=self.simulation.dt, control=self._control_space(),
-                         features=Task(self.features), constraints=self.constraints, rig=self.rig)
+                         features=Task(self.features), constraints=self.constraints, rig=self.rig,
+                         latency=self.sensor.timing.latency_frames * self.sensor.timing.period(self.simulation.dt))
 
     def _control_space(self) -> ControlSpace:
         return self.rig.control_space(self.constraints, self.simulation.dt)

@@ -9,8 +9,9 @@ at the true pose, :mod:`mpcvs.world.render`, read by a detector or tracker,
 object with ``observe(wMc, wMo)`` and the attributes of :class:`mpcvs.sim.sensor.CameraSensor`)
 observes every control period (the run record and the stopping rules use it), while the
 measurement the controller gets is the latest one the camera delivered: ``measured`` (N, 2, NaN
-where missing), ``visible`` (N,), ``confidence`` (N,) and ``timestamp`` (its capture time, NaN
-before the first). The texture is made from the target model: an AprilTag 36h11 whose black
+where missing), ``visible`` (N,), ``confidence`` (N,), ``timestamp`` (its capture time, NaN
+before the first) and ``captured`` (the true depths and pose at that time, for the oracle
+estimators: a delayed measurement goes with the truth of its capture, not of now). The texture is made from the target model: an AprilTag 36h11 whose black
 square's corners are the four target points (``detector = "apriltag"`` or ``"klt"``), or black dots
 centred on the target points (``"dots"``).
 """
@@ -32,7 +33,7 @@ from .render import Imaging, Renderer, Texture, apriltag_texture, dots_texture
 from .timing import CameraTiming, FrameClock
 from .trackers import DotTracker, KltTracker
 
-__all__ = ["SensorSettings", "MeasuredSensor", "ImageSource", "SENSOR_KINDS", "DETECTORS", "target_texture"]
+__all__ = ["SensorSettings", "MeasuredSensor", "CapturedTruth", "ImageSource", "SENSOR_KINDS", "DETECTORS", "target_texture"]
 
 SENSOR_KINDS = ("ideal", "image")
 DETECTORS = ("apriltag", "dots", "klt")
@@ -158,6 +159,16 @@ class Truth(Protocol):  # what MeasuredSensor needs of the truth sensor (mpcvs.s
     def observe(self, wMc: np.ndarray, wMo: np.ndarray) -> None: ...
 
 
+@dataclass
+class CapturedTruth:
+    """The truth when the delivered measurement was captured (:class:`~mpcvs.measurement.Truth`):
+    what the oracle estimators read, so that an oracle's depths and pose belong to the pixels they
+    go with (NaN before the first measurement)."""
+
+    depths: np.ndarray
+    cMo: np.ndarray
+
+
 class MeasuredSensor:
     """The truth every control period, the camera's measurement when it arrives (module docstring).
 
@@ -186,6 +197,7 @@ class MeasuredSensor:
         self.visible = np.zeros(n, dtype=bool)
         self.confidence = np.zeros(n)
         self.timestamp = math.nan
+        self.captured = CapturedTruth(np.full(n, np.nan), np.full((4, 4), np.nan))
         self._ticks = 0
 
     # the truth, for the run record and the stopping rules
@@ -217,11 +229,12 @@ class MeasuredSensor:
                 payload = (truth.measured.copy(), truth.visible.copy(), truth.visible.astype(float))
             else:
                 payload = self.source.measure(truth.cMo)
-            self.clock.push(t, payload)
+            self.clock.push(t, (*payload, truth.depths.copy(), truth.cMo.copy()))
         delivered = self.clock.deliver(t)
         if delivered is None:
             return
-        self.timestamp, (pixels, visible, confidence) = delivered
+        self.timestamp, (pixels, visible, confidence, depths, cMo) = delivered
         self.measured[:] = pixels
         self.visible = visible
         self.confidence[:] = confidence
+        self.captured.depths, self.captured.cMo = depths, cMo
