@@ -12,6 +12,7 @@ import pytest
 from mpcvs.controller import Observation
 from mpcvs.errors import ConfigurationError
 from mpcvs.geometry import se3_exp, transform_points
+from mpcvs.analysis.images import oscillation
 from mpcvs.mpc.latency import LatencyCompensated, LatencyCompensator, delay_steps
 from mpcvs.mpc.models import GlobalModel
 from mpcvs.registry import make_controller
@@ -24,23 +25,6 @@ SCENARIO = Path(__file__).resolve().parents[1] / "problems" / "latency-3-frames.
 @pytest.fixture(scope="module")
 def scenario():
     return load_scenario(SCENARIO)
-
-
-def error_sign_changes(run, floor: float = 1.0) -> int:
-    """The most sign changes of one pixel-error coordinate along the run, counting only samples
-    farther than ``floor`` px from the goal (a path crossing the goal once is not an oscillation)."""
-    e = (run.pixels[: len(run)] - np.asarray(run.meta["desired_pixels"])).reshape(len(run), -1)
-    most = 0
-    for coordinate in e.T:
-        s = np.sign(coordinate[np.abs(coordinate) > floor])
-        most = max(most, int((s[1:] != s[:-1]).sum()))
-    return most
-
-
-def rebound(run) -> float:
-    """The largest rise (px) of the pixel error above its smallest value so far."""
-    e = run.pixel_error[: len(run)]
-    return float(np.max(e - np.minimum.accumulate(e)))
 
 
 def recording(controller, compensator_of):
@@ -98,13 +82,13 @@ def test_three_frames_of_latency_compensated_nmpc_converges_where_ibvs_oscillate
                          "ibvs-current:gain=8,latency_compensation=true")}
     start = runs["ibvs-current:gain=8"].pixel_error[0]
     for spec in ("ibvs-current:gain=8", "nmpc-rti:gain=8,latency_compensation=false"):
-        assert error_sign_changes(runs[spec]) >= 3, spec
-        assert rebound(runs[spec]) > 0.2 * start, spec
+        changes, rebound = oscillation(runs[spec])
+        assert changes >= 3 and rebound > 0.2 * start, (spec, changes, rebound)
     for spec in ("nmpc-rti:gain=8", "ibvs-current:gain=8,latency_compensation=true"):
         run = runs[spec]
         assert run.meta["outcome"] == "converged", spec
-        assert error_sign_changes(run) <= 1, spec  # one crossing: the rotation's path, not an oscillation
-        assert rebound(run) < 0.05, spec
+        changes, rebound = oscillation(run)
+        assert changes <= 1 and rebound < 0.05, (spec, changes, rebound)  # one crossing: the rotation's path
     assert runs["nmpc-rti:gain=8"].meta["settings"]["latency_compensation"] is None  # on by default
     assert len(runs["nmpc-rti:gain=8"]) < len(runs["ibvs-current:gain=8"])
 
