@@ -2,8 +2,8 @@ r"""Campaigns from images: success from rendered frames against ideal points, de
 told apart, and the oscillation of a delayed loop.
 
 *Outcome of a run from images* (:func:`image_outcome`): ``"success"`` when the run is a success
-(:func:`~mpcvs.analysis.campaign.is_success`); ``"detector_failed"`` when it is not and the
-detector missed a feature that was in the image (its true pixel at least :data:`MISSED_MARGIN_PX`
+(:func:`~mpcvs.analysis.campaign.is_success`); ``"detector_failed"`` when it is not, the sensor
+rendered frames (``[sensor] kind = "image"``) and the detector missed a feature that was in the image (its true pixel at least :data:`MISSED_MARGIN_PX`
 inside the border) in one of the last :data:`LAST_STEPS` steps or in at least a fifth of the
 steps: the controller was left without a measurement, which says nothing about the law; else the
 run's own outcome (``left_image``, ``time_limit`` ...).
@@ -54,7 +54,8 @@ def image_outcome(run: Run) -> str:
     if run_row(run)["success"]:
         return "success"
     missed = _missed(run)
-    if "sensor" in run.meta and len(missed) and (missed[-LAST_STEPS:].any() or missed.mean() >= 0.2):
+    from_images = run.meta.get("sensor", {}).get("kind") == "image"
+    if from_images and len(missed) and (missed[-LAST_STEPS:].any() or missed.mean() >= 0.2):
         return "detector_failed"
     return str(run.meta["outcome"])
 
