@@ -18,6 +18,7 @@ from mpcvs.mpc.models import GlobalModel
 from mpcvs.registry import make_controller
 from mpcvs.sim.harness import simulate
 from mpcvs.sim.loader import load_scenario
+from mpcvs.world.timing import CameraTiming
 
 SCENARIO = Path(__file__).resolve().parents[1] / "problems" / "latency-3-frames.toml"
 
@@ -93,6 +94,32 @@ def test_three_frames_of_latency_compensated_nmpc_converges_where_ibvs_oscillate
     assert len(runs["nmpc-rti:gain=8"]) < len(runs["ibvs-current:gain=8"])
 
 
+def test_on_an_arm_the_image_is_delayed_not_the_encoders():
+    """The planar 2R arm of seed 002 with 2 frames of latency: the rollout starts from the joints
+    read at the capture and the controller gets the current ones; its pixels are the plant's to
+    1e-9 px."""
+    scenario = load_scenario(SCENARIO.parent / "planar-2r-seed002.toml")
+    timing = CameraTiming(frame_rate=1 / scenario.simulation.dt, latency_frames=2)
+    scenario = replace(scenario, sensor=replace(scenario.sensor, timing=timing), simulation=replace(
+        scenario.simulation, duration=2.0))
+    controller = make_controller("nmpc-rti")
+    joints: list[np.ndarray] = []
+    step = controller.step
+
+    def recorded(observation):
+        command = step(observation)
+        joints.append(np.array(observation.joints))
+        return command
+
+    controller.step = recorded
+    controller, seen = recording(controller, lambda c: c.latency_compensator)
+    run = simulate(scenario, controller, stall_detection=False)
+    assert len(seen) > 20
+    for k in range(2, len(seen)):
+        np.testing.assert_allclose(seen[k][0], run.pixels[k], rtol=0, atol=1e-9, err_msg=f"step {k}")
+        np.testing.assert_array_equal(joints[k], run.joints[k])
+
+
 def test_rollout_against_the_se3_exponential(scenario):
     """The compensator's rollout of the global model: the points moved by the inverse of the
     camera motion exp(u_1 dt) ... exp(u_d dt) (numpy), projected with the intrinsics."""
@@ -112,7 +139,7 @@ def test_rollout_against_the_se3_exponential(scenario):
     moved = transform_points(np.linalg.inv(motion), points)
     np.testing.assert_allclose(out.points, moved, atol=1e-12)
     np.testing.assert_allclose(out.pixels, task.camera.project(moved), atol=1e-9)
-    np.testing.assert_allclose(out.wMc, wMc @ motion, atol=1e-12)
+    np.testing.assert_array_equal(out.wMc, wMc)  # the odometry is not delayed: the current reading
     np.testing.assert_allclose(out.previous_control, controls[1])
     assert out.visible.all()
 

@@ -12,8 +12,10 @@ propagates the measured state through the controller's own prediction model
 .. math::
     x_{k} = f(\dots f(f(x_{k-d}, u_{k-d}), u_{k-d+1}) \dots, u_{k-1}),
 
-and hands the controller the observation of :math:`x_k` -- pixels, depths, points, pose, camera
-pose, joints -- as if it had been measured now: the delayed controls are states of the prediction
+and hands the controller the image part of the observation of :math:`x_k` -- pixels, depths, points,
+pose -- as if it had been measured now; the robot's readings (odometry, joint encoders) are not
+delayed: the rollout starts from those of the capture time (kept for :math:`d` periods) and the
+controller gets the current ones. The delayed controls are states of the prediction
 (the Smith-predictor idea, O. J. M. Smith, "Closer control of loops with dead time", Chem. Eng.
 Prog. 53, 1957; for visual servoing with a delay, e.g. Gangloff and de Mathelin, "Visual servoing
 of a 6-DOF manipulator for unknown 3-D profile following", IEEE T-RA 18(4), 2002). The rollout
@@ -30,6 +32,7 @@ with the global model over the task's rig.
 
 from __future__ import annotations
 
+from collections import deque
 from dataclasses import replace
 from typing import Any
 
@@ -40,35 +43,21 @@ from ..camera import normalized_to_pixel
 from ..compiled import Backend, compiled
 from ..controller import Command, Controller, Observation, ServoTask, require
 from ..features.points import stack_points
-from ..geometry import pose_inverse
-from .models import OBSERVATION_FIELDS, GlobalModel, ModelSymbols, ObservationPacker, PredictionModel, task_vector
+from .models import GlobalModel, ModelSymbols, ObservationPacker, PredictionModel, task_vector
 
 __all__ = ["LatencyCompensator", "LatencyCompensated", "latency_function", "delay_steps", "with_latency_option"]
-
-#: The fields the rollout rewrites (the others pass through).
-ADVANCED_FIELDS = ("pixels", "depths", "points", "cMo", "wMc", "previous_control", "joints")
-
 
 def delay_steps(task: ServoTask) -> int:
     """The task's latency in whole control periods, :math:`\\mathrm{round}(\\text{latency}/\\Delta t)`."""
     return int(round(getattr(task, "latency", 0.0) / task.dt))
 
 
-def _camera_pose(model: PredictionModel, x: ca.SX, theta: ca.SX, sym: ModelSymbols) -> ca.SX:
-    """The world pose of the camera in the predicted state ``x``."""
-    rig = getattr(model, "rig", None)
-    if rig is None:  # the local model: its position propagated, the orientation held (its assumption)
-        return ca.vertcat(ca.horzcat(sym.wMc[:3, :3], model.position(x, theta, sym)), sym.wMc[3, :])
-    if rig.n_joints == 0:  # the free camera predicts in the current camera frame: wMc c0Mck
-        return sym.wMc @ pose_inverse(rig.model_motion(x, theta[: rig.state_dimension]))
-    return rig.camera_pose(x)
-
-
 def latency_function(model: PredictionModel, n_points: int, n_controls: int, n_joints: int,
                      delay: int) -> ca.Function:
-    """``(observation, task, pending (n_controls x delay)) -> advanced``: the observation vector
-    (:attr:`ModelSymbols.observation`) of the state the model reaches from the observed one under
-    the pending controls, oldest first (module docstring)."""
+    """``(observation, task, pending (n_controls x delay)) -> advanced``: the image part of the
+    observation -- pixels (2N), depths (N), points (3N, point by point) and pose (16, column by
+    column) -- in the state the model reaches from the observed one (its robot readings those of
+    the capture time) under the pending controls, oldest first (module docstring)."""
     sym = ModelSymbols.create(n_points, n_controls, n_joints)
     pending = ca.SX.sym("pending", n_controls, delay)
     x, theta = model.initial(sym)
@@ -78,16 +67,9 @@ def latency_function(model: PredictionModel, n_points: int, n_controls: int, n_j
     view = model.view(x, theta, sym)
     pu, pv = normalized_to_pixel(view.x, view.y, sym.intrinsics_tuple)
     z = view.z
-    values = {
-        "pixels": stack_points(pu, pv),
-        "depths": z,
-        "points": ca.vec(ca.vertcat((view.x * z).T, (view.y * z).T, z.T)),
-        "cMo": ca.vec(view.cMo) if getattr(model, "predicts_pose", False) else ca.vec(sym.cMo),
-        "wMc": ca.vec(_camera_pose(model, x, theta, sym)),
-        "previous_control": pending[:, delay - 1] if delay else sym.previous_control,
-        "joints": x[:n_joints] if n_joints else sym.joints,
-    }
-    out = ca.vertcat(*[values[f] for f in OBSERVATION_FIELDS])
+    points = ca.vec(ca.vertcat((view.x * z).T, (view.y * z).T, z.T))
+    pose = ca.vec(view.cMo) if getattr(model, "predicts_pose", False) else ca.vec(sym.cMo)
+    out = ca.vertcat(stack_points(pu, pv), z, points, pose)
     return ca.Function("latency_rollout", [sym.observation, sym.task, pending], [out],
                        ["observation", "task", "pending"], ["advanced"])
 
@@ -117,39 +99,37 @@ class LatencyCompensator:
         self._f = compiled(latency_function, model, n, nu, n_joints, delay, backend=backend)
         self._f.set("task", task_vector(task))
         self._pack = ObservationPacker(n, nu, n_joints)
-        self._layout = ModelSymbols.create(n, nu, n_joints).layout(OBSERVATION_FIELDS)
         self._n, self._nu = n, nu
         self.pending = np.zeros((nu, delay))  # u_{k-d} ... u_{k-1}, columns oldest first
+        self._readings: deque[tuple[np.ndarray, np.ndarray | None]] = deque(maxlen=delay + 1)
         self.predicted: Observation | None = None
 
     def reset(self) -> None:
-        """Forget the pending controls (the plant starts at rest)."""
+        """Forget the pending controls and the readings (the plant starts at rest)."""
         self.pending[:] = 0.0
+        self._readings.clear()
         self.predicted = None
 
     def advance(self, observation: Observation) -> Observation:
-        """Record ``observation.previous_control`` as the newest pending control and return the
-        observation propagated over the pending controls (a new object; ``visible`` unchanged)."""
+        """Record ``observation.previous_control`` as the newest pending control and the robot's
+        readings (``wMc``, ``joints``: current, not delayed), and return the observation whose
+        image part (pixels, depths, points, pose) is propagated from the capture time -- the model
+        started at the readings of ``delay`` periods ago -- over the pending controls (a new object;
+        ``visible`` and the readings unchanged)."""
         applied = np.asarray(observation.previous_control, dtype=float)
         self.pending[:, :-1] = self.pending[:, 1:]
         self.pending[:, -1] = applied if np.isfinite(applied).all() else 0.0
+        joints = None if observation.joints is None else np.array(observation.joints, dtype=float)
+        self._readings.append((np.array(observation.wMc, dtype=float), joints))
+        wMc, joints = self._readings[0]  # at the capture (the oldest kept, until d periods have passed)
         f = self._f
-        f.input("observation")[:] = self._pack(observation)
+        f.input("observation")[:] = self._pack(replace(observation, wMc=wMc, joints=joints))
         f.input("pending")[:] = self.pending.ravel(order="F")
         f.evaluate()
-        out, where = f.output("advanced"), self._layout
-        n = self._n
-        fields: dict[str, Any] = {
-            "pixels": out[where["pixels"]].reshape(n, 2).copy(),
-            "depths": out[where["depths"]].copy(),
-            "points": out[where["points"]].reshape(n, 3).copy(),
-            "cMo": out[where["cMo"]].reshape(4, 4, order="F").copy(),
-            "wMc": out[where["wMc"]].reshape(4, 4, order="F").copy(),
-            "previous_control": out[where["previous_control"]].copy(),
-        }
-        if observation.joints is not None:
-            fields["joints"] = out[where["joints"]].copy()
-        self.predicted = replace(observation, **fields)
+        out, n = f.output("advanced"), self._n
+        self.predicted = replace(observation, pixels=out[: 2 * n].reshape(n, 2).copy(), depths=out[2 * n: 3 * n].copy(),
+                                 points=out[3 * n: 6 * n].reshape(n, 3).copy(),
+                                 cMo=out[6 * n: 6 * n + 16].reshape(4, 4, order="F").copy())
         return self.predicted
 
     def settings(self) -> dict[str, Any]:
