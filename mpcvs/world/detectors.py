@@ -114,51 +114,56 @@ def refine_quad(image: np.ndarray, quad: np.ndarray, *, samples: int = 16, reach
     """
     quad = np.asarray(quad, dtype=float).reshape(4, 2)
     sides = quad[NEXT] - quad
-    lengths = np.linalg.norm(sides, axis=1)
-    if lengths.min() < 4.0:
+    lengths = np.sqrt((sides * sides).sum(axis=1))
+    shortest = lengths.min()
+    if shortest < 4.0:
         return quad
-    reach = min(6.0, 0.7 * lengths.min() / 8.0) if reach is None else reach
-    tangent = sides / lengths[:, None]
-    centre = quad.mean(axis=0)
-    normal = np.column_stack([tangent[:, 1], -tangent[:, 0]])
-    outward = np.sign(np.einsum("ij,ij->i", normal, quad - centre))
-    normal *= outward[:, None]
+    reach = min(6.0, 0.7 * shortest / 8.0) if reach is None else reach
+    normal = np.column_stack([sides[:, 1], -sides[:, 0]]) / lengths[:, None]
+    outward = ((normal * (quad - quad.mean(axis=0))).sum(axis=1) < 0)
+    normal[outward] *= -1.0
     s = np.linspace(0.15, 0.85, samples) if samples != EDGE_SAMPLES.size else EDGE_SAMPLES
     offsets = np.arange(-reach, reach + 1e-9, 0.5)
     base = quad[:, None, :] + s[None, :, None] * sides[:, None, :]  # (4, M, 2)
     grid = base[:, :, None, :] + offsets[None, None, :, None] * normal[:, None, None, :]  # (4, M, S, 2)
     h, w = image.shape[:2]
-    lo = np.clip(np.floor(grid.reshape(-1, 2).min(axis=0)) - 1, 0, [w - 1, h - 1]).astype(int)
-    hi = np.clip(np.ceil(grid.reshape(-1, 2).max(axis=0)) + 2, 1, [w, h]).astype(int)
-    patch = image[lo[1]:hi[1], lo[0]:hi[0]].astype(np.float32)  # only the pixels the profiles need
-    flat = (grid.reshape(-1, 1, 2) - lo).astype(np.float32)
-    values = cv2.remap(patch, flat[..., 0], flat[..., 1], cv2.INTER_LINEAR,
-                       borderMode=cv2.BORDER_REPLICATE).reshape(grid.shape[:3])
-    dark, bright = values.min(axis=2, keepdims=True), values.max(axis=2, keepdims=True)
-    above = values >= (dark + bright) / 2.0
-    first = np.argmax(above, axis=2)  # the first sample (from inside) at or above the middle
-    ok = (first > 0) & (above.any(axis=2)) & ((bright - dark)[..., 0] > 10.0)
-    j = np.clip(first, 1, len(offsets) - 1)
-    v0 = np.take_along_axis(values, (j - 1)[..., None], 2)[..., 0]
-    v1 = np.take_along_axis(values, j[..., None], 2)[..., 0]
-    mid = (dark + bright)[..., 0] / 2.0
-    frac = np.where(v1 > v0, (mid - v0) / np.where(v1 > v0, v1 - v0, 1.0), 0.5)
-    d = offsets[j - 1] + 0.5 * frac
-    points = base + d[..., None] * normal[:, None, :]
-    weight = ok.astype(float)
+    x0 = min(max(int(quad[:, 0].min() - reach) - 2, 0), w - 1)
+    y0 = min(max(int(quad[:, 1].min() - reach) - 2, 0), h - 1)
+    x1 = max(min(int(quad[:, 0].max() + reach) + 3, w), x0 + 1)
+    y1 = max(min(int(quad[:, 1].max() + reach) + 3, h), y0 + 1)
+    patch = image[y0:y1, x0:x1].astype(np.float32)
+    flat = grid.reshape(-1, 1, 2).astype(np.float32)
+    flat -= np.float32([x0, y0])
+    values = cv2.remap(patch, flat[..., 0], flat[..., 1], cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)
+    n_off = len(offsets)
+    values = values.reshape(-1, n_off)  # one row per normal
+    dark, bright = values.min(axis=1), values.max(axis=1)
+    mid = (dark + bright) * 0.5
+    first = np.argmax(values >= mid[:, None], axis=1)  # the first sample (from inside) at or above the middle
+    ok = (first > 0) & (bright - dark > 10.0)
+    j = np.maximum(first, 1)
+    rows = np.arange(len(j)) * n_off + j
+    v1 = values.ravel()[rows]
+    v0 = values.ravel()[rows - 1]
+    step = np.where(ok, v1 - v0, 1.0)
+    d = offsets[j - 1] + 0.5 * np.where(ok, (mid - v0) / step, 0.5)
+    points = base + d.reshape(4, -1, 1) * normal[:, None, :]
+    weight = ok.reshape(4, -1).astype(float)
     count = weight.sum(axis=1)
     if count.min() < 4:
         return quad
-    mean = np.einsum("im,imk->ik", weight, points) / count[:, None]
+    mean = (weight[..., None] * points).sum(axis=1) / count[:, None]
     q = (points - mean[:, None, :]) * np.sqrt(weight)[..., None]
-    sxx, sxy, syy = (q[..., 0] ** 2).sum(axis=1), (q[..., 0] * q[..., 1]).sum(axis=1), (q[..., 1] ** 2).sum(axis=1)
-    angle = 0.5 * np.arctan2(2.0 * sxy, sxx - syy)  # each side's direction (the larger eigenvector)
-    lines = np.column_stack([-np.sin(angle), np.cos(angle), np.zeros(4)])  # total least squares
-    lines[:, 2] = -np.einsum("ik,ik->i", lines[:, :2], mean)
-    c = np.cross(lines[PREVIOUS], lines)  # corner i is on sides i - 1 and i
-    if np.abs(c[:, 2]).min() < 1e-12:
+    qx, qy = q[..., 0], q[..., 1]
+    angle = 0.5 * np.arctan2(2.0 * (qx * qy).sum(axis=1), (qx * qx).sum(axis=1) - (qy * qy).sum(axis=1))
+    a, b = -np.sin(angle), np.cos(angle)
+    c = -(a * mean[:, 0] + b * mean[:, 1])
+    # corner i is on sides i - 1 and i: the cross product of the two lines
+    ap, bp, cp = a[PREVIOUS], b[PREVIOUS], c[PREVIOUS]
+    cz = ap * b - bp * a
+    if np.abs(cz).min() < 1e-12:
         return quad
-    corners = c[:, :2] / c[:, 2:]
+    corners = np.column_stack([(bp * c - cp * b) / cz, (cp * a - ap * c) / cz])
     if np.abs(corners - quad).max() > reach:  # the fit went astray
         return quad
     return corners
