@@ -16,9 +16,8 @@ and hands the controller the image part of the observation of :math:`x_k` -- pix
 pose -- as if it had been measured now; the robot's readings (odometry, joint encoders) are not
 delayed: the rollout starts from those of the capture time (kept for :math:`d` periods) and the
 controller gets the current ones. The delayed controls are states of the prediction
-(the Smith-predictor idea, O. J. M. Smith, "Closer control of loops with dead time", Chem. Eng.
-Prog. 53, 1957; for visual servoing with a delay, e.g. Gangloff and de Mathelin, "Visual servoing
-of a 6-DOF manipulator for unknown 3-D profile following", IEEE T-RA 18(4), 2002). The rollout
+(the Smith-predictor idea: O. J. M. Smith, "Closer control of loops with dead time", Chem. Eng.
+Prog. 53, 1957). The rollout
 is one CasADi Function per structure, built at reset (:func:`latency_function`).
 
 The delay is the latency the task declares, a whole number of control periods; a frame rate below
@@ -46,6 +45,7 @@ from ..features.points import stack_points
 from .models import GlobalModel, ModelSymbols, ObservationPacker, PredictionModel, task_vector
 
 __all__ = ["LatencyCompensator", "LatencyCompensated", "latency_function", "delay_steps", "with_latency_option"]
+
 
 def delay_steps(task: ServoTask) -> int:
     """The task's latency in whole control periods, :math:`\\mathrm{round}(\\text{latency}/\\Delta t)`."""
@@ -88,7 +88,8 @@ class LatencyCompensator:
         How the rollout Function is evaluated (:func:`~mpcvs.compiled.compiled`).
 
     :meth:`advance` must be called once per control period (it records the control applied over
-    the last one); ``predicted`` is the last observation it made.
+    the last one); ``predicted`` is the last observation it made. A controller builds a fresh one
+    at each reset (the plant starts at rest: no pending control).
     """
 
     def __init__(self, model: PredictionModel, task: ServoTask, delay: int, backend: Backend = "auto"):
@@ -99,16 +100,10 @@ class LatencyCompensator:
         self._f = compiled(latency_function, model, n, nu, n_joints, delay, backend=backend)
         self._f.set("task", task_vector(task))
         self._pack = ObservationPacker(n, nu, n_joints)
-        self._n, self._nu = n, nu
+        self._n = n
         self.pending = np.zeros((nu, delay))  # u_{k-d} ... u_{k-1}, columns oldest first
         self._readings: deque[tuple[np.ndarray, np.ndarray | None]] = deque(maxlen=delay + 1)
         self.predicted: Observation | None = None
-
-    def reset(self) -> None:
-        """Forget the pending controls and the readings (the plant starts at rest)."""
-        self.pending[:] = 0.0
-        self._readings.clear()
-        self.predicted = None
 
     def advance(self, observation: Observation) -> Observation:
         """Record ``observation.previous_control`` as the newest pending control and the robot's
