@@ -229,3 +229,17 @@ def test_image_file_texture(tmp_path) -> None:
     assert abs(edge[0] + 1.0 - 320.0) <= 1.0
     with pytest.raises(ConfigurationError, match="texture.path"):
         image_texture(tmp_path / "missing.png", 0.3)
+
+
+@pytest.mark.parametrize("background", [0.02, 0.5])
+def test_shot_noise_has_the_poisson_mean_and_variance(background: float) -> None:
+    """A frame of the background alone (the tag behind the camera), 1000 electrons from white:
+    19.6 electrons (drawn from the Poisson law) and 502 (its normal approximation) give grey levels of
+    mean gain * e and variance gain^2 * e plus the rounding's 1/12, within 2 %."""
+    imaging = Imaging(background=background, shot_noise=True)
+    renderer = Renderer(CAMERA, [apriltag_texture(0.1)], imaging, {"shot": np.random.default_rng(4),
+                                                                   "read": np.random.default_rng(5)})
+    frame = renderer.render(pose([0.0, 0.0, -0.5])).astype(float)
+    mean_electrons = imaging.exposure * round(255 * background) / 255  # the background is an 8-bit level
+    assert frame.mean() == pytest.approx(imaging.gain * mean_electrons, rel=0.02)
+    assert frame.var() == pytest.approx(imaging.gain ** 2 * mean_electrons + 1 / 12, rel=0.02)

@@ -24,7 +24,10 @@ image); parts outside the image are cut off by the warp.
 **Photometry.** A scene point of reflectance :math:`\rho \in [0, 1]` (texture grey level / 255,
 or ``background``) collects :math:`\bar e = \text{exposure}\cdot\rho` electrons; the optics blur the
 electron image with a Gaussian of ``blur_sigma`` pixels; the sensor counts :math:`e \sim
-\text{Poisson}(\bar e)` (shot noise, when ``shot_noise``) plus :math:`\mathcal N(0,
+\text{Poisson}(\bar e)` (shot noise, when ``shot_noise``; drawn exactly below
+:data:`SHOT_GAUSSIAN_FROM` electrons and as its normal approximation :math:`\mathcal N(\bar e,
+\bar e)` above, where the Poisson law's skewness :math:`\bar e^{-1/2}` is below 0.14: the same mean
+and variance at a third of the cost of a frame of Poisson draws) plus :math:`\mathcal N(0,
 \text{read\_noise}^2)` (read noise, electrons); the output is
 :math:`\mathrm{DN} = \mathrm{clip}(\mathrm{round}(\text{gain}\cdot e), 0, 255)` as ``uint8``. Each
 noise source draws from its own generator (:data:`RENDER_STREAMS`).
@@ -49,6 +52,9 @@ __all__ = ["Texture", "Imaging", "Renderer", "apriltag_texture", "dots_texture",
 
 #: The renderer's noise sources, each with its own generator.
 RENDER_STREAMS = ("shot", "read")
+#: Shot noise is drawn from the Poisson law below this many electrons, from its normal
+#: approximation above (module docstring).
+SHOT_GAUSSIAN_FROM = 50.0
 #: The 36h11 family's marker is 8 x 8 cells (6 x 6 data bits and a one-cell black border).
 APRILTAG_CELLS = 8
 
@@ -298,6 +304,19 @@ def _pyramid_level(warp: np.ndarray, texture: Texture) -> int:
     return int(np.clip(np.floor(-np.log2(stretch)), 0, len(texture.levels) - 1))
 
 
+def shot_noise(electrons: np.ndarray, rng: np.random.Generator) -> np.ndarray:
+    r"""Electron counts :math:`e \sim \text{Poisson}(\bar e)` for the mean counts ``electrons``
+    (float32): exact below :data:`SHOT_GAUSSIAN_FROM`, :math:`\bar e + \sqrt{\bar e}\,\mathcal N(0,
+    1)` above (module docstring). A new float32 array."""
+    out = rng.standard_normal(electrons.shape, dtype=np.float32)
+    out *= np.sqrt(electrons)
+    out += electrons
+    dim = electrons < SHOT_GAUSSIAN_FROM
+    if dim.any():
+        out[dim] = rng.poisson(electrons[dim])
+    return out
+
+
 def _overlap(a: tuple[int, int, int, int], b: tuple[int, int, int, int]) -> bool:
     return a[0] < b[2] and b[0] < a[2] and a[1] < b[3] and b[1] < a[3]
 
@@ -392,7 +411,7 @@ class Renderer:
         if im.blur_sigma > 0:
             electrons = cv2.GaussianBlur(electrons, (0, 0), im.blur_sigma, borderType=cv2.BORDER_REPLICATE)
         if im.shot_noise:
-            electrons = self.streams["shot"].poisson(electrons).astype(np.float32)
+            electrons = shot_noise(electrons, self.streams["shot"])
         if im.read_noise > 0:
             noise = self.streams["read"].standard_normal(electrons.shape, dtype=np.float32)
             electrons = electrons + noise * np.float32(im.read_noise)
