@@ -345,16 +345,20 @@ class Renderer:
         if noisy and (streams is None or any(name not in streams for name in RENDER_STREAMS)):
             raise ConfigurationError(f"streams = {streams!r}: noise needs one generator for each of {RENDER_STREAMS}")
         self.streams = streams or {}
-        self._radiance = np.empty((camera.height, camera.width), np.float32)
         #: the background in grey levels (the 8-bit warps' border) and as the reflectance it stands for
         self._background_level = int(round(255 * self.imaging.background))
+        self._radiance = np.full((camera.height, camera.width), self._background_level / 255.0, np.float32)
+        self._drawn: list[tuple[int, int, int, int]] = []  # the boxes the last frame drew into
 
     def radiance(self, cMo: np.ndarray) -> np.ndarray:
-        """The noise-free, unblurred reflectance image (H, W) float32 in [0, 1] (a view, reused)."""
+        """The noise-free, unblurred reflectance image (H, W) float32 in [0, 1] (the renderer's own
+        buffer, reused: the next call resets only where this one drew, so do not write into it)."""
         cam, k = self.camera, self.imaging.supersample
         frame = self._radiance
-        frame.fill(self._background_level / 255.0)
+        for x0, y0, x1, y1 in self._drawn:  # back to the background where the last frame drew
+            frame[y0:y1, x0:x1] = self._background_level / 255.0
         drawn_boxes: list[tuple[int, int, int, int]] = []
+        self._drawn = drawn_boxes
         for texture in self.textures:
             cMt = cMo @ texture.oMt
             outline = texture.outline() @ cMt[:3, :3].T + cMt[:3, 3]
@@ -407,6 +411,8 @@ class Renderer:
     def render(self, cMo: np.ndarray) -> np.ndarray:
         """The camera frame (H, W) uint8 at the pose ``cMo`` (module docstring)."""
         im = self.imaging
+        if not (im.blur_sigma > 0 or im.shot_noise or im.read_noise > 0):  # one pass: DN = gain * exposure * rho
+            return cv2.convertScaleAbs(self.radiance(cMo), alpha=im.gain * im.exposure)
         electrons = self.radiance(cMo) * np.float32(im.exposure)
         if im.blur_sigma > 0:
             electrons = cv2.GaussianBlur(electrons, (0, 0), im.blur_sigma, borderType=cv2.BORDER_REPLICATE)
