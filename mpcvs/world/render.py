@@ -24,7 +24,10 @@ image); parts outside the image are cut off by the warp.
 **Photometry.** A scene point of reflectance :math:`\rho \in [0, 1]` (texture grey level / 255,
 or ``background``) collects :math:`\bar e = \text{exposure}\cdot\rho` electrons; the optics blur the
 electron image with a Gaussian of ``blur_sigma`` pixels; the sensor counts :math:`e \sim
-\text{Poisson}(\bar e)` (shot noise, when ``shot_noise``) plus :math:`\mathcal N(0,
+\text{Poisson}(\bar e)` (shot noise, when ``shot_noise``; drawn exactly below
+:data:`SHOT_GAUSSIAN_FROM` electrons and as its normal approximation :math:`\mathcal N(\bar e,
+\bar e)` above, where the Poisson law's skewness :math:`\bar e^{-1/2}` is below 0.14: the same mean
+and variance at a third of the cost of a frame of Poisson draws) plus :math:`\mathcal N(0,
 \text{read\_noise}^2)` (read noise, electrons); the output is
 :math:`\mathrm{DN} = \mathrm{clip}(\mathrm{round}(\text{gain}\cdot e), 0, 255)` as ``uint8``. Each
 noise source draws from its own generator (:data:`RENDER_STREAMS`).
@@ -49,6 +52,9 @@ __all__ = ["Texture", "Imaging", "Renderer", "apriltag_texture", "dots_texture",
 
 #: The renderer's noise sources, each with its own generator.
 RENDER_STREAMS = ("shot", "read")
+#: Shot noise is drawn from the Poisson law below this many electrons, from its normal
+#: approximation above (module docstring).
+SHOT_GAUSSIAN_FROM = 50.0
 #: The 36h11 family's marker is 8 x 8 cells (6 x 6 data bits and a one-cell black border).
 APRILTAG_CELLS = 8
 
@@ -298,6 +304,19 @@ def _pyramid_level(warp: np.ndarray, texture: Texture) -> int:
     return int(np.clip(np.floor(-np.log2(stretch)), 0, len(texture.levels) - 1))
 
 
+def shot_noise(electrons: np.ndarray, rng: np.random.Generator) -> np.ndarray:
+    r"""Electron counts :math:`e \sim \text{Poisson}(\bar e)` for the mean counts ``electrons``
+    (float32): exact below :data:`SHOT_GAUSSIAN_FROM`, :math:`\bar e + \sqrt{\bar e}\,\mathcal N(0,
+    1)` above (module docstring). A new float32 array."""
+    out = rng.standard_normal(electrons.shape, dtype=np.float32)
+    out *= np.sqrt(electrons)
+    out += electrons
+    dim = electrons < SHOT_GAUSSIAN_FROM
+    if dim.any():
+        out[dim] = rng.poisson(electrons[dim])
+    return out
+
+
 def _overlap(a: tuple[int, int, int, int], b: tuple[int, int, int, int]) -> bool:
     return a[0] < b[2] and b[0] < a[2] and a[1] < b[3] and b[1] < a[3]
 
@@ -326,16 +345,20 @@ class Renderer:
         if noisy and (streams is None or any(name not in streams for name in RENDER_STREAMS)):
             raise ConfigurationError(f"streams = {streams!r}: noise needs one generator for each of {RENDER_STREAMS}")
         self.streams = streams or {}
-        self._radiance = np.empty((camera.height, camera.width), np.float32)
         #: the background in grey levels (the 8-bit warps' border) and as the reflectance it stands for
         self._background_level = int(round(255 * self.imaging.background))
+        self._radiance = np.full((camera.height, camera.width), self._background_level / 255.0, np.float32)
+        self._drawn: list[tuple[int, int, int, int]] = []  # the boxes the last frame drew into
 
     def radiance(self, cMo: np.ndarray) -> np.ndarray:
-        """The noise-free, unblurred reflectance image (H, W) float32 in [0, 1] (a view, reused)."""
+        """The noise-free, unblurred reflectance image (H, W) float32 in [0, 1] (the renderer's own
+        buffer, reused: the next call resets only where this one drew, so do not write into it)."""
         cam, k = self.camera, self.imaging.supersample
         frame = self._radiance
-        frame.fill(self._background_level / 255.0)
+        for x0, y0, x1, y1 in self._drawn:  # back to the background where the last frame drew
+            frame[y0:y1, x0:x1] = self._background_level / 255.0
         drawn_boxes: list[tuple[int, int, int, int]] = []
+        self._drawn = drawn_boxes
         for texture in self.textures:
             cMt = cMo @ texture.oMt
             outline = texture.outline() @ cMt[:3, :3].T + cMt[:3, 3]
@@ -388,11 +411,13 @@ class Renderer:
     def render(self, cMo: np.ndarray) -> np.ndarray:
         """The camera frame (H, W) uint8 at the pose ``cMo`` (module docstring)."""
         im = self.imaging
+        if not (im.blur_sigma > 0 or im.shot_noise or im.read_noise > 0):  # one pass: DN = gain * exposure * rho
+            return cv2.convertScaleAbs(self.radiance(cMo), alpha=im.gain * im.exposure)
         electrons = self.radiance(cMo) * np.float32(im.exposure)
         if im.blur_sigma > 0:
             electrons = cv2.GaussianBlur(electrons, (0, 0), im.blur_sigma, borderType=cv2.BORDER_REPLICATE)
         if im.shot_noise:
-            electrons = self.streams["shot"].poisson(electrons).astype(np.float32)
+            electrons = shot_noise(electrons, self.streams["shot"])
         if im.read_noise > 0:
             noise = self.streams["read"].standard_normal(electrons.shape, dtype=np.float32)
             electrons = electrons + noise * np.float32(im.read_noise)
