@@ -11,7 +11,7 @@ run of the classical joint-space law on the kinematic plant are replayed through
 ``apply`` (the drive's saturation, the motion, the records), so the times are the plant's alone,
 not the controller's. Each configuration replays the run ``--repeat`` times; the medians are of the
 time per control period, and the real-time factor is dt over it. The baseline is the kinematic
-plant (:class:`~mpcvs.sim.plant.Plant` of the arm rig) on the same commands.
+plant (:class:`~mpcvs.world.plant.Plant` of the arm rig) on the same commands.
 """
 
 from __future__ import annotations

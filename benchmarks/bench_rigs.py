@@ -1,7 +1,7 @@
 """Medians of a rig's compiled step and of a whole plant step, the mobile base beside the free camera.
 
 Run: ``python benchmarks/bench_rigs.py [--repeat R]`` from the repository root. Target (issue 23):
-the mobile base's compiled step (:func:`mpcvs.sim.plant.rig_step_function`, the unicycle's arc and
+the mobile base's compiled step (:func:`mpcvs.world.plant.rig_step_function`, the unicycle's arc and
 the pan, one generated-C call through :class:`~mpcvs.compiled.CompiledFunction`) at most 10 us;
 the free camera's compiled step (the SE(3) exponential) is the baseline. ``plant.apply`` is the
 whole step of the simulated plant: the drive's saturation, the camera Jacobian at the state, the
@@ -38,7 +38,7 @@ def main() -> None:
     from mpcvs.constraints import Constraints
     from mpcvs.rigs import FreeCamera, MobileBasePan
     from mpcvs.rigs.free import pose_state
-    from mpcvs.sim.plant import Plant, rig_step_function
+    from mpcvs.world.plant import Plant, rig_step_function
 
     cases = {"free camera": (FreeCamera(), pose_state(np.eye(4)), np.array([0.1, 0.0, 0.05, 0.0, 0.1, 0.02])),
              "mobile base + pan": (MobileBasePan(np.eye(4)), np.array([0.1, 0.2, 0.3, 0.1]), np.array([0.2, 0.3, 0.1]))}

@@ -31,7 +31,6 @@ from .mpc import JointSpaceModel, MpcWeights, Nmpc, QpMpc
 from .sim import (
     Estimation,
     Metrics,
-    Plant,
     Noise,
     Run,
     Scenario,
@@ -44,6 +43,7 @@ from .sim import (
     square_target,
     circle_target,
 )
+from .world.plant import Plant
 from .rigs import ArmRig, EyeInHand, EyeToHand, FreeCamera, MobileBasePan, MountedArm, Rig
 from .measurement import Measurement
 from .servo import Servo, ServoStep

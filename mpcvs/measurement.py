@@ -4,7 +4,7 @@
 A :class:`Measurement` is what a real loop has in hand -- the detected image points with their
 visibility and confidence, the time they were taken, and the robot's own readings (joint encoders,
 odometry, the control its drive applied) where it has them. The simulated sensors
-(:class:`mpcvs.sim.sensor.CameraSensor`, and the rendered-image sensors and detectors) return one per
+(:class:`mpcvs.world.sensor.CameraSensor`, and the rendered-image sensors and detectors) return one per
 frame; a user's camera loop builds one from its detector. The simulator's truth is never part of it:
 oracle estimators read the truth from the simulated world they are bound to
 (:class:`Truth`).

@@ -1,6 +1,7 @@
 """The common model from outside: a feature set, a controller and OCP terms defined here, without
 editing mpcvs; plants that saturate like a drive; one random stream per noise source; estimators;
-cache keys derived from the builders' arguments."""
+cache keys derived from the builders' arguments; the import graph: no cycle, and no module of a
+lower layer importing a higher one (:data:`LAYERS`)."""
 
 from __future__ import annotations
 
@@ -391,3 +392,60 @@ def test_no_import_cycle_within_mpcvs():
     assert {"mpcvs.cli", "mpcvs.cli_campaigns", "mpcvs.sim.run", "mpcvs.sim.metrics", "mpcvs.servo"} <= set(graph)
     assert "mpcvs.cli_common" in graph["mpcvs.cli_campaigns"]  # the graph sees function-level imports
     assert _cycles(graph) == []
+
+
+#: The layers of mpcvs, lowest first: a module imports only modules of its own layer or lower ones.
+#: A module belongs to the layer of the longest name here that is it or a package containing it
+#: (:func:`_layer_of`); a new module without a layer fails the test.
+LAYERS: tuple[tuple[str, tuple[str, ...]], ...] = (
+    ("kernels", ("mpcvs._version", "mpcvs.errors", "mpcvs.validation", "mpcvs.backend", "mpcvs.compiled",
+                 "mpcvs.geometry", "mpcvs.camera", "mpcvs.constraints", "mpcvs.measurement")),
+    ("models and the simulated world", ("mpcvs.features", "mpcvs.vision", "mpcvs.robots", "mpcvs.rigs",
+                                        "mpcvs.world")),
+    ("controllers and estimators", ("mpcvs.controller", "mpcvs.laws", "mpcvs.mpc", "mpcvs.estimation")),
+    ("the online loop and lookup by name", ("mpcvs.servo", "mpcvs.registry")),
+    ("scenarios, the simulated loop, runs and metrics", ("mpcvs.sim",)),
+    ("analysis", ("mpcvs.analysis",)),
+    ("the command line and the package", ("mpcvs.cli", "mpcvs.cli_common", "mpcvs.cli_campaigns", "mpcvs.__main__",
+                                          "mpcvs")),
+)
+
+
+def _layer_of(module: str, layers=LAYERS) -> int | None:
+    """The index in ``layers`` of the longest name that is ``module`` or a package containing it
+    (a top-level name, the package ``mpcvs`` itself, only for itself); ``None`` if there is none."""
+    best, found = -1, None
+    for index, (_, names) in enumerate(layers):
+        for name in names:
+            inside = module == name or ("." in name and module.startswith(name + "."))
+            if inside and len(name) > best:
+                best, found = len(name), index
+    return found
+
+
+def _layer_violations(graph: dict[str, set[str]], layers=LAYERS) -> list[str]:
+    """``"a (layer) imports b (higher layer)"`` for every import from a lower layer into a higher one."""
+    out = []
+    for module in sorted(graph):
+        low = _layer_of(module, layers)
+        for imported in sorted(graph[module]):
+            high = _layer_of(imported, layers)
+            if low is not None and high is not None and high > low:
+                out.append(f"{module} ({layers[low][0]}) imports {imported} ({layers[high][0]})")
+    return out
+
+
+def test_the_layer_check_finds_an_upward_import():
+    layers = (("low", ("p.a",)), ("high", ("p.b", "p")))
+    graph = {"p.a.x": {"p.b.y"}, "p.b.y": {"p.a.x"}, "p": {"p.a"}, "p.a": set()}
+    assert _layer_violations(graph, layers) == ["p.a.x (low) imports p.b.y (high)"]
+    assert _layer_of("p.c", layers) is None and _layer_of("p", layers) == 1 and _layer_of("p.bb", layers) is None
+
+
+def test_every_module_has_a_layer_and_none_imports_a_higher_one():
+    graph = _import_graph()
+    assert [m for m in sorted(graph) if _layer_of(m) is None] == []
+    assert "mpcvs.rigs.base" in graph["mpcvs.world.plant"]  # the world stands on the rigs
+    assert _layer_of("mpcvs.world.plant") < _layer_of("mpcvs.laws.ibvs") < _layer_of("mpcvs.servo") \
+        < _layer_of("mpcvs.sim.harness") < _layer_of("mpcvs.analysis.sweep") < _layer_of("mpcvs.cli")
+    assert _layer_violations(graph) == []

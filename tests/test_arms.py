@@ -17,7 +17,7 @@ from mpcvs.geometry import transform_points
 from mpcvs.laws.joint_space import JointSpaceLaw, pseudo_inverse_factors, stability_matrix, stability_measure
 from mpcvs.robots import panda, planar_2r
 from mpcvs.rigs import MountedArm
-from mpcvs.sim.plant import Plant
+from mpcvs.world.plant import Plant
 from mpcvs.sim.harness import simulate
 from mpcvs.sim.loader import load_scenario, scenario_from_dict
 

@@ -10,7 +10,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from mpcvs.robots.joints import braking_speed, drive_velocity
-from mpcvs.sim.plant import Plant
+from mpcvs.world.plant import Plant
 from mpcvs.sim.harness import simulate
 from mpcvs.sim.loader import load_scenario
 from mpcvs.registry import make_controller

@@ -265,7 +265,7 @@ def test_cond_column_is_nan_for_a_controller_without_interaction_matrix(square_s
 
 def test_sensor_hides_points_whose_measured_pixel_is_outside_the_image(square_scenario):
     """Visibility from the noisy pixels: computed independently from the stream's draws."""
-    from mpcvs.sim.sensor import CameraSensor
+    from mpcvs.world.sensor import CameraSensor
 
     scenario = square_scenario()
     camera, std = scenario.camera, 30.0

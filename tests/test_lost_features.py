@@ -15,7 +15,7 @@ from mpcvs.errors import ConfigurationError
 from mpcvs.features.points import point_interaction_matrix
 from mpcvs.registry import CONTROLLERS, make_controller
 from mpcvs.sim.harness import scenario_servo
-from mpcvs.sim.sensor import CameraSensor
+from mpcvs.world.sensor import CameraSensor
 
 SCENARIOS = ("seed002-four-points", "panda-eye-in-hand-joint-limit", "stereo-square", "vanishing-box")
 

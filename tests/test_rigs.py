@@ -20,7 +20,7 @@ from mpcvs.rigs import EyeInHand, EyeToHand, FreeCamera, MobileBasePan, Rig, rig
 from mpcvs.rigs.free import pose_state
 from mpcvs.rigs.mobile import sinc
 from mpcvs.robots import panda, planar_2r, ur5
-from mpcvs.sim.plant import Plant
+from mpcvs.world.plant import Plant
 
 PROBLEMS = Path(__file__).resolve().parent.parent / "problems"
 CMO = homogeneous(rotation_from_rpy(0.1, -0.2, 0.3), np.array([0.05, -0.02, 1.0]))

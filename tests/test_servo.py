@@ -16,7 +16,7 @@ from mpcvs.geometry import transform_points
 from mpcvs.registry import CONTROLLERS, make_controller
 from mpcvs.sim.harness import scenario_servo
 from mpcvs.sim.replay import RecordedTruth, replay
-from mpcvs.sim.sensor import CameraSensor
+from mpcvs.world.sensor import CameraSensor
 
 
 @pytest.fixture(scope="module")

@@ -13,7 +13,7 @@ the free camera, the joints of an arm, the base pose and the pan angle of a mobi
   the twist of the camera relative to the target, the one the interaction matrices are written for.
 
 Every method takes NumPy arrays or CasADi symbols (:mod:`mpcvs.backend`): the simulated plant
-(:mod:`mpcvs.sim.plant`) evaluates them with numbers, the predictive model
+(:mod:`mpcvs.world.plant`) evaluates them with numbers, the predictive model
 (:mod:`mpcvs.mpc.models`) with symbols, the classical laws through :math:`J(x)^+`
 (:mod:`mpcvs.laws.joint_space`). A user's rig subclasses :class:`Rig` in its own module and is
 named ``"package.module:Name"`` in a scenario's ``[rig]`` table (:func:`mpcvs.rigs.rig_class`).
@@ -62,7 +62,7 @@ def checked_pose(name: str, value: Any) -> np.ndarray:
 class JointRange:
     """Position limits on some state components driven by some control components: the joints of
     an arm, the pan of a mobile base. A drive stops such a joint at its limit
-    (:mod:`mpcvs.sim.plant`); the predictive controllers keep it ``joint_margin`` inside.
+    (:mod:`mpcvs.world.plant`); the predictive controllers keep it ``joint_margin`` inside.
 
     Attributes
     ----------

@@ -7,7 +7,7 @@ twist, exact (DESIGN.md):
 .. math:: {}^wM_c(x^+) = {}^wM_c(x)\,\exp(\xi\,\Delta t).
 
 The target is fixed at ``wMo`` (identity: the world frame is the target's); a target moving by
-itself is the plant's business (:mod:`mpcvs.sim.plant`), the predictive model assumes it static.
+itself is the plant's business (:mod:`mpcvs.world.plant`), the predictive model assumes it static.
 The robot's odometry gives the state (``Observation.wMc``); there are no joints.
 """
 

@@ -40,7 +40,7 @@ from .metrics import compute_metrics
 from .progress import RunProgress
 from .run import Run, jsonable
 from .scenario import Scenario
-from .sensor import build_sensor
+from ..world.sensor import build_sensor
 
 __all__ = ["simulate", "scenario_servo", "OUTCOMES"]
 

@@ -38,7 +38,7 @@ The TOML layout (every table but ``camera``, ``target``, ``initial`` and ``desir
                       # depth_guess = "desired" | a constant (m): the filter's initial guess
 
     [sensor]          # kind = "ideal" | "image", detector = "apriltag" | "dots" | "klt", imaging and
-                      # timing fields (mpcvs.sim.sensor.read_sensor)
+                      # timing fields (read_sensor below)
 
     [robot]           # optional: an arm moves the camera (eye-in-hand) or the target (eye-to-hand)
     model = "panda"   # "planar-2r" | "ur5" | "panda" -- or urdf = "path.urdf" [, tip, base_link]
@@ -76,8 +76,10 @@ from ..constraints import SOFTENABLE, Constraints
 from ..errors import ConfigurationError, GeometryError, MpcvsError, ScenarioError
 from ..robots import load_urdf, panda, planar_2r, ur5
 from ..rigs import MOUNTINGS, FreeCamera, MountedArm, Rig, rig_class
+from ..world.image_sensor import DETECTORS, SENSOR_KINDS, SensorSettings
+from ..world.render import Imaging
+from ..world.timing import CameraTiming
 from .fields import Table
-from .sensor import read_sensor
 from .scenario import Estimation, Noise, Scenario, SimulationSettings, circle_target, pose, square_target
 
 if sys.version_info >= (3, 11):
@@ -428,3 +430,43 @@ def load_scenario(path: str | Path) -> Scenario:
         raise
     except MpcvsError as exc:
         raise ScenarioError("<scenario>", path.stem, str(exc), source) from None
+
+
+def read_sensor(t: Table) -> SensorSettings:
+    """The scenario's ``[sensor]`` table, field by field::
+
+        [sensor]
+        kind = "image"            # "ideal" (default) | "image"
+        detector = "apriltag"     # "apriltag" | "dots" | "klt"
+        tag_id = 0
+        dot_radius = 0.01         # m (dots; default a sixth of the smallest point distance)
+        exposure = 1000.0         # electrons from white
+        gain = 0.2                # grey levels per electron
+        background = 0.5          # reflectance behind the target
+        blur_sigma = 0.0          # px
+        read_noise = 0.0          # electrons
+        shot_noise = false
+        supersample = 2
+        frame_rate = 30.0         # Hz (default: one frame per control period)
+        latency_frames = 0
+        jitter = 0.0              # s
+        drop_rate = 0.0
+    """
+    def fields(cls: type, names: tuple[str, ...]) -> dict[str, object]:
+        return {name: t.raw(name, getattr(cls, name)) for name in names}
+
+    kind = t.string("kind", "ideal", choices=SENSOR_KINDS)
+    detector = t.string("detector", "apriltag", choices=DETECTORS)
+    imaging_names = ("exposure", "gain", "background", "blur_sigma", "read_noise", "shot_noise", "supersample")
+    timing_names = ("frame_rate", "latency_frames", "jitter", "drop_rate")
+    try:
+        imaging = Imaging(**fields(Imaging, imaging_names))
+        timing = CameraTiming(**fields(CameraTiming, timing_names))
+        settings = SensorSettings(kind=kind, detector=detector, tag_id=t.raw("tag_id", 0),
+                                  dot_radius=t.raw("dot_radius", None), imaging=imaging, timing=timing)
+    except ConfigurationError as exc:
+        name, _, rest = str(exc).partition(" = ")
+        value, _, reason = rest.partition(": ")
+        raise ScenarioError(name, t.data.get(name.rpartition(".")[2], value), reason, t.source) from None
+    t.done()
+    return settings

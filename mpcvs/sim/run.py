@@ -54,7 +54,7 @@ def _fields(n_points: int, n_controls: int = 6, n_joints: int = 0) -> dict[str, 
 
 
 def _joint_fields(n_joints: int) -> dict[str, tuple[tuple[int, ...], Any]]:
-    """The fields of a run of a plant with joints (:class:`~mpcvs.sim.plant.Plant`)."""
+    """The fields of a run of a plant with joints (:class:`~mpcvs.world.plant.Plant`)."""
     return {
         "joints": ((n_joints,), float),
         "joint_velocity": ((n_joints,), float),
@@ -221,7 +221,7 @@ class Run:
         ``n_controls`` control components (and, for an arm, ``n_joints`` joints: the fields
         ``joints``, ``joint_velocity``, ``joint_limit_contact``, ``velocity_clipped``,
         ``acceleration_clipped`` and ``stability``), plus the ``extra`` fields a plant records
-        (name -> per-step shape, dtype; :meth:`~mpcvs.sim.plant.Plant.recorded_fields`).
+        (name -> per-step shape, dtype; :meth:`~mpcvs.world.plant.Plant.recorded_fields`).
 
         Start small and call :meth:`ensure` before writing each row; :meth:`truncate` keeps the
         rows written.

@@ -29,7 +29,7 @@ from ..measurement import Truth
 from ..rigs import ArmRig, FreeCamera, Rig
 from ..validation import numeric_array
 from ..world.image_sensor import SensorSettings, target_texture
-from .plant import Plant
+from ..world.plant import Plant
 from .settings import Noise, SimulationSettings
 
 __all__ = ["Scenario", "Estimation", "Noise", "SimulationSettings", "square_target", "pose", "circle_target"]

@@ -6,7 +6,7 @@ A :class:`SensorSettings` (the scenario's ``[sensor]`` table) says what measures
 at the true pose, :mod:`mpcvs.world.render`, read by a detector or tracker,
 :mod:`mpcvs.world.detectors` / :mod:`mpcvs.world.trackers`), and when (:mod:`mpcvs.world.timing`).
 :class:`MeasuredSensor` keeps the simulator's truth beside the measurement: a *truth* sensor (any
-object with ``observe(wMc, wMo)`` and the attributes of :class:`mpcvs.sim.sensor.CameraSensor`)
+object with ``observe(wMc, wMo)`` and the attributes of :class:`mpcvs.world.sensor.CameraSensor`)
 observes every control period (the run record and the stopping rules use it), while the
 measurement the controller gets is the latest one the camera delivered: ``measured`` (N, 2, NaN
 where missing), ``visible`` (N,), ``confidence`` (N,) and ``timestamp`` (its capture time, NaN
@@ -149,7 +149,7 @@ class ImageSource:
         return d.pixels.copy(), d.visible.copy(), d.confidence.copy()
 
 
-class Truth(Protocol):  # what MeasuredSensor needs of the truth sensor (mpcvs.sim.sensor.CameraSensor)
+class Truth(Protocol):  # what MeasuredSensor needs of the truth sensor (mpcvs.world.sensor.CameraSensor)
     n: int
     cMo: np.ndarray
     measured: np.ndarray

@@ -1,7 +1,7 @@
 r"""An arm simulated by MuJoCo as a plant: joint torques through the arm's inertia and gravity.
 
-:class:`MujocoPlant` is the :class:`~mpcvs.sim.plant.Plant` of an arm rig whose period is stepped
-by the physics (:meth:`~mpcvs.sim.plant.Plant._advance`), behind the same drive: the controller's joint-velocity command is saturated the same way (speed, then
+:class:`MujocoPlant` is the :class:`~mpcvs.world.plant.Plant` of an arm rig whose period is stepped
+by the physics (:meth:`~mpcvs.world.plant.Plant._advance`), behind the same drive: the controller's joint-velocity command is saturated the same way (speed, then
 acceleration, keeping directions) and integrated into the reference :math:`q_{ref}`, stopped at
 the joint range -- exactly the kinematic plant's joints. The arm's actual joints follow it through
 MuJoCo's dynamics: each joint's servo pair (:func:`~mpcvs.world.mujoco_scene.add_joint_servos`)
@@ -39,7 +39,7 @@ from ..camera import PinholeCamera
 from ..errors import ConfigurationError
 from ..constraints import Constraints
 from ..rigs import ArmRig
-from ..sim.plant import Plant
+from .plant import Plant
 from ..validation import check_bool, check_number
 from .mujoco_scene import MjcfArm, build_scene, camera_pose_from_mujoco, import_mujoco
 

@@ -19,13 +19,9 @@ import numpy as np
 from ..camera import PinholeCamera, normalized_to_pixel, pixel_to_normalized, project_normalized
 from ..compiled import compiled
 from ..geometry import pose_inverse
-from ..errors import ConfigurationError, ScenarioError
-from ..world.image_sensor import DETECTORS, SENSOR_KINDS, ImageSource, MeasuredSensor, SensorSettings
-from ..world.render import Imaging
-from ..world.timing import CameraTiming
-from .fields import Table
+from .image_sensor import ImageSource, MeasuredSensor, SensorSettings
 
-__all__ = ["CameraSensor", "build_sensor", "read_sensor"]
+__all__ = ["CameraSensor", "build_sensor"]
 
 
 def sensor_function(n: int) -> ca.Function:
@@ -148,43 +144,3 @@ def build_sensor(sensor: SensorSettings, camera: PinholeCamera, target_points: n
         return truth
     source = ImageSource.from_settings(sensor, camera, target_points, streams) if image else None
     return MeasuredSensor(truth, dt, sensor.timing, streams["timing"], source)
-
-
-def read_sensor(t: Table) -> SensorSettings:
-    """The scenario's ``[sensor]`` table, field by field::
-
-        [sensor]
-        kind = "image"            # "ideal" (default) | "image"
-        detector = "apriltag"     # "apriltag" | "dots" | "klt"
-        tag_id = 0
-        dot_radius = 0.01         # m (dots; default a sixth of the smallest point distance)
-        exposure = 1000.0         # electrons from white
-        gain = 0.2                # grey levels per electron
-        background = 0.5          # reflectance behind the target
-        blur_sigma = 0.0          # px
-        read_noise = 0.0          # electrons
-        shot_noise = false
-        supersample = 2
-        frame_rate = 30.0         # Hz (default: one frame per control period)
-        latency_frames = 0
-        jitter = 0.0              # s
-        drop_rate = 0.0
-    """
-    def fields(cls: type, names: tuple[str, ...]) -> dict[str, object]:
-        return {name: t.raw(name, getattr(cls, name)) for name in names}
-
-    kind = t.string("kind", "ideal", choices=SENSOR_KINDS)
-    detector = t.string("detector", "apriltag", choices=DETECTORS)
-    imaging_names = ("exposure", "gain", "background", "blur_sigma", "read_noise", "shot_noise", "supersample")
-    timing_names = ("frame_rate", "latency_frames", "jitter", "drop_rate")
-    try:
-        imaging = Imaging(**fields(Imaging, imaging_names))
-        timing = CameraTiming(**fields(CameraTiming, timing_names))
-        settings = SensorSettings(kind=kind, detector=detector, tag_id=t.raw("tag_id", 0),
-                                  dot_radius=t.raw("dot_radius", None), imaging=imaging, timing=timing)
-    except ConfigurationError as exc:
-        name, _, rest = str(exc).partition(" = ")
-        value, _, reason = rest.partition(": ")
-        raise ScenarioError(name, t.data.get(name.rpartition(".")[2], value), reason, t.source) from None
-    t.done()
-    return settings
