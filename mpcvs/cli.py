@@ -118,7 +118,8 @@ def _write_figures(runs: Sequence[Run], out: Path) -> list[Path]:
 
 
 def _compare(scenario: Scenario, specs: Sequence[str], out: Path, *, duration: float | None = None,
-             figures: bool = True, gain: float = COMPARISON_GAIN, video: bool = False) -> None:
+             figures: bool = True, gain: float = COMPARISON_GAIN, video: bool = False,
+             field: str | None = None) -> None:
     """Simulate the controllers on the scenario, saving each run as soon as it finishes.
 
     Every controller is built first and the output folder checked, so a bad spec or an
@@ -126,12 +127,14 @@ def _compare(scenario: Scenario, specs: Sequence[str], out: Path, *, duration: f
     (``<stem>.npz``/``.json``, with ``metrics.json`` and ``metrics.txt`` updated); the figures are
     drawn from the finished runs when the loop ends, also when it stops early. A controller that
     fails (at set-up, say) or Ctrl-C stops the loop with :class:`_Stopped`, the finished runs saved.
-    With ``video``, each run's camera frames are written to ``<stem>.avi`` (atomically).
+    With ``video``, each run's camera frames are written to ``<stem>.avi`` (atomically). Specs
+    read from the scenario give ``field="controllers"``: a bad one is an error naming that field.
     """
     if video and scenario.sensor.kind != "image":
         raise ScenarioError("sensor.kind", scenario.sensor.kind, "--video needs rendered frames (kind = 'image')",
                             scenario.source)
-    controllers, own_rate = make_comparison(specs, gain)  # errors name the spec; one rate for all
+    # errors name the spec (and the scenario field it came from); one rate for all
+    controllers, own_rate = make_comparison(specs, gain, field=field, source=scenario.source)
     _check_output_folder(out)
     stems = _unique_stems(c.name for c in controllers)
     runs: list[Run] = []
@@ -186,7 +189,8 @@ def _run_command(args: argparse.Namespace) -> int:
     scenario = _load(find_scenario(args.scenario))
     out = Path(args.out) if args.out is not None else RUNS_FOLDER / _file_stem(scenario.name)
     _compare(scenario, args.controller or scenario.controllers, out, duration=args.duration,
-             figures=not args.no_figures, gain=args.gain, video=args.video)
+             figures=not args.no_figures, gain=args.gain, video=args.video,
+             field=None if args.controller else "controllers")
     return 0
 
 
@@ -197,7 +201,8 @@ def _demo_command(args: argparse.Namespace) -> int:
         if k:
             print()
         scenario = _load(find_scenario(name, folders))
-        _compare(scenario, scenario.controllers, out / _file_stem(scenario.name), gain=args.gain)
+        _compare(scenario, scenario.controllers, out / _file_stem(scenario.name), gain=args.gain,
+                 field="controllers")
     print(f"\ndemo results and figures under {out}")
     return 0
 

@@ -21,7 +21,7 @@ from dataclasses import dataclass
 from typing import Any, Callable, Sequence
 
 from .controller import Controller
-from .errors import ConfigurationError
+from .errors import ConfigurationError, ScenarioError
 from .features.base import import_object
 from .features.stereo import StereoPoints
 from .laws import IBVS, PBVS, PartitionedIBVS, PotentialFieldIBVS, SwitchedLaw, TwoHalfDLaw
@@ -125,31 +125,44 @@ def make_controller(spec: str) -> Controller:
 COMPARISON_GAIN = 0.5
 
 
-def make_comparison(specs: Sequence[str], gain: float = COMPARISON_GAIN) -> tuple[list[Controller], list[str]]:
+def make_comparison(specs: Sequence[str], gain: float = COMPARISON_GAIN, *, field: str | None = None,
+                    source: str | None = None) -> tuple[list[Controller], list[str]]:
     """Controllers for a comparison: each spec built with ``gain=gain`` unless the spec sets a gain
     itself or the controller has no ``gain`` (its rate is then its own, e.g. ``k_v``/``k_omega``).
 
     Returns the controllers (named as their specs) and the specs that kept their own rate, which a
-    comparison must say.
+    comparison must say. Specs read from a scenario file give its ``field`` (``"controllers"``) and
+    ``source``: a spec that cannot be built is then a :class:`~mpcvs.errors.ScenarioError` naming
+    that field and the spec (the scenario loader checks only the field's shape).
     """
     check_number("gain", gain, positive=True)
     controllers, own_rate = [], []
     for spec in specs:
-        name, kwargs = parse_spec(spec)
-        if "gain" in kwargs:
-            controllers.append(make_controller(spec))
-            own_rate.append(spec)
-            continue
         try:
-            controller = make_controller(f"{spec}{',' if kwargs else ':'}gain={gain!r}")
+            controller, own = _comparison_controller(spec, gain)
         except ConfigurationError as exc:
-            if "'gain'" not in str(exc):
+            if field is None:
                 raise
-            controller = make_controller(spec)
-            own_rate.append(spec)
-        controller.name = spec if kwargs else name   # as make_controller(spec) names it
+            raise ScenarioError(field, spec, str(exc), source) from None
         controllers.append(controller)
+        if own:
+            own_rate.append(spec)
     return controllers, own_rate
+
+
+def _comparison_controller(spec: str, gain: float) -> tuple[Controller, bool]:
+    """One controller of :func:`make_comparison`, and whether it keeps its own rate."""
+    name, kwargs = parse_spec(spec)
+    if "gain" in kwargs:
+        return make_controller(spec), True
+    try:
+        controller = make_controller(f"{spec}{',' if kwargs else ':'}gain={gain!r}")
+    except ConfigurationError as exc:
+        if "'gain'" not in str(exc):
+            raise
+        return make_controller(spec), True
+    controller.name = spec if kwargs else name   # as make_controller(spec) names it
+    return controller, False
 
 
 register("ibvs-current", lambda **kw: IBVS(interaction="current", **kw),

@@ -342,21 +342,13 @@ def scenario_from_dict(data: dict[str, Any], name: str = "scenario", source: str
         root.fail("name", "must be a non-empty string")
     description = root.string("description", "")
     controllers = root.raw("controllers", list(Scenario.controllers))
-    if not isinstance(controllers, list) or not controllers or not all(isinstance(c, str) for c in controllers):
-        root.fail("controllers", "must be a non-empty list of controller names")
+    if not isinstance(controllers, list) or not controllers or \
+            not all(isinstance(c, str) and c.strip() for c in controllers):
+        root.fail("controllers", "must be a non-empty list of non-empty controller specs")
     repeated = sorted({c for c in controllers if controllers.count(c) > 1})
     if repeated:
         root.fail("controllers", f"{repeated[0]!r} is given twice (each controller once: its runs are named by it)")
-    from ..registry import CONTROLLERS, parse_spec  # the registry imports every controller
-
-    for spec in controllers:
-        try:
-            controller_name = parse_spec(spec)[0]
-        except ConfigurationError as exc:
-            root.fail("controllers", str(exc))
-        if controller_name not in CONTROLLERS and ":" not in controller_name:
-            root.fail("controllers", f"{spec!r} is not a registered controller ({', '.join(sorted(CONTROLLERS))}; "
-                                     "or give 'package.module:Name')")
+    # the names are resolved by the registry when the controllers are built (make_comparison)
     camera = _read_camera(root.table("camera", required=True))
     target, target_twist = _read_target(root.table("target", required=True))
     notes: dict[str, Any] = {}
