@@ -13,7 +13,9 @@ same rate ``--gain`` (0.5/s) unless its spec sets a gain or it has none (the out
 :func:`mpcvs.registry.make_comparison`). ``run`` prints the
 metrics table and writes, under ``--out`` (default ``./runs/<scenario>/``), every run
 (``<controller>.npz`` and ``.json``), ``metrics.json``, ``metrics.txt`` and the PNG figures of
-:func:`mpcvs.analysis.comparison_figures`, each file atomically.
+:func:`mpcvs.analysis.comparison_figures`, each file atomically. ``list`` prints the scenarios and,
+by name with a one-line description, what a scenario or a spec may name: the controllers, feature
+sets, depth and pose estimators and rigs (:mod:`mpcvs.names`).
 
 Bad input (an unknown scenario or controller, a scenario field at fault, a file that cannot be
 read or written) is reported on stderr as one line ``mpcvs: error: ...`` with exit status 2; every
@@ -41,7 +43,10 @@ from typing import Iterable, Sequence
 from tqdm import tqdm
 
 from .errors import MpcvsError, ScenarioError
+from .estimation.lookup import DEPTH_ESTIMATORS, POSE_ESTIMATORS
+from .features.base import FEATURES
 from .registry import COMPARISON_GAIN, CONTROLLERS, make_comparison
+from .rigs import RIGS
 from .sim import Run, Scenario, metrics_table, simulate
 from .sim.metrics import compute_metrics
 from .sim.run import jsonable, write_atomic
@@ -216,9 +221,15 @@ def _scenario_files() -> list[Path]:
     return [files[name] for name in sorted(files)]
 
 
+#: What ``mpcvs list`` prints after the scenarios: the registries of :mod:`mpcvs.names`.
+LOOKUPS = (("controllers", CONTROLLERS), ("feature sets ([task] features)", FEATURES),
+           ("depth estimators ([estimation] depth)", DEPTH_ESTIMATORS),
+           ("pose estimators ([estimation] pose)", POSE_ESTIMATORS), ("rigs ([rig] kind)", RIGS))
+
+
 def _list_command(args: argparse.Namespace) -> int:
     files = _scenario_files()
-    width = max([len(p.stem) for p in files] + [len(n) for n in CONTROLLERS] + [10])
+    width = max([len(p.stem) for p in files] + [len(n) for _, r in LOOKUPS for n in r] + [10])
     print("scenarios (" + ", ".join(str(f) for f in scenario_folders()) + "):")
     for path in files:
         try:
@@ -228,9 +239,10 @@ def _list_command(args: argparse.Namespace) -> int:
         except Exception as exc:  # a file the loader trips on must not hide the others
             summary = f"(invalid: {type(exc).__name__}: {' '.join(str(exc).split())})"
         print(f"  {path.stem:<{width}}  {summary}")
-    print("controllers:")
-    for name, entry in CONTROLLERS.items():
-        print(f"  {name:<{width}}  {entry.description}")
+    for title, registry in LOOKUPS:
+        print(f"{title} (or 'package.module:Name'):")
+        for name, entry in registry.items():
+            print(f"  {name:<{width}}  {entry.description}")
     return 0
 
 
@@ -281,7 +293,7 @@ def _parser() -> argparse.ArgumentParser:
     demo.add_argument("--gain", metavar="RATE", type=_positive_rate, default=COMPARISON_GAIN, help=GAIN_HELP)
     demo.set_defaults(handler=_demo_command)
 
-    listing = commands.add_parser("list", help="list the scenarios and the registered controllers")
+    listing = commands.add_parser("list", help="list the scenarios, controllers, feature sets, estimators and rigs")
     listing.set_defaults(handler=_list_command)
 
     from .cli_campaigns import add_campaign_commands

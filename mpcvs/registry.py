@@ -10,45 +10,36 @@ A controller defined in the user's own module is named ``"package.module:ClassNa
 :class:`~mpcvs.controller.Controller` subclass or a factory returning one), with keywords after a
 second colon: ``"mylab.servo:MyLaw:gain=2"``. Feature sets are given to any controller that takes
 ``features=`` the same way: ``"ibvs-current:features=mylab.features:Centroid"`` (several joined
-by ``+``).
+by ``+``). The lookup is the one of feature sets, estimators and rigs too (:mod:`mpcvs.names`).
 """
 
 from __future__ import annotations
 
 import math
 import re
-from dataclasses import dataclass
 from typing import Any, Callable, Sequence
 
 from .controller import Controller
 from .errors import ConfigurationError, ScenarioError
-from .features.base import import_object
 from .features.stereo import StereoPoints
 from .laws import IBVS, PBVS, PartitionedIBVS, PotentialFieldIBVS, SwitchedLaw, TwoHalfDLaw
 from .laws.joint_space import JointSpaceLaw
 from .mpc import MpcWeights, Nmpc, QpMpc
 from .mpc.models import JointSpaceModel
+from .names import Registry
 from .validation import check_bool, check_number
 
-__all__ = ["COMPARISON_GAIN", "ControllerEntry", "CONTROLLERS", "make_comparison", "make_controller", "register",
+__all__ = ["COMPARISON_GAIN", "CONTROLLERS", "make_comparison", "make_controller", "register",
            "parse_spec"]
 
 
-@dataclass(frozen=True)
-class ControllerEntry:
-    """A registered controller: how to build it and a one-line description."""
-
-    name: str
-    factory: Callable[..., Controller]
-    description: str
-
-
-CONTROLLERS: dict[str, ControllerEntry] = {}
+#: The controllers by name (:class:`~mpcvs.names.Registry`).
+CONTROLLERS: Registry = Registry("controller", Controller)
 
 
 def register(name: str, factory: Callable[..., Controller], description: str) -> None:
     """Make ``factory(**kwargs)`` available as ``name`` (the factory must accept ``name=``)."""
-    CONTROLLERS[name] = ControllerEntry(name, factory, description)
+    CONTROLLERS.register(name, factory, description)
 
 
 _INTEGER = re.compile(r"[+-]?[0-9]+")
@@ -74,10 +65,10 @@ def parse_spec(spec: str) -> tuple[str, dict[str, Any]]:
     """``"name:key=value,..."`` (or ``"module:Name:key=value,..."``) -> ``(name, {key: value})``;
     a repeated key is an error."""
     if not isinstance(spec, str):
-        raise ConfigurationError(f"controller spec {spec!r}: must be a string")
+        raise ConfigurationError(f"controller = {spec!r}: must be a string")
     name, _, rest = spec.partition(":")
     if not name.strip():
-        raise ConfigurationError(f"controller spec {spec!r}: no controller name before ':'")
+        raise ConfigurationError(f"controller = {spec!r}: no controller name before ':'")
     attribute = rest.split(":", 1)[0]
     if name not in CONTROLLERS and attribute and "=" not in attribute and "," not in attribute:
         # "package.module:Name[:kwargs]"
@@ -87,11 +78,11 @@ def parse_spec(spec: str) -> tuple[str, dict[str, Any]]:
         key, sep, value = item.partition("=")
         key = key.strip()
         if not sep or not key:
-            raise ConfigurationError(f"controller spec {spec!r}: expected key=value, got {item!r}")
+            raise ConfigurationError(f"controller = {spec!r}: expected key=value, got {item!r}")
         if not key.isidentifier():
-            raise ConfigurationError(f"controller spec {spec!r}: {key!r} is not a keyword name")
+            raise ConfigurationError(f"controller = {spec!r}: {key!r} is not a keyword name")
         if key in kwargs:
-            raise ConfigurationError(f"controller spec {spec!r}: key {key!r} is given twice")
+            raise ConfigurationError(f"controller = {spec!r}: key {key!r} is given twice")
         kwargs[key] = _value(value)
     return name.strip(), kwargs
 
@@ -99,24 +90,7 @@ def parse_spec(spec: str) -> tuple[str, dict[str, Any]]:
 def make_controller(spec: str) -> Controller:
     """Build a controller from a spec (module docstring); errors name the spec and the problem."""
     name, kwargs = parse_spec(spec)
-    if name in CONTROLLERS:
-        factory = CONTROLLERS[name].factory
-    elif ":" in name:
-        factory = import_object(name, "controller")
-        if not callable(factory):
-            raise ConfigurationError(f"controller = {name!r}: not a class or a factory")
-    else:
-        raise ConfigurationError(f"unknown controller {name!r}; available: {', '.join(sorted(CONTROLLERS))} "
-                                 "(or 'package.module:Name')")
-    try:
-        controller = factory(name=name if not kwargs else spec, **kwargs)
-    except (TypeError, ConfigurationError) as exc:
-        raise ConfigurationError(f"controller spec {spec!r}: {exc}") from None
-    except Exception as exc:  # a constructor (the user's, say) that fails: named, without a traceback
-        raise ConfigurationError(f"controller spec {spec!r}: {type(exc).__name__}: {exc}") from None
-    if not isinstance(controller, Controller):
-        raise ConfigurationError(f"controller spec {spec!r}: {type(controller).__name__} is not a mpcvs Controller")
-    return controller
+    return CONTROLLERS.build(name, "controller", kwargs={"name": name if not kwargs else spec, **kwargs}, spec=spec)
 
 
 #: The rate (gain, 1/s) at which a comparison runs every controller whose spec does not set one:
@@ -143,7 +117,8 @@ def make_comparison(specs: Sequence[str], gain: float = COMPARISON_GAIN, *, fiel
         except ConfigurationError as exc:
             if field is None:
                 raise
-            raise ScenarioError(field, spec, str(exc), source) from None
+            reason = str(exc).partition(f"controller = {spec!r}: ")[2] or str(exc)
+            raise ScenarioError(field, spec, reason, source) from None
         controllers.append(controller)
         if own:
             own_rate.append(spec)
@@ -158,9 +133,10 @@ def _comparison_controller(spec: str, gain: float) -> tuple[Controller, bool]:
     try:
         controller = make_controller(f"{spec}{',' if kwargs else ':'}gain={gain!r}")
     except ConfigurationError as exc:
-        if "'gain'" not in str(exc):
-            raise
-        return make_controller(spec), True
+        if "'gain'" in str(exc):  # no gain keyword
+            return make_controller(spec), True
+        make_controller(spec)  # the same error, quoting the spec as given
+        raise
     controller.name = spec if kwargs else name   # as make_controller(spec) names it
     return controller, False
 

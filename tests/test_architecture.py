@@ -398,8 +398,8 @@ def test_no_import_cycle_within_mpcvs():
 #: A module belongs to the layer of the longest name here that is it or a package containing it
 #: (:func:`_layer_of`); a new module without a layer fails the test.
 LAYERS: tuple[tuple[str, tuple[str, ...]], ...] = (
-    ("kernels", ("mpcvs._version", "mpcvs.errors", "mpcvs.validation", "mpcvs.backend", "mpcvs.compiled",
-                 "mpcvs.geometry", "mpcvs.camera", "mpcvs.constraints", "mpcvs.measurement")),
+    ("kernels", ("mpcvs._version", "mpcvs.errors", "mpcvs.validation", "mpcvs.names", "mpcvs.backend",
+                 "mpcvs.compiled", "mpcvs.geometry", "mpcvs.camera", "mpcvs.constraints", "mpcvs.measurement")),
     ("models and the simulated world", ("mpcvs.features", "mpcvs.vision", "mpcvs.robots", "mpcvs.rigs",
                                         "mpcvs.world")),
     ("controllers and estimators", ("mpcvs.controller", "mpcvs.laws", "mpcvs.mpc", "mpcvs.estimation")),

@@ -25,7 +25,8 @@ from mpcvs.controller import Command, Controller  # noqa: E402
 from mpcvs.errors import ConfigurationError, MpcvsError, SolverError  # noqa: E402
 from mpcvs.mpc import MpcWeights, Nmpc, QpMpc  # noqa: E402
 from mpcvs.mpc.qp import qp_backends  # noqa: E402
-from mpcvs.registry import CONTROLLERS, ControllerEntry, make_controller, parse_spec  # noqa: E402
+from mpcvs.names import Entry  # noqa: E402
+from mpcvs.registry import CONTROLLERS, make_controller, parse_spec  # noqa: E402
 from mpcvs.sim.run import Run, file_mode  # noqa: E402
 from mpcvs.validation import (check_bool, check_choice, check_integer, check_number,  # noqa: E402
                               check_optional_integer, check_optional_positive, check_string)
@@ -210,7 +211,7 @@ def test_a_bad_spec_is_a_configuration_error_naming_the_spec_and_field(spec, wor
     with pytest.raises(ConfigurationError) as info:
         make_controller(spec)
     message = str(info.value)
-    assert f"controller spec {spec!r}" in message or "unknown controller" in message
+    assert f"controller = {spec!r}" in message
     for word in words:
         assert word in message
 
@@ -562,8 +563,8 @@ def test_a_controller_failing_at_reset_keeps_the_runs_already_saved(tmp_path: Pa
                                                                     monkeypatch: pytest.MonkeyPatch,
                                                                     capsys: pytest.CaptureFixture[str],
                                                                     exception, status, words) -> None:
-    monkeypatch.setitem(CONTROLLERS, "fails", ControllerEntry("fails", lambda **kw: FailsAtReset(exception, **kw),
-                                                              "raises at reset"))
+    monkeypatch.setitem(CONTROLLERS, "fails", Entry("fails", lambda **kw: FailsAtReset(exception, **kw),
+                                                    "raises at reset"))
     out = tmp_path / "out"
     assert cli.main(_run_args(out, "ibvs-current", "pbvs", "fails", "ibvs-mean")) == status
     line = _one_line(capsys, "mpcvs: error: ")

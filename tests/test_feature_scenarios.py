@@ -56,7 +56,7 @@ def test_feature_tables_are_checked_by_name():
     scenario = scenario_from_dict({**base, "task": {"features": [{"name": "ellipse-circle", "radius": 0.1}]}})
     assert scenario.features[0].shape.radius == 0.1
     for features, match in (([{"name": "ellipse-circle", "radius": -1.0}], "radius"),
-                            ([{"name": "nothing"}], "not a registered feature"),
+                            ([{"name": "nothing"}], "unknown feature set 'nothing'"),
                             ([{"name": "ellipse-circle", "colour": 1}], "colour"),
                             ([{"radius": 0.1}], "features")):
         with pytest.raises(ScenarioError, match=match):

@@ -22,12 +22,7 @@ from ..controller import require
 from ..errors import ConfigurationError
 from ..measurement import Truth
 
-__all__ = ["DepthEstimator", "TrueDepth", "DesiredDepth", "ConstantDepth", "DEPTH_ESTIMATORS"]
-
-#: Names accepted by ``[estimation] depth`` besides a number (a constant depth, in metres);
-#: ``"homography"`` is :class:`mpcvs.estimation.homography.HomographyDepth`, ``"filter"``
-#: :class:`mpcvs.estimation.motion.MotionDepth`.
-DEPTH_ESTIMATORS = ("true", "desired", "homography", "filter")
+__all__ = ["DepthEstimator", "TrueDepth", "DesiredDepth", "ConstantDepth"]
 
 
 class DepthEstimator(ABC):

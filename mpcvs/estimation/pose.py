@@ -23,10 +23,7 @@ from ..camera import PinholeCamera
 from ..errors import ConfigurationError, GeometryError
 from ..measurement import Truth
 
-__all__ = ["PoseEstimator", "PnpPose", "OraclePose", "POSE_ESTIMATORS"]
-
-#: Names accepted by ``[estimation] pose`` ("homography": :class:`mpcvs.estimation.homography.HomographyPose`).
-POSE_ESTIMATORS = ("pnp", "oracle", "homography")
+__all__ = ["PoseEstimator", "PnpPose", "OraclePose"]
 
 
 class PoseEstimator(ABC):

@@ -16,7 +16,6 @@ or the command line names it ``"package.module:ClassName"`` (:func:`resolve_feat
 
 from __future__ import annotations
 
-import importlib
 from abc import ABC, abstractmethod
 from dataclasses import dataclass
 from typing import Any, Callable, ClassVar
@@ -25,8 +24,9 @@ import numpy as np
 
 from ..backend import ops_for
 from ..errors import ConfigurationError
+from ..names import Registry
 
-__all__ = ["View", "FeatureSet", "resolve_feature", "FEATURES", "register_feature", "wrap_angle", "pair_angle_error", "import_object"]
+__all__ = ["View", "FeatureSet", "resolve_feature", "FEATURES", "register_feature", "wrap_angle", "pair_angle_error"]
 
 
 @dataclass(frozen=True)
@@ -166,13 +166,13 @@ def pair_angle_error(s: Any, s_star: Any) -> Any:
     return ops.vcat([wrap_angle(d[i]) if i % 2 else d[i] for i in range(d.numel())])
 
 
-#: Feature set factories by name, for scenario files and controller specs.
-FEATURES: dict[str, Callable[[], FeatureSet]] = {}
+#: Feature sets by name, for scenario files and controller specs (:class:`~mpcvs.names.Registry`).
+FEATURES: Registry = Registry("feature set", FeatureSet)
 
 
-def register_feature(name: str, factory: Callable[[], FeatureSet]) -> None:
-    """Make ``factory()`` available as the feature set ``name``."""
-    FEATURES[name] = factory
+def register_feature(name: str, factory: Callable[..., FeatureSet], description: str) -> None:
+    """Make ``factory(**options)`` available as the feature set ``name``."""
+    FEATURES.register(name, factory, description)
 
 
 def resolve_feature(spec: str | FeatureSet) -> FeatureSet:
@@ -181,31 +181,5 @@ def resolve_feature(spec: str | FeatureSet) -> FeatureSet:
     if isinstance(spec, FeatureSet):
         return spec
     if not isinstance(spec, str) or not spec.strip():
-        raise ConfigurationError(f"feature = {spec!r}: must be a feature name or 'module:Name'")
-    if spec in FEATURES:
-        return FEATURES[spec]()
-    if ":" not in spec:
-        raise ConfigurationError(f"feature = {spec!r}: unknown feature set (registered: "
-                                 f"{', '.join(sorted(FEATURES))}; or give 'package.module:ClassName')")
-    factory = import_object(spec, "feature")
-    try:
-        made = factory() if callable(factory) else factory
-    except Exception as exc:  # the user's constructor: its failure, named, without a traceback
-        raise ConfigurationError(f"feature = {spec!r}: {type(exc).__name__}: {exc}") from None
-    if not isinstance(made, FeatureSet):
-        raise ConfigurationError(f"feature = {spec!r}: {type(made).__name__} is not a mpcvs FeatureSet")
-    return made
-
-
-def import_object(spec: str, field: str) -> Any:
-    """The object named by ``"package.module:Name"``; errors name ``field`` and the spec."""
-    module_name, _, attribute = spec.partition(":")
-    try:
-        module = importlib.import_module(module_name)
-    except Exception as exc:  # ImportError, or the module's own SyntaxError, NameError ... at import
-        raise ConfigurationError(f"{field} = {spec!r}: cannot import {module_name!r} "
-                                 f"({type(exc).__name__}: {exc})") from None
-    try:
-        return getattr(module, attribute)
-    except AttributeError:
-        raise ConfigurationError(f"{field} = {spec!r}: module {module_name!r} has no {attribute!r}") from None
+        raise ConfigurationError(f"feature = {spec!r}: must be a feature name or 'package.module:Name'")
+    return FEATURES.build(spec, "feature")

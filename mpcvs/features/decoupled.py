@@ -340,4 +340,4 @@ class DecoupledMoments(FeatureSet):
                 f"selection={self.selection!r}, weight={self.weight!r})")
 
 
-register_feature("moments-decoupled", DecoupledMoments)
+register_feature("moments-decoupled", DecoupledMoments, "moment invariants decoupling the six axes (Tahri-Chaumette)")

@@ -317,5 +317,5 @@ def sphere_ellipse(centre: Sequence[float] = (0.0, 0.0, 0.0), radius: float = 0.
     return EllipseFeatures(Sphere(centre, radius), **options)
 
 
-register_feature("ellipse-circle", circle_ellipse)
-register_feature("ellipse-sphere", sphere_ellipse)
+register_feature("ellipse-circle", circle_ellipse, "the moments of the ellipse a circle projects to")
+register_feature("ellipse-sphere", sphere_ellipse, "the moments of the ellipse a sphere projects to")

@@ -128,4 +128,4 @@ class Lines(FeatureSet):
         return f"Lines(pairs={self.pairs!r}, selection={self.selection!r}, weight={self.weight!r})"
 
 
-register_feature("lines", Lines)
+register_feature("lines", Lines, "image lines through pairs of points, (rho, theta) each")

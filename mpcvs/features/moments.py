@@ -272,4 +272,4 @@ class PolygonMoments(FeatureSet):
                 f"selection={self.selection!r}, weight={self.weight!r})")
 
 
-register_feature("moments", PolygonMoments)
+register_feature("moments", PolygonMoments, "image moments of the target polygon (area, centroid, orientation)")

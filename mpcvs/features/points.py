@@ -180,4 +180,4 @@ class ImagePoints(FeatureSet):
         return point_interaction_matrix(view.x, view.y, view.z)
 
 
-register_feature("points", ImagePoints)
+register_feature("points", ImagePoints, "the normalized image coordinates of the points")

@@ -86,4 +86,4 @@ class PolarPoints(FeatureSet):
         return pair_angle_error(s, s_star)
 
 
-register_feature("polar", PolarPoints)
+register_feature("polar", PolarPoints, "polar coordinates (rho, theta) of the points (Iwatsuki-Okiyama)")

@@ -119,5 +119,5 @@ class PoseFeatures(FeatureSet):
         return {**super().settings(), "variant": self.variant}
 
 
-register_feature("pose-cdMc", lambda: PoseFeatures("cdMc"))
-register_feature("pose-cMo", lambda: PoseFeatures("cMo"))
+register_feature("pose-cdMc", lambda: PoseFeatures("cdMc"), "PBVS features (c*t_c, theta u)")
+register_feature("pose-cMo", lambda: PoseFeatures("cMo"), "PBVS features (c t_o, theta u)")

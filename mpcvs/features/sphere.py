@@ -72,4 +72,4 @@ class SpherePoints(FeatureSet):
         return sphere_interaction_matrix(view.x, view.y, view.z)
 
 
-register_feature("sphere", SpherePoints)
+register_feature("sphere", SpherePoints, "the points projected onto the unit sphere")

@@ -99,4 +99,4 @@ class StereoPoints(FeatureSet):
         return {**super().settings(), "right_pose": self.lMr.tolist()}
 
 
-register_feature("stereo-points", StereoPoints)
+register_feature("stereo-points", StereoPoints, "the points seen by both cameras of a stereo rig")

@@ -111,4 +111,4 @@ class TwoHalfD(FeatureSet):
         return {**super().settings(), "reference": self.reference}
 
 
-register_feature("2.5d", TwoHalfD)
+register_feature("2.5d", TwoHalfD, "2.5D features (x, y, ln z/z*, theta u) of Malis et al.")

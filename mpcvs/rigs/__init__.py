@@ -7,10 +7,7 @@ feature sets.
 
 from __future__ import annotations
 
-from typing import Any
-
-from ..errors import ConfigurationError
-from ..features.base import import_object
+from ..names import Registry
 from .arm import MOUNTINGS, ArmRig, EyeInHand, EyeToHand, MountedArm
 from .base import JointRange, Rig
 from .free import FreeCamera
@@ -19,18 +16,14 @@ from .mobile import MobileBasePan
 __all__ = ["Rig", "JointRange", "FreeCamera", "ArmRig", "EyeInHand", "EyeToHand", "MountedArm", "MOUNTINGS",
            "MobileBasePan", "RIGS", "rig_class"]
 
-#: The rigs of mpcvs by the kind a scenario names.
-RIGS: dict[str, type[Rig]] = {"free": FreeCamera, "eye-in-hand": EyeInHand, "eye-to-hand": EyeToHand,
-                              "mobile-base": MobileBasePan}
+#: The rigs of mpcvs by the kind a scenario names (:class:`~mpcvs.names.Registry`).
+RIGS: Registry = Registry("rig", Rig)
+RIGS.register("free", FreeCamera, "the camera moved directly by its twist (no state)")
+RIGS.register("eye-in-hand", EyeInHand, "an arm carrying the camera on its flange (state: joints)")
+RIGS.register("eye-to-hand", EyeToHand, "a fixed camera watching the target an arm carries (state: joints)")
+RIGS.register("mobile-base", MobileBasePan, "a unicycle base with a pan camera (state: x, y, heading, pan)")
 
 
-def rig_class(kind: str) -> Any:
+def rig_class(kind: str) -> type[Rig]:
     """The rig class named ``kind``: one of :data:`RIGS` or ``"package.module:Name"``."""
-    if kind in RIGS:
-        return RIGS[kind]
-    if isinstance(kind, str) and ":" in kind:
-        cls = import_object(kind, "rig.kind")
-        if not (isinstance(cls, type) and issubclass(cls, Rig)):
-            raise ConfigurationError(f"rig.kind = {kind!r}: not a mpcvs Rig subclass")
-        return cls
-    raise ConfigurationError(f"rig.kind = {kind!r}: must be one of {tuple(RIGS)} or 'package.module:Name'")
+    return RIGS.resolve_class(kind, "rig.kind")

@@ -74,6 +74,7 @@ import numpy as np
 from ..camera import PinholeCamera
 from ..constraints import SOFTENABLE, Constraints
 from ..errors import ConfigurationError, GeometryError, MpcvsError, ScenarioError
+from ..features.base import FEATURES
 from ..robots import load_urdf, panda, planar_2r, ur5
 from ..rigs import MOUNTINGS, FreeCamera, MountedArm, Rig, rig_class
 from ..world.image_sensor import DETECTORS, SENSOR_KINDS, SensorSettings
@@ -166,16 +167,13 @@ def _read_task(t: Table) -> tuple[Any, ...]:
 
 
 def _feature_from_table(t: Table, entry: dict[str, Any]) -> Any:
-    """A registered feature set built with options: ``{name = "ellipse-circle", radius = 0.1}``."""
-    from ..features.base import FEATURES
-
+    """A feature set built with options: ``{name = "ellipse-circle", radius = 0.1}`` (a registered
+    name or ``"package.module:Name"``)."""
     options = {k: v for k, v in entry.items() if k != "name"}
-    if entry["name"] not in FEATURES:
-        t.fail("features", f"{entry['name']!r} is not a registered feature set ({', '.join(sorted(FEATURES))})")
     try:
-        return FEATURES[entry["name"]](**options)
-    except (TypeError, ConfigurationError) as exc:
-        t.fail("features", f"{entry['name']!r}: {exc}")
+        return FEATURES.build(entry["name"], "feature", kwargs=options)
+    except ConfigurationError as exc:
+        t.fail("features", str(exc))
 
 
 def _read_pose(t: Table, target: np.ndarray, camera: PinholeCamera, notes: dict[str, Any]) -> np.ndarray:

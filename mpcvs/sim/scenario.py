@@ -20,9 +20,9 @@ from ..camera import PinholeCamera
 from ..constraints import Constraints, ControlSpace
 from ..controller import ServoTask, require
 from ..errors import ConfigurationError, ScenarioError
-from ..estimation import (DEPTH_ESTIMATORS, POSE_ESTIMATORS, ConstantDepth, DepthEstimator, DesiredDepth,
-                          OraclePose, PnpPose, PoseEstimator, TrueDepth)
-from ..estimation.homography import HomographyDepth, HomographyEstimator, HomographyPose
+from ..estimation import ConstantDepth, DepthEstimator, PoseEstimator
+from ..estimation.homography import HomographyEstimator
+from ..estimation.lookup import DEPTH_ESTIMATORS, POSE_ESTIMATORS, EstimatorSetup
 from ..features.task import Task
 from ..geometry import homogeneous, rotation_from_rpy, rotation_from_thetau, transform_points
 from ..measurement import Truth
@@ -89,20 +89,23 @@ class Estimation:
 
     Attributes
     ----------
-    depth : {"true", "desired", "homography", "filter"} or float
+    depth : {"true", "desired", "homography", "filter"}, "package.module:Name" or float
         ``"true"``: the simulator's depths (an oracle) with the scenario's depth error;
         ``"desired"``: the depths at the goal; a number: that constant depth (m) for every point
         (:mod:`mpcvs.estimation.depth`);
         ``"homography"``: z_i = z*_i / alpha_i from the homography between the measured
         and the desired image (:mod:`mpcvs.estimation.homography`);
         ``"filter"``: estimated from the image motion and the known twist
-        (:class:`mpcvs.estimation.motion.MotionDepth`), starting from ``depth_guess``.
+        (:class:`mpcvs.estimation.motion.MotionDepth`), starting from ``depth_guess``;
+        ``"package.module:Name"``: the user's own, built from the run's
+        :class:`~mpcvs.estimation.lookup.EstimatorSetup` (:data:`~mpcvs.estimation.lookup.DEPTH_ESTIMATORS`).
     depth_guess : "desired" or float
         Initial guess of the ``"filter"``: the desired depths, or one constant depth (m).
-    pose : {"pnp", "oracle", "homography"}
+    pose : {"pnp", "oracle", "homography"} or "package.module:Name"
         ``"pnp"``: perspective-n-point on the measured pixels with the controller's intrinsics;
         ``"oracle"``: the simulator's ground truth (:mod:`mpcvs.estimation.pose`);
-        ``"homography"``: the decomposition of the homography, cMo = cMc* c*Mo.
+        ``"homography"``: the decomposition of the homography, cMo = cMc* c*Mo;
+        ``"package.module:Name"``: the user's own (:data:`~mpcvs.estimation.lookup.POSE_ESTIMATORS`).
     distance : "desired" or float
         :math:`d^*` of the homography estimators: read from the goal pose, or a guess (m).
     """
@@ -114,13 +117,13 @@ class Estimation:
 
     def __post_init__(self) -> None:
         if isinstance(self.depth, str):
-            require(self.depth in DEPTH_ESTIMATORS, "estimation.depth", self.depth,
-                    f"must be one of {DEPTH_ESTIMATORS} or a constant depth in metres")
+            DEPTH_ESTIMATORS.builder(self.depth, "estimation.depth")
         else:
             require(isinstance(self.depth, (int, float)) and not isinstance(self.depth, bool)
                     and math.isfinite(self.depth) and self.depth > 0, "estimation.depth", self.depth,
                     "a constant depth must be a finite number > 0 (m)")
-        require(self.pose in POSE_ESTIMATORS, "estimation.pose", self.pose, f"must be one of {POSE_ESTIMATORS}")
+        require(isinstance(self.pose, str), "estimation.pose", self.pose, "must be an estimator name")
+        POSE_ESTIMATORS.builder(self.pose, "estimation.pose")
         require(self.distance == "desired" or (isinstance(self.distance, (int, float))
                                                and not isinstance(self.distance, bool)
                                                and math.isfinite(self.distance) and self.distance > 0),
@@ -135,32 +138,15 @@ class Estimation:
         """True when an estimator reads the homography (:mod:`mpcvs.estimation.homography`)."""
         return self.depth == "homography" or self.pose == "homography"
 
-    def depth_estimator(self, desired_depths: np.ndarray, depth_error: float,
-                        rng: np.random.Generator, homography: HomographyEstimator | None = None,
-                        camera: PinholeCamera | None = None, pixel_std: float = 0.0,
-                        truth: Truth | None = None) -> DepthEstimator:
-        n = len(desired_depths)
-        if self.depth == "homography":
-            require(homography is not None, "estimation.depth", self.depth, "needs the homography estimator")
-            return HomographyDepth(homography, desired_depths)
-        if self.depth == "filter":
-            from ..estimation.motion import MotionDepth
+    def depth_estimator(self, setup: EstimatorSetup) -> DepthEstimator:
+        """The depth estimator named by ``depth``, built from the run's ``setup``."""
+        if not isinstance(self.depth, str):
+            return ConstantDepth(float(self.depth), len(setup.desired_depths))
+        return DEPTH_ESTIMATORS.build(self.depth, "estimation.depth", (setup,))
 
-            require(camera is not None, "estimation.depth", self.depth, "the filter needs the controller's camera")
-            guess = desired_depths if self.depth_guess == "desired" else np.full(n, float(self.depth_guess))
-            return MotionDepth(camera, guess, pixel_std=pixel_std)
-        if self.depth == "true":
-            return TrueDepth.with_error(n, depth_error, rng, truth)
-        if self.depth == "desired":
-            return DesiredDepth(desired_depths)
-        return ConstantDepth(float(self.depth), n)
-
-    def pose_estimator(self, camera: PinholeCamera, target_points: np.ndarray,
-                       homography: HomographyEstimator | None = None, truth: Truth | None = None) -> PoseEstimator:
-        if self.pose == "homography":
-            require(homography is not None, "estimation.pose", self.pose, "needs the homography estimator")
-            return HomographyPose(homography)
-        return OraclePose(truth) if self.pose == "oracle" else PnpPose(camera, target_points)
+    def pose_estimator(self, setup: EstimatorSetup) -> PoseEstimator:
+        """The pose estimator named by ``pose``, built from the run's ``setup``."""
+        return POSE_ESTIMATORS.build(self.pose, "estimation.pose", (setup,))
 
 
 @dataclass(frozen=True)
@@ -378,9 +364,9 @@ class Scenario:
         desired_depths = transform_points(self.desired_pose, self.target_points)[:, 2]
         homography = HomographyEstimator(camera, self.desired_pixels(), self.desired_pose, self.target_points,
                                          self.estimation.distance) if self.estimation.uses_homography else None
-        depth = self.estimation.depth_estimator(desired_depths, self.noise.depth_error, streams["depth"], homography,
-                                                camera, self.noise.pixel_std, truth)
-        return camera, depth, self.estimation.pose_estimator(camera, self.target_points, homography, truth)
+        setup = EstimatorSetup(camera, self.target_points, desired_depths, self.noise.depth_error, streams["depth"],
+                               self.noise.pixel_std, self.estimation.depth_guess, homography, truth)
+        return camera, self.estimation.depth_estimator(setup), self.estimation.pose_estimator(setup)
 
     def servo_task(self, camera: PinholeCamera, depth_factors: np.ndarray | None = None) -> ServoTask:
         """What a controller may know about this scenario, seen through ``camera``; the desired
