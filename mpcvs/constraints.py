@@ -13,6 +13,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from .errors import ConfigurationError
+from .validation import check_array, check_bool, check_number, fail
 
 __all__ = ["Constraints", "ControlSpace", "SOFTENABLE", "scale_into_box"]
 
@@ -20,14 +21,19 @@ __all__ = ["Constraints", "ControlSpace", "SOFTENABLE", "scale_into_box"]
 SOFTENABLE = ("fov", "depth", "workspace", "terminal")
 
 
-def _vector3(name: str, value: object) -> np.ndarray:
-    try:
-        arr = np.broadcast_to(np.asarray(value, dtype=float), (3,)).copy()
-    except (TypeError, ValueError):
-        raise ConfigurationError(f"{name} = {value!r}: must be one number or three") from None
-    if np.isnan(arr).any():
-        raise ConfigurationError(f"{name} = {value!r}: must be numbers")
-    return arr
+def _vector3(value: object) -> np.ndarray:
+    """A checked bound or position, one number or three, as three floats."""
+    return np.broadcast_to(np.asarray(value, dtype=float), (3,)).copy()
+
+
+def _bound(name: str, value: object) -> float | tuple[float, ...]:
+    """A per-component bound: one number > 0 or three (``inf`` for none), never a bool or a string."""
+    if isinstance(value, (list, tuple, np.ndarray)):
+        arr = check_array(name, value, (3,), finite=False)
+        if np.isnan(arr).any() or (arr <= 0).any():
+            fail(name, value, "bounds must be > 0 (one number or three; inf for none)")
+        return tuple(float(v) for v in arr)
+    return float(check_number(name, value, positive=True, allow_inf=True))
 
 
 @dataclass(frozen=True)
@@ -70,43 +76,44 @@ class Constraints:
     joint_margin: float = 0.0
 
     def __post_init__(self) -> None:
-        if not (self.margin_px >= 0 and math.isfinite(self.margin_px)):
-            raise ConfigurationError(f"margin_px = {self.margin_px!r}: must be a finite number >= 0")
-        if not (self.joint_margin >= 0 and math.isfinite(self.joint_margin)):
-            raise ConfigurationError(f"joint_margin = {self.joint_margin!r}: must be a finite number >= 0")
-        if not (self.z_min > 0 and math.isfinite(self.z_min)):
-            raise ConfigurationError(f"z_min = {self.z_min!r}: must be a finite number > 0")
+        """The one check of every field (a scenario file's ``[constraints]`` table too: the loader
+        reads the values and lets this name the field)."""
+        for name, positive in (("margin_px", False), ("joint_margin", False), ("z_min", True)):
+            value = check_number(name, getattr(self, name), minimum=None if positive else 0.0, positive=positive)
+            object.__setattr__(self, name, float(value))
+        check_bool("terminal", self.terminal)
         for name in ("max_linear", "max_angular", "max_linear_change", "max_angular_change"):
-            arr = _vector3(name, getattr(self, name))
-            if (arr <= 0).any():
-                raise ConfigurationError(f"{name} = {getattr(self, name)!r}: bounds must be > 0")
+            object.__setattr__(self, name, _bound(name, getattr(self, name)))
         if (self.workspace_lower is None) != (self.workspace_upper is None):
-            raise ConfigurationError("workspace_lower and workspace_upper must be given together")
+            given, missing = ("workspace_lower", "workspace_upper") if self.workspace_upper is None else \
+                ("workspace_upper", "workspace_lower")
+            fail(missing, None, f"{given} and {missing} go together")
         if self.workspace_lower is not None:
-            lo = _vector3("workspace_lower", self.workspace_lower)
-            hi = _vector3("workspace_upper", self.workspace_upper)
-            if (lo >= hi).any():
-                raise ConfigurationError(
-                    f"workspace_lower = {self.workspace_lower!r} must be below workspace_upper = "
-                    f"{self.workspace_upper!r} on every axis")
+            lo = check_array("workspace_lower", self.workspace_lower, (3,), finite=False)
+            hi = check_array("workspace_upper", self.workspace_upper, (3,), finite=False)
+            if np.isnan(lo).any() or np.isnan(hi).any() or (lo >= hi).any():
+                fail("workspace_lower", self.workspace_lower,
+                     f"must be below workspace_upper = {hi.tolist()} on every axis")
+            object.__setattr__(self, "workspace_lower", tuple(lo.tolist()))
+            object.__setattr__(self, "workspace_upper", tuple(hi.tolist()))
         if isinstance(self.soft, str) or not isinstance(self.soft, (tuple, list)):
-            raise ConfigurationError(f"soft = {self.soft!r}: must be a tuple of names from {SOFTENABLE}")
+            fail("soft", self.soft, f"must be a list of names from {SOFTENABLE}")
         object.__setattr__(self, "soft", tuple(self.soft))
         for name in self.soft:
             if name not in SOFTENABLE:
-                raise ConfigurationError(f"soft = {self.soft!r}: {name!r} is not one of {SOFTENABLE}")
+                fail("soft", self.soft, f"{name!r} is not one of {SOFTENABLE}")
 
     @property
     def twist_bound(self) -> np.ndarray:
         """Per-component bound on the twist (6,), ``inf`` where unbounded."""
-        return np.concatenate([_vector3("max_linear", self.max_linear),
-                               _vector3("max_angular", self.max_angular)])
+        return np.concatenate([_vector3(self.max_linear),
+                               _vector3(self.max_angular)])
 
     @property
     def twist_change_bound(self) -> np.ndarray:
         """Per-component bound on the twist change between periods (6,)."""
-        return np.concatenate([_vector3("max_linear_change", self.max_linear_change),
-                               _vector3("max_angular_change", self.max_angular_change)])
+        return np.concatenate([_vector3(self.max_linear_change),
+                               _vector3(self.max_angular_change)])
 
     @property
     def has_workspace(self) -> bool:
@@ -117,7 +124,7 @@ class Constraints:
         """``(lower, upper)`` of the camera position box; ``(-inf, inf)`` without a box."""
         if self.workspace_lower is None:
             return np.full(3, -math.inf), np.full(3, math.inf)
-        return _vector3("workspace_lower", self.workspace_lower), _vector3("workspace_upper", self.workspace_upper)
+        return _vector3(self.workspace_lower), _vector3(self.workspace_upper)
 
     def is_soft(self, name: str) -> bool:
         return name in self.soft

@@ -66,13 +66,14 @@ The TOML layout (every table but ``camera``, ``target``, ``initial`` and ``desir
 from __future__ import annotations
 
 import sys
+from dataclasses import fields
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
 from ..camera import PinholeCamera
-from ..constraints import SOFTENABLE, Constraints
+from ..constraints import Constraints
 from ..errors import ConfigurationError, GeometryError, MpcvsError, ScenarioError
 from ..features.base import FEATURES
 from ..robots import load_urdf, panda, planar_2r, ur5
@@ -89,6 +90,9 @@ else:  # pragma: no cover
     import tomli as tomllib
 
 __all__ = ["load_scenario", "scenario_from_dict"]
+
+#: The fields of a ``[constraints]`` table: those of :class:`~mpcvs.constraints.Constraints`.
+CONSTRAINT_FIELDS = tuple(f.name for f in fields(Constraints))
 
 
 def _read_camera(t: Table) -> PinholeCamera:
@@ -127,33 +131,27 @@ def _read_target(t: Table) -> tuple[np.ndarray, np.ndarray]:
 
 def _built(t: Table, make: Any, **kwargs: Any) -> Any:
     """``make(**kwargs)``, its ConfigurationError turned into a ScenarioError of the field it names
-    (``"<field> = <value>: <reason>"``), or of table ``t``."""
+    (``"<field> = <value>: <reason>"``, the field given as ``<table>.<key>`` or as the ``key`` of
+    table ``t``), or of table ``t``."""
     try:
         return make(**kwargs)
     except ConfigurationError as exc:
         text = str(exc)
         name, _, rest = text.partition(" = ")
-        key = name.rpartition(".")[2]
-        if name.startswith(f"{t.path}.") and key in t.data and ": " in rest:
-            raise ScenarioError(name, t.data[key], rest.split(": ", 1)[1], t.source) from None
+        key = name.rpartition(".")[2] if name.startswith(f"{t.path}.") else name
+        if key in t.data and ": " in rest:
+            raise ScenarioError(f"{t.path}.{key}", t.data[key], rest.split(": ", 1)[1], t.source) from None
+        if key.isidentifier() and rest.startswith("None: "):  # a field the table does not give
+            raise ScenarioError(f"{t.path}.{key}", None, rest[len("None: "):], t.source) from None
         raise ScenarioError(t.path, t.data, text, t.source) from None
 
 
 def _read_estimation(t: Table) -> Estimation:
-    depth = t.raw("depth", "true")
-    if isinstance(depth, bool) or not isinstance(depth, (str, int, float)):
-        t.fail("depth", "must be 'true', 'desired', 'homography' or a constant depth in metres")
-    pose_kind = t.string("pose", "pnp")
-    distance = t.raw("distance", "desired")
-    if isinstance(distance, bool) or not isinstance(distance, (str, int, float)):
-        t.fail("distance", "must be 'desired' or a plane distance d* in metres")
-    guess = t.raw("depth_guess", "desired")
-    if isinstance(guess, bool) or not isinstance(guess, (str, int, float)):
-        t.fail("depth_guess", "must be 'desired' or a constant depth in metres")
+    """The ``[estimation]`` table, checked by :class:`~mpcvs.sim.scenario.Estimation`."""
+    estimation = _built(t, Estimation, **{f.name: t.raw(f.name, getattr(Estimation, f.name))
+                                          for f in fields(Estimation)})
     t.done()
-    return _built(t, Estimation, depth=depth if isinstance(depth, str) else float(depth), pose=pose_kind,
-                  distance=distance if isinstance(distance, str) else float(distance),
-                  depth_guess=guess if isinstance(guess, str) else float(guess))
+    return estimation
 
 
 def _read_task(t: Table) -> tuple[Any, ...]:
@@ -202,33 +200,11 @@ def _read_pose(t: Table, target: np.ndarray, camera: PinholeCamera, notes: dict[
 
 
 def _read_constraints(t: Table) -> Constraints:
-    kwargs: dict[str, Any] = {
-        "margin_px": t.number("margin_px", 0.0, minimum=0.0),
-        "z_min": t.number("z_min", Constraints.z_min, positive=True),
-        "terminal": t.boolean("terminal", False),
-        "joint_margin": t.number("joint_margin", 0.0, minimum=0.0),
-    }
-    for name in ("max_linear", "max_angular", "max_linear_change", "max_angular_change"):
-        kwargs[name] = t.bound(name)
-    lower = t.array("workspace_lower", None, shape=(3,), allow_inf=True)
-    upper = t.array("workspace_upper", None, shape=(3,), allow_inf=True)
-    if (lower is None) != (upper is None):
-        t.fail("workspace_lower" if lower is None else "workspace_upper",
-               "workspace_lower and workspace_upper go together")
-    if lower is not None:
-        if (lower >= upper).any():
-            t.fail("workspace_lower", f"must be below workspace_upper = {upper.tolist()} on every axis")
-        kwargs["workspace_lower"] = tuple(float(v) for v in lower)
-        kwargs["workspace_upper"] = tuple(float(v) for v in upper)
-    soft = t.raw("soft", [])
-    if not isinstance(soft, list) or any(s not in SOFTENABLE for s in soft):
-        t.fail("soft", f"must be a list of names from {SOFTENABLE}")
-    kwargs["soft"] = tuple(soft)
+    """The ``[constraints]`` table: its values as given (lists as tuples), checked once, by
+    :class:`~mpcvs.constraints.Constraints`, whose errors name the table's field."""
+    kwargs = {name: t.raw(name) for name in CONSTRAINT_FIELDS if t.has(name)}
     t.done()
-    try:
-        return Constraints(**kwargs)
-    except ConfigurationError as exc:
-        raise ScenarioError(t.path, t.data, str(exc), t.source) from None
+    return _built(t, Constraints, **{k: tuple(v) if isinstance(v, list) else v for k, v in kwargs.items()})
 
 
 #: The arm models a scenario names in ``robot.model``.
@@ -367,25 +343,13 @@ def scenario_from_dict(data: dict[str, Any], name: str = "scenario", source: str
     else:
         desired = _read_pose(root.table("desired", required=True), target, camera, notes)
 
+    # the values as given: each settings class checks its own fields, named (one check each)
     sim = root.table("simulation")
-    if sim.has("dt") and sim.has("duration") and sim.number("dt", positive=True) > sim.number("duration", positive=True):
-        sim.fail("dt", f"must not exceed simulation.duration = {sim.data['duration']}")
-    simulation = _built(
-        sim, SimulationSettings,
-        dt=sim.number("dt", SimulationSettings.dt, positive=True),
-        duration=sim.number("duration", SimulationSettings.duration, positive=True),
-        tolerance_px=sim.number("tolerance_px", SimulationSettings.tolerance_px, positive=True),
-        max_depth=sim.number("max_depth", None, positive=True),
-        camera_plane=sim.number("camera_plane", SimulationSettings.camera_plane, positive=True),
-        stop_on_lost=sim.boolean("stop_on_lost", SimulationSettings.stop_on_lost))
+    simulation = _built(sim, SimulationSettings, **{f.name: sim.raw(f.name, getattr(SimulationSettings, f.name))
+                                                    for f in fields(SimulationSettings)})
     sim.done()
-
     nz = root.table("noise")
-    noise = _built(nz, Noise, pixel_std=nz.number("pixel_std", 0.0, minimum=0.0),
-                   depth_error=nz.number("depth_error", 0.0, minimum=0.0),
-                   focal_error=nz.number("focal_error", 0.0, minimum=0.0),
-                   principal_point_error=nz.number("principal_point_error", 0.0, minimum=0.0),
-                   seed=nz.integer("seed", 0, minimum=0))
+    noise = _built(nz, Noise, **{f.name: nz.raw(f.name, getattr(Noise, f.name)) for f in fields(Noise)})
     nz.done()
     constraints = _read_constraints(root.table("constraints"))
     features = _read_task(root.table("task"))
