@@ -314,6 +314,23 @@ def test_compiled_functions_are_cached_by_everything_their_builder_reads(seed002
     assert fingerprint(mpcvs.ImagePoints(weight=2.0)) != fingerprint(mpcvs.ImagePoints(weight=3.0))
 
 
+# --------------------------------------------------------------------------- run fields
+
+def test_every_field_a_run_records_is_a_declared_attribute():
+    from mpcvs.sim.run import Run, _Column, _fields
+    from mpcvs.world.mujoco_plant import MujocoPlant
+
+    names = set(_fields(4, 6, 7)) | set(MujocoPlant.PHYSICS_FIELDS)
+    declared = {name for name, value in vars(Run).items() if isinstance(value, _Column)}
+    assert names == declared
+    run = Run.allocate(3, 4, {}, n_controls=6)
+    run.arrays["time"][:] = [0.0, 0.05, 0.1]
+    assert run.time is run.arrays["time"] and run.time[2] == 0.1
+    with pytest.raises(AttributeError, match="no field 'joints'"):
+        run.joints  # a free camera has none
+    assert not hasattr(run, "joint_torque") and not hasattr(run, "no_such_field")
+
+
 # --------------------------------------------------------------------------- import graph
 
 def _import_graph() -> dict[str, set[str]]:

@@ -181,19 +181,43 @@ def _stem_and_files(path: str | Path) -> tuple[Path, Path, Path]:
     return stem, stem.with_name(stem.name + ".npz"), stem.with_name(stem.name + ".json")
 
 
+class _Column:
+    """A field of a :class:`Run`, read from its arrays: a class attribute, so that readers and
+    IDEs see every field; a run without the field (a free camera's ``joints``) raises
+    AttributeError."""
+
+    def __set_name__(self, owner: type, name: str) -> None:
+        self.name = name
+
+    def __get__(self, run: "Run | None", owner: type | None = None) -> Any:
+        if run is None:
+            return self
+        try:
+            return run.arrays[self.name]
+        except KeyError:
+            raise AttributeError(f"this run has no field {self.name!r} (its fields: {', '.join(run.fields)})") from None
+
+
 class Run:
     """Time series and metadata of a simulated run.
+
+    The fields below are attributes (:class:`_Column`); a field a user's own plant records
+    (:meth:`~mpcvs.world.plant.Plant.recorded_fields`) is in :attr:`arrays`.
 
     Attributes
     ----------
     time : (K,) seconds
     wMc : (K, 4, 4) camera pose in the world (object) frame
+    cMo : (K, 4, 4) true pose of the target in the camera frame
     pixels : (K, N, 2) true (noise-free) image points
     depths : (K, N) true depths of the points
+    measured, visible : (K, N, 2), (K, N) the pixels the servo received (NaN where not visible)
+        and their visibility
     error : (K, 2N) feature error s - s* in normalized coordinates (true camera, no noise)
     pixel_error : (K,) largest distance (px) of a feature from its desired position
     twist : (K, 6) camera twist applied after each observation (after the plant's saturation)
     control : (K, n) the controller's command, in the plant's control space
+    applied : (K, n) the control the plant applied (after its drive's saturation)
     saturated : (K,) whether the plant's drive saturated the command
     cond : (K,) condition number of the controller's interaction matrix (NaN if it has none)
     joints, joint_velocity : (K, n) joint positions at each observation and the joint velocities
@@ -205,10 +229,47 @@ class Run:
     compute_time : (K,) seconds spent in ``controller.step``
     solve_time, iterations : (K,) solver time (s) and iterations reported by the controller
     status, fallback : (K,) strings reported by the controller
+    joint_torque, joint_torque_peak, velocity_error, velocity_error_peak, position_error,
+    joint_margin_min : (K, n) the physics of each period of a MuJoCo plant
+        (:mod:`mpcvs.world.mujoco_plant`)
     meta : dict
         Scenario, controller and settings, outcome, camera and goal, and ``step_messages``
         (step index -> what the controller said about a non-ok step), all JSON-serializable.
     """
+
+    time = _Column()
+    wMc = _Column()
+    cMo = _Column()
+    pixels = _Column()
+    depths = _Column()
+    measured = _Column()
+    visible = _Column()
+    error = _Column()
+    pixel_error = _Column()
+    twist = _Column()
+    control = _Column()
+    applied = _Column()
+    saturated = _Column()
+    cond = _Column()
+    compute_time = _Column()
+    solve_time = _Column()
+    iterations = _Column()
+    status = _Column()
+    fallback = _Column()
+    # a plant with joints
+    joints = _Column()
+    joint_velocity = _Column()
+    joint_limit_contact = _Column()
+    velocity_clipped = _Column()
+    acceleration_clipped = _Column()
+    stability = _Column()
+    # the physics of a MuJoCo plant (mpcvs.world.mujoco_plant.MujocoPlant.PHYSICS_FIELDS)
+    joint_torque = _Column()
+    joint_torque_peak = _Column()
+    velocity_error = _Column()
+    velocity_error_peak = _Column()
+    position_error = _Column()
+    joint_margin_min = _Column()
 
     def __init__(self, arrays: dict[str, np.ndarray], meta: dict[str, Any]):
         self._arrays = arrays
@@ -261,12 +322,6 @@ class Run:
         """Keep the first ``steps`` rows (copies, so the spare capacity is released)."""
         steps = check_integer("steps", steps, minimum=0)
         self._arrays.update({k: v[:steps].copy() for k, v in self._arrays.items()})
-
-    def __getattr__(self, name: str) -> np.ndarray:
-        arrays = self.__dict__.get("_arrays", {})
-        if name in arrays:
-            return arrays[name]
-        raise AttributeError(f"Run has no field {name!r}")
 
     def __len__(self) -> int:
         return int(self._arrays["time"].shape[0])
