@@ -21,7 +21,6 @@ from .errors import (
     GeometryError,
     MpcvsError,
     ScenarioError,
-    SolverError,
 )
 from .features import (Circle, DecoupledMoments, EllipseFeatures, FeatureSet, ImagePoints, Lines, PolarPoints,
                        PolygonMoments, PoseFeatures, Sphere, SpherePoints, StereoPoints, Task, TwoHalfD, View)
@@ -77,7 +76,6 @@ __all__ = [
     "GeometryError",
     "MpcvsError",
     "ScenarioError",
-    "SolverError",
     "IBVS",
     "PBVS",
     "AdaptiveGain",

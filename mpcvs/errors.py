@@ -14,7 +14,6 @@ __all__ = [
     "ScenarioError",
     "GeometryError",
     "CompilationError",
-    "SolverError",
 ]
 
 
@@ -53,6 +52,3 @@ class GeometryError(MpcvsError, ValueError):
 class CompilationError(MpcvsError, RuntimeError):
     """Generated C code could not be compiled or loaded."""
 
-
-class SolverError(MpcvsError, RuntimeError):
-    """A numerical solver could not be set up (failures during a run are reported, not raised)."""

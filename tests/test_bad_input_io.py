@@ -22,7 +22,7 @@ import mpcvs  # noqa: E402
 import mpcvs.cli as cli  # noqa: E402
 import mpcvs.cli_common as cli_common  # noqa: E402
 from mpcvs.controller import Command, Controller  # noqa: E402
-from mpcvs.errors import ConfigurationError, MpcvsError, SolverError  # noqa: E402
+from mpcvs.errors import ConfigurationError, MpcvsError  # noqa: E402
 from mpcvs.mpc import MpcWeights, Nmpc, QpMpc  # noqa: E402
 from mpcvs.mpc.qp import qp_backends  # noqa: E402
 from mpcvs.names import Entry  # noqa: E402
@@ -556,7 +556,7 @@ class FailsAtReset(Controller):
 
 
 @pytest.mark.parametrize(("exception", "status", "words"), [
-    (SolverError("no solver plugin"), 2, ["controller 'fails'", "no solver plugin"]),
+    (MpcvsError("no solver plugin"), 2, ["controller 'fails'", "no solver plugin"]),
     (RuntimeError("bug"), 1, ["controller 'fails' failed", "RuntimeError: bug"]),
 ])
 def test_a_controller_failing_at_reset_keeps_the_runs_already_saved(tmp_path: Path, quick: list[str],

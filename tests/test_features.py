@@ -11,7 +11,8 @@ from scipy.spatial.transform import Rotation
 
 import mpcvs
 from mpcvs.features import (
-    PointFeatures,
+    ImagePoints,
+    View,
     depth_interaction_matrix,
     interaction_estimate,
     pixel_interaction_matrix,
@@ -82,8 +83,8 @@ def test_point_interaction_matches_finite_differences_of_the_projection():
             return (p[:, :2] / p[:, 2:]).ravel()
 
         fd = (features(moved(points, twist, h)) - features(moved(points, twist, -h))) / (2 * h)
-        f = PointFeatures.from_points(points)
-        np.testing.assert_allclose(f.interaction() @ twist, fd, rtol=0, atol=1e-8)
+        L = point_interaction_matrix(points[:, 0] / points[:, 2], points[:, 1] / points[:, 2], points[:, 2])
+        np.testing.assert_allclose(L @ twist, fd, rtol=0, atol=1e-8)
 
 
 def test_pixel_interaction_with_skew_matches_finite_differences_of_the_pixels():
@@ -192,28 +193,25 @@ def test_symbolic_and_numeric_point_interaction_matrices_agree():
         np.testing.assert_allclose(s.ravel(), stack_points(xv, yv), rtol=0, atol=0)
 
 
-# --------------------------------------------------------------------------- PointFeatures
+# --------------------------------------------------------------------------- ImagePoints
 
-def test_point_features_value_error_and_interaction():
+def test_image_points_value_error_and_interaction():
     rng = np.random.default_rng(5)
     current, desired = random_points(rng, 4), random_points(rng, 4)
-    f, fd = PointFeatures.from_points(current), PointFeatures.from_points(desired)
+
+    def view(p):
+        return View(p[:, 0] / p[:, 2], p[:, 1] / p[:, 2], p[:, 2], np.eye(4))
+
+    f, goal = ImagePoints(), view(desired)
     s = (current[:, :2] / current[:, 2:]).ravel()
     s_star = (desired[:, :2] / desired[:, 2:]).ravel()
-    np.testing.assert_allclose(f.value, s, rtol=0, atol=0)
-    np.testing.assert_allclose(f.error(fd), s - s_star, rtol=0, atol=0)
-    np.testing.assert_allclose(f.depths, current[:, 2], rtol=0, atol=0)
+    np.testing.assert_allclose(f.value(view(current), goal), s, rtol=0, atol=0)
+    np.testing.assert_allclose(f.error(f.value(view(current), goal), f.desired(goal)), s - s_star, rtol=0, atol=0)
     expected = np.vstack([reference_rows(p[0] / p[2], p[1] / p[2], p[2]) for p in current])
-    np.testing.assert_allclose(f.interaction(), expected, rtol=0, atol=1e-15)
-    np.testing.assert_allclose(interaction_estimate("mean", f.interaction(), fd.interaction()),
-                               (expected + fd.interaction()) / 2, rtol=0, atol=1e-15)
-    np.testing.assert_array_equal(interaction_estimate("desired", f.interaction(), fd.interaction()),
-                                  fd.interaction())
-
-
-def test_point_features_reject_mismatched_depths():
-    with pytest.raises(ValueError, match="3 points but 2 depths"):
-        PointFeatures(np.zeros((3, 2)), [1.0, 1.0])
+    lc, ld = f.interaction(view(current), goal), f.interaction(goal, goal)
+    np.testing.assert_allclose(lc, expected, rtol=0, atol=1e-15)
+    np.testing.assert_allclose(interaction_estimate("mean", lc, ld), (expected + ld) / 2, rtol=0, atol=1e-15)
+    np.testing.assert_array_equal(interaction_estimate("desired", lc, ld), ld)
 
 
 # --------------------------------------------------------------------------- PBVS pose features

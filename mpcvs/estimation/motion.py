@@ -174,11 +174,6 @@ class MotionDepth(DepthEstimator):
         self._has_previous = False
 
     @property
-    def inverse_depths(self) -> np.ndarray:
-        r""":math:`\hat\rho_i` now (a view)."""
-        return self._rho_in
-
-    @property
     def variances(self) -> np.ndarray:
         """:math:`P_i` now (a view)."""
         return self._cov_in

@@ -21,7 +21,7 @@ functions apply it to NumPy arrays of N points or to CasADi symbols.
 
 from __future__ import annotations
 
-from typing import Any, Literal, Sequence
+from typing import Any, Literal
 
 import casadi as ca
 import numpy as np
@@ -37,7 +37,6 @@ __all__ = [
     "depth_interaction_rows",
     "depth_interaction_matrix",
     "stack_points",
-    "PointFeatures",
     "INTERACTION_CHOICES",
     "interaction_estimate",
     "ImagePoints",
@@ -122,45 +121,6 @@ def interaction_estimate(choice: str, current: Any, desired: Any) -> Any:
     if choice == "desired":
         return desired
     return 0.5 * (current + desired)
-
-
-class PointFeatures:
-    """N image points as a feature set (the ViSP ``vpFeaturePoint`` idea, stacked).
-
-    Holds normalized coordinates and depths; the desired value is a second instance.
-
-    Parameters
-    ----------
-    normalized : array (N, 2)
-        Normalized image coordinates ``(x, y)``.
-    depths : array (N,)
-        Depths ``Z`` of the points in the camera frame (> 0), used by :meth:`interaction`.
-    """
-
-    def __init__(self, normalized: Sequence[Sequence[float]], depths: Sequence[float]):
-        self.normalized = np.asarray(normalized, dtype=float).reshape(-1, 2)
-        self.depths = np.asarray(depths, dtype=float).reshape(-1)
-        if self.depths.shape[0] != self.normalized.shape[0]:
-            raise ValueError(f"{self.normalized.shape[0]} points but {self.depths.shape[0]} depths")
-
-    @classmethod
-    def from_points(cls, points_camera: np.ndarray) -> "PointFeatures":
-        """Features of (N, 3) points given in the camera frame."""
-        p = np.asarray(points_camera, dtype=float)
-        return cls(p[:, :2] / p[:, 2:3], p[:, 2])
-
-    @property
-    def value(self) -> np.ndarray:
-        """The feature vector s = (x1, y1, ..., xN, yN)."""
-        return self.normalized.ravel()
-
-    def error(self, desired: "PointFeatures") -> np.ndarray:
-        """e = s - s*."""
-        return self.value - desired.value
-
-    def interaction(self) -> np.ndarray:
-        """L (2N x 6) at the current coordinates and depths."""
-        return point_interaction_matrix(self.normalized[:, 0], self.normalized[:, 1], self.depths)
 
 
 class ImagePoints(FeatureSet):

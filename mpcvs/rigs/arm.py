@@ -100,10 +100,6 @@ class ArmRig(Rig):
             return self.arm.symbolic_kinematics(q)
         return self.arm.kinematics(q)
 
-    def relative_motion(self, q: Any, q0: Any) -> Any:
-        """:meth:`point_motion` (the name the arm code used)."""
-        return self.point_motion(q, q0)
-
     @classmethod
     def placed(cls, arm: SerialArm, mounting: str, camera_mount: np.ndarray, q0: Any,
                cMo: np.ndarray) -> "ArmRig":
