@@ -299,6 +299,25 @@ def test_bad_settings_fail_before_work_starts_naming_the_field(make, field):
         make()
 
 
+@pytest.mark.parametrize("key, value", [("margin_px", -1.0), ("margin_px", True), ("z_min", 0.0), ("terminal", 1),
+                                        ("max_linear", "fast"), ("max_angular", [0.1, 0.2]), ("max_linear_change", 0.0),
+                                        ("soft", ["fvo"]), ("joint_margin", float("inf"))])
+def test_a_constraint_is_checked_once_the_scenario_file_naming_its_field(key, value):
+    """The loader reads the [constraints] table and lets Constraints check it: the same reason,
+    the field qualified by the table."""
+    with pytest.raises(ConfigurationError) as direct:
+        mpcvs.Constraints(**{key: tuple(value) if isinstance(value, list) else value})
+    data = {"camera": {"fx": 800.0, "fy": 800.0, "u0": 320.0, "v0": 240.0, "width": 640, "height": 480},
+            "target": {"shape": "square", "side": 0.2}, "initial": {"translation": [0.03, -0.02, 0.8]},
+            "desired": {"translation": [0.0, 0.0, 0.5]}, "constraints": {key: value}}
+    with pytest.raises(ScenarioError) as from_file:
+        scenario_from_dict(data, source="s.toml")
+    assert from_file.value.field == f"constraints.{key}" and from_file.value.value == value
+    assert str(direct.value).split(": ", 1)[1] == from_file.value.reason
+    with pytest.raises(ScenarioError, match=r"known here: joint_margin, margin_px, .*z_min"):
+        scenario_from_dict({**data, "constraints": {"marginpx": 1.0}})
+
+
 def test_compiled_functions_are_cached_by_everything_their_builder_reads(seed002_camera):
     task = approach_scenario(seed002_camera).servo_task(seed002_camera)
     functions = {}

@@ -202,7 +202,7 @@ def _read_pose(t: Table, target: np.ndarray, camera: PinholeCamera, notes: dict[
 def _read_constraints(t: Table) -> Constraints:
     """The ``[constraints]`` table: its values as given (lists as tuples), checked once, by
     :class:`~mpcvs.constraints.Constraints`, whose errors name the table's field."""
-    kwargs = {name: t.raw(name) for name in CONSTRAINT_FIELDS if t.has(name)}
+    kwargs = {name: t.raw(name) for name in CONSTRAINT_FIELDS if not t.absent(name, None)}
     t.done()
     return _built(t, Constraints, **{k: tuple(v) if isinstance(v, list) else v for k, v in kwargs.items()})
 
