@@ -13,7 +13,6 @@ from scipy.spatial.transform import Rotation
 import mpcvs
 from mpcvs import AdaptiveGain, ConfigurationError, IBVS, PBVS, Status
 from mpcvs.controller import Observation, ServoTask
-from mpcvs.features import PointFeatures
 from mpcvs.geometry import pose_inverse, transform_points
 from mpcvs.sim.metrics import compute_metrics
 
@@ -24,6 +23,34 @@ TRIANGLE = np.array([[-0.1, -0.1, 0.0], [0.1, -0.05, 0.0], [0.0, 0.1, 0.0]])
 
 
 # --------------------------------------------------------------------------- helpers
+
+class Points:
+    """N image points (normalized coordinates, depths): the stacked point features written out here,
+    independently of mpcvs -- value, error and the interaction rows
+    [-1/Z, 0, x/Z, xy, -(1+x^2), y], [0, -1/Z, y/Z, 1+y^2, -xy, -x]."""
+
+    def __init__(self, normalized, depths):
+        self.normalized = np.asarray(normalized, dtype=float).reshape(-1, 2)
+        self.depths = np.asarray(depths, dtype=float).reshape(-1)
+
+    @classmethod
+    def from_points(cls, points_camera):
+        p = np.asarray(points_camera, dtype=float)
+        return cls(p[:, :2] / p[:, 2:3], p[:, 2])
+
+    @property
+    def value(self):
+        return self.normalized.ravel()
+
+    def error(self, desired):
+        return self.value - desired.value
+
+    def interaction(self):
+        rows = []
+        for (x, y), z in zip(self.normalized, self.depths):
+            rows += [[-1 / z, 0.0, x / z, x * y, -(1 + x * x), y], [0.0, -1 / z, y / z, 1 + y * y, -x * y, -x]]
+        return np.array(rows)
+
 
 def observation(camera, cMo, target, *, time=0.0, depths=None, pixels=None) -> Observation:
     points = transform_points(cMo, target)
@@ -48,11 +75,11 @@ def stepped(law, camera, cMo=INITIAL, target=None, cdMo=DESIRED, **obs):
 
 def ibvs_reference(cMo, cdMo, target, gain, interaction="current", inversion="pinv", depth="estimated",
                    smoothed_offset=None):
-    """-gain * inv(L_hat) (e - offset), from PointFeatures and numpy.linalg."""
-    f = PointFeatures.from_points(transform_points(cMo, target))
-    fd = PointFeatures.from_points(transform_points(cdMo, target))
+    """-gain * inv(L_hat) (e - offset), from :class:`Points` and numpy.linalg."""
+    f = Points.from_points(transform_points(cMo, target))
+    fd = Points.from_points(transform_points(cdMo, target))
     if depth == "desired":
-        f = PointFeatures(f.normalized, fd.depths)
+        f = Points(f.normalized, fd.depths)
     l_hat = {"current": f.interaction(), "desired": fd.interaction(),
              "mean": 0.5 * (f.interaction() + fd.interaction())}[interaction]
     e = f.error(fd) - (0.0 if smoothed_offset is None else smoothed_offset)
@@ -102,8 +129,8 @@ def test_ibvs_with_desired_depths_uses_z_star_in_the_current_matrix(seed002_came
 def test_ibvs_reports_the_interaction_matrix_it_used(seed002_camera):
     command = stepped(IBVS(interaction="mean"), seed002_camera)
     square = mpcvs.square_target(0.2)
-    f = PointFeatures.from_points(transform_points(INITIAL, square))
-    fd = PointFeatures.from_points(transform_points(DESIRED, square))
+    f = Points.from_points(transform_points(INITIAL, square))
+    fd = Points.from_points(transform_points(DESIRED, square))
     np.testing.assert_allclose(command.interaction, 0.5 * (f.interaction() + fd.interaction()), rtol=0, atol=1e-12)
 
 
@@ -189,8 +216,8 @@ def test_adaptive_gain_validation_names_the_field(kwargs, field):
 def test_ibvs_with_adaptive_gain_scales_the_unit_gain_twist_by_gain_of_error_norm(seed002_camera):
     gain = AdaptiveGain(at_zero=4.0, at_infinity=0.4, slope_at_zero=30.0)
     square = mpcvs.square_target(0.2)
-    f = PointFeatures.from_points(transform_points(INITIAL, square))
-    fd = PointFeatures.from_points(transform_points(DESIRED, square))
+    f = Points.from_points(transform_points(INITIAL, square))
+    fd = Points.from_points(transform_points(DESIRED, square))
     norm = np.linalg.norm(f.error(fd))
     adaptive = stepped(IBVS(gain=gain), seed002_camera).control
     unit = stepped(IBVS(gain=1.0), seed002_camera).control
@@ -222,8 +249,8 @@ def test_ibvs_smooth_start_first_twist_is_zero_then_follows_the_smoothed_error(s
     law.reset(make_task(seed002_camera, square))
     first = law.step(observation(seed002_camera, INITIAL, square, time=0.0))
     np.testing.assert_allclose(first.control, np.zeros(6), rtol=0, atol=1e-15)
-    e0 = PointFeatures.from_points(transform_points(INITIAL, square)).error(
-        PointFeatures.from_points(transform_points(DESIRED, square)))
+    e0 = Points.from_points(transform_points(INITIAL, square)).error(
+        Points.from_points(transform_points(DESIRED, square)))
     for t in (0.05, 0.4, 1.5):
         command = law.step(observation(seed002_camera, LATER, square, time=t))
         expected = ibvs_reference(LATER, DESIRED, square, gain, smoothed_offset=e0 * math.exp(-mu * t))
@@ -319,8 +346,8 @@ def _direct_observation(pixels, depths, time=0.0):
 
 def _minimum_norm_twist(camera, pixels, depths, desired_pixels, desired_depths, interaction, gain=0.5):
     m, md = camera.to_normalized(np.asarray(pixels, float)), camera.to_normalized(np.asarray(desired_pixels, float))
-    lc = PointFeatures(m, depths).interaction()
-    ld = PointFeatures(md, desired_depths).interaction()
+    lc = Points(m, depths).interaction()
+    ld = Points(md, desired_depths).interaction()
     l_hat = {"current": lc, "desired": ld, "mean": 0.5 * (lc + ld)}[interaction]
     return -gain * np.linalg.pinv(l_hat, rcond=1e-10) @ (m - md).ravel(), l_hat
 
@@ -359,7 +386,7 @@ def test_singular_interaction_with_smooth_start_uses_the_smoothed_error(seed002_
     command = law.step(_direct_observation(later, depths, time=0.2))
     m0 = seed002_camera.to_normalized(np.array(start, float))
     m, md = (seed002_camera.to_normalized(np.array(p, float)) for p in (later, desired))
-    l_hat = PointFeatures(m, depths).interaction()
+    l_hat = Points(m, depths).interaction()
     smoothed = (m - md).ravel() - (m0 - md).ravel() * math.exp(-0.4)
     assert command.status == Status.SINGULAR
     np.testing.assert_allclose(command.control, -0.5 * np.linalg.pinv(l_hat, rcond=1e-10) @ smoothed,

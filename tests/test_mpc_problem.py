@@ -16,6 +16,7 @@ import pytest
 import mpcvs
 from mpcvs.compiled import CompiledFunction
 from mpcvs.controller import Observation
+from mpcvs.features import point_interaction_matrix
 from mpcvs.geometry import pose_inverse, se3_exp, transform_points
 from mpcvs.mpc.base import problem_for
 from mpcvs.mpc.models import GlobalModel, LocalModel, observation_vector, task_vector
@@ -145,10 +146,10 @@ def test_frozen_local_model_is_first_order_accurate(seed002_camera):
     errors = []
     for dt in (0.02, 0.01):
         points = transform_points(sc.initial_pose, sc.target_points)
-        f = mpcvs.features.PointFeatures.from_points(points)
-        predicted = f.value + dt * f.interaction() @ twist
+        x, y, z = points[:, 0] / points[:, 2], points[:, 1] / points[:, 2], points[:, 2]
+        predicted = np.column_stack([x, y]).ravel() + dt * point_interaction_matrix(x, y, z) @ twist
         moved = transform_points(pose_inverse(se3_exp(twist * dt)) @ sc.initial_pose, sc.target_points)
-        errors.append(np.abs(predicted - mpcvs.features.PointFeatures.from_points(moved).value).max())
+        errors.append(np.abs(predicted - (moved[:, :2] / moved[:, 2:]).ravel()).max())
     assert 3.5 < errors[0] / errors[1] < 4.5
 
 
