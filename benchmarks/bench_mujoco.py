@@ -13,7 +13,7 @@ not the controller's. The last configuration adds what the image sensor does wit
 (``[sensor] renderer = "mujoco"``, :mod:`mpcvs.world.mujoco_sensor`): the frame converted to grey
 levels and read by the AprilTag detector. Each configuration replays the run ``--repeat`` times;
 the medians are of the time per control period, and the real-time factor is dt over it. The
-baseline is the kinematic plant (:class:`~mpcvs.sim.plant.Plant` of the arm rig) on the same
+baseline is the kinematic plant (:class:`~mpcvs.world.plant.Plant` of the arm rig) on the same
 commands. Last, whole closed-loop runs (``mpcvs.simulate``, the controller and the harness
 included) of ``problems/panda-mujoco-images.toml`` (the physics plant servoed from its MuJoCo frames
 read by the detector) beside the same task on the kinematic plant with the ideal sensor: the

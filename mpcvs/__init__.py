@@ -21,7 +21,6 @@ from .errors import (
     GeometryError,
     MpcvsError,
     ScenarioError,
-    SolverError,
 )
 from .features import (Circle, DecoupledMoments, EllipseFeatures, FeatureSet, ImagePoints, Lines, PolarPoints,
                        PolygonMoments, PoseFeatures, Sphere, SpherePoints, StereoPoints, Task, TwoHalfD, View)
@@ -31,7 +30,6 @@ from .mpc import JointSpaceModel, MpcWeights, Nmpc, QpMpc
 from .sim import (
     Estimation,
     Metrics,
-    Plant,
     Noise,
     Run,
     Scenario,
@@ -44,6 +42,7 @@ from .sim import (
     square_target,
     circle_target,
 )
+from .world.plant import Plant
 from .rigs import ArmRig, EyeInHand, EyeToHand, FreeCamera, MobileBasePan, MountedArm, Rig
 from .measurement import Measurement
 from .servo import Servo, ServoStep
@@ -77,7 +76,6 @@ __all__ = [
     "GeometryError",
     "MpcvsError",
     "ScenarioError",
-    "SolverError",
     "IBVS",
     "PBVS",
     "AdaptiveGain",

@@ -13,7 +13,9 @@ same rate ``--gain`` (0.5/s) unless its spec sets a gain or it has none (the out
 :func:`mpcvs.registry.make_comparison`). ``run`` prints the
 metrics table and writes, under ``--out`` (default ``./runs/<scenario>/``), every run
 (``<controller>.npz`` and ``.json``), ``metrics.json``, ``metrics.txt`` and the PNG figures of
-:func:`mpcvs.analysis.comparison_figures`, each file atomically.
+:func:`mpcvs.analysis.comparison_figures`, each file atomically. ``list`` prints the scenarios and,
+by name with a one-line description, what a scenario or a spec may name: the controllers, feature
+sets, depth and pose estimators and rigs (:mod:`mpcvs.names`).
 
 Bad input (an unknown scenario or controller, a scenario field at fault, a file that cannot be
 read or written) is reported on stderr as one line ``mpcvs: error: ...`` with exit status 2; every
@@ -41,7 +43,10 @@ from typing import Iterable, Sequence
 from tqdm import tqdm
 
 from .errors import MpcvsError, ScenarioError
+from .estimation.lookup import DEPTH_ESTIMATORS, POSE_ESTIMATORS
+from .features.base import FEATURES
 from .registry import COMPARISON_GAIN, CONTROLLERS, make_comparison
+from .rigs import RIGS
 from .sim import Run, Scenario, metrics_table, simulate
 from .sim.metrics import compute_metrics
 from .sim.run import jsonable, write_atomic
@@ -118,7 +123,8 @@ def _write_figures(runs: Sequence[Run], out: Path) -> list[Path]:
 
 
 def _compare(scenario: Scenario, specs: Sequence[str], out: Path, *, duration: float | None = None,
-             figures: bool = True, gain: float = COMPARISON_GAIN, video: bool = False) -> None:
+             figures: bool = True, gain: float = COMPARISON_GAIN, video: bool = False,
+             field: str | None = None) -> None:
     """Simulate the controllers on the scenario, saving each run as soon as it finishes.
 
     Every controller is built first and the output folder checked, so a bad spec or an
@@ -126,12 +132,14 @@ def _compare(scenario: Scenario, specs: Sequence[str], out: Path, *, duration: f
     (``<stem>.npz``/``.json``, with ``metrics.json`` and ``metrics.txt`` updated); the figures are
     drawn from the finished runs when the loop ends, also when it stops early. A controller that
     fails (at set-up, say) or Ctrl-C stops the loop with :class:`_Stopped`, the finished runs saved.
-    With ``video``, each run's camera frames are written to ``<stem>.avi`` (atomically).
+    With ``video``, each run's camera frames are written to ``<stem>.avi`` (atomically). Specs
+    read from the scenario give ``field="controllers"``: a bad one is an error naming that field.
     """
     if video and scenario.sensor.kind != "image":
         raise ScenarioError("sensor.kind", scenario.sensor.kind, "--video needs rendered frames (kind = 'image')",
                             scenario.source)
-    controllers, own_rate = make_comparison(specs, gain)  # errors name the spec; one rate for all
+    # errors name the spec (and the scenario field it came from); one rate for all
+    controllers, own_rate = make_comparison(specs, gain, field=field, source=scenario.source)
     _check_output_folder(out)
     stems = _unique_stems(c.name for c in controllers)
     runs: list[Run] = []
@@ -186,7 +194,8 @@ def _run_command(args: argparse.Namespace) -> int:
     scenario = _load(find_scenario(args.scenario))
     out = Path(args.out) if args.out is not None else RUNS_FOLDER / _file_stem(scenario.name)
     _compare(scenario, args.controller or scenario.controllers, out, duration=args.duration,
-             figures=not args.no_figures, gain=args.gain, video=args.video)
+             figures=not args.no_figures, gain=args.gain, video=args.video,
+             field=None if args.controller else "controllers")
     return 0
 
 
@@ -197,7 +206,8 @@ def _demo_command(args: argparse.Namespace) -> int:
         if k:
             print()
         scenario = _load(find_scenario(name, folders))
-        _compare(scenario, scenario.controllers, out / _file_stem(scenario.name), gain=args.gain)
+        _compare(scenario, scenario.controllers, out / _file_stem(scenario.name), gain=args.gain,
+                 field="controllers")
     print(f"\ndemo results and figures under {out}")
     return 0
 
@@ -211,9 +221,15 @@ def _scenario_files() -> list[Path]:
     return [files[name] for name in sorted(files)]
 
 
+#: What ``mpcvs list`` prints after the scenarios: the registries of :mod:`mpcvs.names`.
+LOOKUPS = (("controllers", CONTROLLERS), ("feature sets ([task] features)", FEATURES),
+           ("depth estimators ([estimation] depth)", DEPTH_ESTIMATORS),
+           ("pose estimators ([estimation] pose)", POSE_ESTIMATORS), ("rigs ([rig] kind)", RIGS))
+
+
 def _list_command(args: argparse.Namespace) -> int:
     files = _scenario_files()
-    width = max([len(p.stem) for p in files] + [len(n) for n in CONTROLLERS] + [10])
+    width = max([len(p.stem) for p in files] + [len(n) for _, r in LOOKUPS for n in r] + [10])
     print("scenarios (" + ", ".join(str(f) for f in scenario_folders()) + "):")
     for path in files:
         try:
@@ -223,9 +239,10 @@ def _list_command(args: argparse.Namespace) -> int:
         except Exception as exc:  # a file the loader trips on must not hide the others
             summary = f"(invalid: {type(exc).__name__}: {' '.join(str(exc).split())})"
         print(f"  {path.stem:<{width}}  {summary}")
-    print("controllers:")
-    for name, entry in CONTROLLERS.items():
-        print(f"  {name:<{width}}  {entry.description}")
+    for title, registry in LOOKUPS:
+        print(f"{title} (or 'package.module:Name'):")
+        for name, entry in registry.items():
+            print(f"  {name:<{width}}  {entry.description}")
     return 0
 
 
@@ -276,7 +293,7 @@ def _parser() -> argparse.ArgumentParser:
     demo.add_argument("--gain", metavar="RATE", type=_positive_rate, default=COMPARISON_GAIN, help=GAIN_HELP)
     demo.set_defaults(handler=_demo_command)
 
-    listing = commands.add_parser("list", help="list the scenarios and the registered controllers")
+    listing = commands.add_parser("list", help="list the scenarios, controllers, feature sets, estimators and rigs")
     listing.set_defaults(handler=_list_command)
 
     from .cli_campaigns import add_campaign_commands

@@ -13,45 +13,37 @@ second colon: ``"mylab.servo:MyLaw:gain=2"``. Feature sets are given to any cont
 by ``+``). Every controller takes ``latency_compensation=true|false``: the predictive ones
 propagate each observation over the task's latency before the solve (on by default when the
 scenario's sensor declares one), any other is wrapped in :class:`~mpcvs.mpc.latency.LatencyCompensated`.
+The lookup is the one of feature sets, estimators and rigs too (:mod:`mpcvs.names`).
 """
 
 from __future__ import annotations
 
 import math
 import re
-from dataclasses import dataclass
 from typing import Any, Callable, Sequence
 
 from .controller import Controller
-from .errors import ConfigurationError
-from .features.base import import_object
+from .errors import ConfigurationError, ScenarioError
 from .features.stereo import StereoPoints
 from .laws import IBVS, PBVS, PartitionedIBVS, PotentialFieldIBVS, SwitchedLaw, TwoHalfDLaw
 from .laws.joint_space import JointSpaceLaw
 from .mpc import MpcWeights, Nmpc, QpMpc
 from .mpc.latency import with_latency_option
 from .mpc.models import JointSpaceModel
+from .names import Registry
 from .validation import check_bool, check_number
 
-__all__ = ["COMPARISON_GAIN", "ControllerEntry", "CONTROLLERS", "make_comparison", "make_controller", "register",
+__all__ = ["COMPARISON_GAIN", "CONTROLLERS", "make_comparison", "make_controller", "register",
            "parse_spec"]
 
 
-@dataclass(frozen=True)
-class ControllerEntry:
-    """A registered controller: how to build it and a one-line description."""
-
-    name: str
-    factory: Callable[..., Controller]
-    description: str
-
-
-CONTROLLERS: dict[str, ControllerEntry] = {}
+#: The controllers by name (:class:`~mpcvs.names.Registry`).
+CONTROLLERS: Registry = Registry("controller", Controller)
 
 
 def register(name: str, factory: Callable[..., Controller], description: str) -> None:
     """Make ``factory(**kwargs)`` available as ``name`` (the factory must accept ``name=``)."""
-    CONTROLLERS[name] = ControllerEntry(name, factory, description)
+    CONTROLLERS.register(name, factory, description)
 
 
 _INTEGER = re.compile(r"[+-]?[0-9]+")
@@ -77,10 +69,10 @@ def parse_spec(spec: str) -> tuple[str, dict[str, Any]]:
     """``"name:key=value,..."`` (or ``"module:Name:key=value,..."``) -> ``(name, {key: value})``;
     a repeated key is an error."""
     if not isinstance(spec, str):
-        raise ConfigurationError(f"controller spec {spec!r}: must be a string")
+        raise ConfigurationError(f"controller = {spec!r}: must be a string")
     name, _, rest = spec.partition(":")
     if not name.strip():
-        raise ConfigurationError(f"controller spec {spec!r}: no controller name before ':'")
+        raise ConfigurationError(f"controller = {spec!r}: no controller name before ':'")
     attribute = rest.split(":", 1)[0]
     if name not in CONTROLLERS and attribute and "=" not in attribute and "," not in attribute:
         # "package.module:Name[:kwargs]"
@@ -90,11 +82,11 @@ def parse_spec(spec: str) -> tuple[str, dict[str, Any]]:
         key, sep, value = item.partition("=")
         key = key.strip()
         if not sep or not key:
-            raise ConfigurationError(f"controller spec {spec!r}: expected key=value, got {item!r}")
+            raise ConfigurationError(f"controller = {spec!r}: expected key=value, got {item!r}")
         if not key.isidentifier():
-            raise ConfigurationError(f"controller spec {spec!r}: {key!r} is not a keyword name")
+            raise ConfigurationError(f"controller = {spec!r}: {key!r} is not a keyword name")
         if key in kwargs:
-            raise ConfigurationError(f"controller spec {spec!r}: key {key!r} is given twice")
+            raise ConfigurationError(f"controller = {spec!r}: key {key!r} is given twice")
         kwargs[key] = _value(value)
     return name.strip(), kwargs
 
@@ -102,27 +94,15 @@ def parse_spec(spec: str) -> tuple[str, dict[str, Any]]:
 def make_controller(spec: str) -> Controller:
     """Build a controller from a spec (module docstring); errors name the spec and the problem."""
     name, kwargs = parse_spec(spec)
-    if name in CONTROLLERS:
-        factory = CONTROLLERS[name].factory
-    elif ":" in name:
-        factory = import_object(name, "controller")
-        if not callable(factory):
-            raise ConfigurationError(f"controller = {name!r}: not a class or a factory")
-    else:
-        raise ConfigurationError(f"unknown controller {name!r}; available: {', '.join(sorted(CONTROLLERS))} "
-                                 "(or 'package.module:Name')")
     latency = kwargs.pop("latency_compensation", None)  # any controller (mpcvs.mpc.latency)
+    controller = CONTROLLERS.build(name, "controller", spec=spec,
+                                   kwargs={"name": name if not kwargs and latency is None else spec, **kwargs})
+    if latency is None:
+        return controller
     try:
-        controller = factory(name=name if not kwargs and latency is None else spec, **kwargs)
-        if latency is not None:
-            controller = with_latency_option(controller, latency)
-    except (TypeError, ConfigurationError) as exc:
-        raise ConfigurationError(f"controller spec {spec!r}: {exc}") from None
-    except Exception as exc:  # a constructor (the user's, say) that fails: named, without a traceback
-        raise ConfigurationError(f"controller spec {spec!r}: {type(exc).__name__}: {exc}") from None
-    if not isinstance(controller, Controller):
-        raise ConfigurationError(f"controller spec {spec!r}: {type(controller).__name__} is not a mpcvs Controller")
-    return controller
+        return with_latency_option(controller, latency)
+    except ConfigurationError as exc:
+        raise ConfigurationError(f"controller = {spec!r}: {exc}") from None
 
 
 #: The rate (gain, 1/s) at which a comparison runs every controller whose spec does not set one:
@@ -131,31 +111,46 @@ def make_controller(spec: str) -> Controller:
 COMPARISON_GAIN = 0.5
 
 
-def make_comparison(specs: Sequence[str], gain: float = COMPARISON_GAIN) -> tuple[list[Controller], list[str]]:
+def make_comparison(specs: Sequence[str], gain: float = COMPARISON_GAIN, *, field: str | None = None,
+                    source: str | None = None) -> tuple[list[Controller], list[str]]:
     """Controllers for a comparison: each spec built with ``gain=gain`` unless the spec sets a gain
     itself or the controller has no ``gain`` (its rate is then its own, e.g. ``k_v``/``k_omega``).
 
     Returns the controllers (named as their specs) and the specs that kept their own rate, which a
-    comparison must say.
+    comparison must say. Specs read from a scenario file give its ``field`` (``"controllers"``) and
+    ``source``: a spec that cannot be built is then a :class:`~mpcvs.errors.ScenarioError` naming
+    that field and the spec (the scenario loader checks only the field's shape).
     """
     check_number("gain", gain, positive=True)
     controllers, own_rate = [], []
     for spec in specs:
-        name, kwargs = parse_spec(spec)
-        if "gain" in kwargs:
-            controllers.append(make_controller(spec))
-            own_rate.append(spec)
-            continue
         try:
-            controller = make_controller(f"{spec}{',' if kwargs else ':'}gain={gain!r}")
+            controller, own = _comparison_controller(spec, gain)
         except ConfigurationError as exc:
-            if "'gain'" not in str(exc):
+            if field is None:
                 raise
-            controller = make_controller(spec)
-            own_rate.append(spec)
-        controller.name = spec if kwargs else name   # as make_controller(spec) names it
+            reason = str(exc).partition(f"controller = {spec!r}: ")[2] or str(exc)
+            raise ScenarioError(field, spec, reason, source) from None
         controllers.append(controller)
+        if own:
+            own_rate.append(spec)
     return controllers, own_rate
+
+
+def _comparison_controller(spec: str, gain: float) -> tuple[Controller, bool]:
+    """One controller of :func:`make_comparison`, and whether it keeps its own rate."""
+    name, kwargs = parse_spec(spec)
+    if "gain" in kwargs:
+        return make_controller(spec), True
+    try:
+        controller = make_controller(f"{spec}{',' if kwargs else ':'}gain={gain!r}")
+    except ConfigurationError as exc:
+        if "'gain'" in str(exc):  # no gain keyword
+            return make_controller(spec), True
+        make_controller(spec)  # the same error, quoting the spec as given
+        raise
+    controller.name = spec if kwargs else name   # as make_controller(spec) names it
+    return controller, False
 
 
 register("ibvs-current", lambda **kw: IBVS(interaction="current", **kw),

@@ -1,6 +1,7 @@
 """The common model from outside: a feature set, a controller and OCP terms defined here, without
 editing mpcvs; plants that saturate like a drive; one random stream per noise source; estimators;
-cache keys derived from the builders' arguments."""
+cache keys derived from the builders' arguments; the import graph: no cycle, and no module of a
+lower layer importing a higher one (:data:`LAYERS`)."""
 
 from __future__ import annotations
 
@@ -298,6 +299,25 @@ def test_bad_settings_fail_before_work_starts_naming_the_field(make, field):
         make()
 
 
+@pytest.mark.parametrize("key, value", [("margin_px", -1.0), ("margin_px", True), ("z_min", 0.0), ("terminal", 1),
+                                        ("max_linear", "fast"), ("max_angular", [0.1, 0.2]), ("max_linear_change", 0.0),
+                                        ("soft", ["fvo"]), ("joint_margin", float("inf"))])
+def test_a_constraint_is_checked_once_the_scenario_file_naming_its_field(key, value):
+    """The loader reads the [constraints] table and lets Constraints check it: the same reason,
+    the field qualified by the table."""
+    with pytest.raises(ConfigurationError) as direct:
+        mpcvs.Constraints(**{key: tuple(value) if isinstance(value, list) else value})
+    data = {"camera": {"fx": 800.0, "fy": 800.0, "u0": 320.0, "v0": 240.0, "width": 640, "height": 480},
+            "target": {"shape": "square", "side": 0.2}, "initial": {"translation": [0.03, -0.02, 0.8]},
+            "desired": {"translation": [0.0, 0.0, 0.5]}, "constraints": {key: value}}
+    with pytest.raises(ScenarioError) as from_file:
+        scenario_from_dict(data, source="s.toml")
+    assert from_file.value.field == f"constraints.{key}" and from_file.value.value == value
+    assert str(direct.value).split(": ", 1)[1] == from_file.value.reason
+    with pytest.raises(ScenarioError, match=r"known here: joint_margin, margin_px, .*z_min"):
+        scenario_from_dict({**data, "constraints": {"marginpx": 1.0}})
+
+
 def test_compiled_functions_are_cached_by_everything_their_builder_reads(seed002_camera):
     task = approach_scenario(seed002_camera).servo_task(seed002_camera)
     functions = {}
@@ -311,6 +331,23 @@ def test_compiled_functions_are_cached_by_everything_their_builder_reads(seed002
     again.reset(task)
     assert again._function.function is functions[("mean", "CentroidArea", None)]  # built once
     assert fingerprint(mpcvs.ImagePoints(weight=2.0)) != fingerprint(mpcvs.ImagePoints(weight=3.0))
+
+
+# --------------------------------------------------------------------------- run fields
+
+def test_every_field_a_run_records_is_a_declared_attribute():
+    from mpcvs.sim.run import Run, _Column, _fields
+    from mpcvs.world.mujoco_plant import MujocoPlant
+
+    names = set(_fields(4, 6, 7)) | set(MujocoPlant.PHYSICS_FIELDS)
+    declared = {name for name, value in vars(Run).items() if isinstance(value, _Column)}
+    assert names == declared
+    run = Run.allocate(3, 4, {}, n_controls=6)
+    run.arrays["time"][:] = [0.0, 0.05, 0.1]
+    assert run.time is run.arrays["time"] and run.time[2] == 0.1
+    with pytest.raises(AttributeError, match="no field 'joints'"):
+        run.joints  # a free camera has none
+    assert not hasattr(run, "joint_torque") and not hasattr(run, "no_such_field")
 
 
 # --------------------------------------------------------------------------- import graph
@@ -391,3 +428,60 @@ def test_no_import_cycle_within_mpcvs():
     assert {"mpcvs.cli", "mpcvs.cli_campaigns", "mpcvs.sim.run", "mpcvs.sim.metrics", "mpcvs.servo"} <= set(graph)
     assert "mpcvs.cli_common" in graph["mpcvs.cli_campaigns"]  # the graph sees function-level imports
     assert _cycles(graph) == []
+
+
+#: The layers of mpcvs, lowest first: a module imports only modules of its own layer or lower ones.
+#: A module belongs to the layer of the longest name here that is it or a package containing it
+#: (:func:`_layer_of`); a new module without a layer fails the test.
+LAYERS: tuple[tuple[str, tuple[str, ...]], ...] = (
+    ("kernels", ("mpcvs._version", "mpcvs.errors", "mpcvs.validation", "mpcvs.names", "mpcvs.backend",
+                 "mpcvs.compiled", "mpcvs.geometry", "mpcvs.camera", "mpcvs.constraints", "mpcvs.measurement")),
+    ("models and the simulated world", ("mpcvs.features", "mpcvs.vision", "mpcvs.robots", "mpcvs.rigs",
+                                        "mpcvs.world")),
+    ("controllers and estimators", ("mpcvs.controller", "mpcvs.laws", "mpcvs.mpc", "mpcvs.estimation")),
+    ("the online loop and lookup by name", ("mpcvs.servo", "mpcvs.registry")),
+    ("scenarios, the simulated loop, runs and metrics", ("mpcvs.sim",)),
+    ("analysis", ("mpcvs.analysis",)),
+    ("the command line and the package", ("mpcvs.cli", "mpcvs.cli_common", "mpcvs.cli_campaigns", "mpcvs.__main__",
+                                          "mpcvs")),
+)
+
+
+def _layer_of(module: str, layers=LAYERS) -> int | None:
+    """The index in ``layers`` of the longest name that is ``module`` or a package containing it
+    (a top-level name, the package ``mpcvs`` itself, only for itself); ``None`` if there is none."""
+    best, found = -1, None
+    for index, (_, names) in enumerate(layers):
+        for name in names:
+            inside = module == name or ("." in name and module.startswith(name + "."))
+            if inside and len(name) > best:
+                best, found = len(name), index
+    return found
+
+
+def _layer_violations(graph: dict[str, set[str]], layers=LAYERS) -> list[str]:
+    """``"a (layer) imports b (higher layer)"`` for every import from a lower layer into a higher one."""
+    out = []
+    for module in sorted(graph):
+        low = _layer_of(module, layers)
+        for imported in sorted(graph[module]):
+            high = _layer_of(imported, layers)
+            if low is not None and high is not None and high > low:
+                out.append(f"{module} ({layers[low][0]}) imports {imported} ({layers[high][0]})")
+    return out
+
+
+def test_the_layer_check_finds_an_upward_import():
+    layers = (("low", ("p.a",)), ("high", ("p.b", "p")))
+    graph = {"p.a.x": {"p.b.y"}, "p.b.y": {"p.a.x"}, "p": {"p.a"}, "p.a": set()}
+    assert _layer_violations(graph, layers) == ["p.a.x (low) imports p.b.y (high)"]
+    assert _layer_of("p.c", layers) is None and _layer_of("p", layers) == 1 and _layer_of("p.bb", layers) is None
+
+
+def test_every_module_has_a_layer_and_none_imports_a_higher_one():
+    graph = _import_graph()
+    assert [m for m in sorted(graph) if _layer_of(m) is None] == []
+    assert "mpcvs.rigs.base" in graph["mpcvs.world.plant"]  # the world stands on the rigs
+    assert _layer_of("mpcvs.world.plant") < _layer_of("mpcvs.laws.ibvs") < _layer_of("mpcvs.servo") \
+        < _layer_of("mpcvs.sim.harness") < _layer_of("mpcvs.analysis.sweep") < _layer_of("mpcvs.cli")
+    assert _layer_violations(graph) == []

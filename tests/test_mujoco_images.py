@@ -25,7 +25,7 @@ from mpcvs.registry import make_controller  # noqa: E402
 from mpcvs.constraints import Constraints  # noqa: E402
 from mpcvs.rigs import MountedArm  # noqa: E402
 from mpcvs.robots import panda, ur5  # noqa: E402
-from mpcvs.sim.plant import Plant  # noqa: E402
+from mpcvs.world.plant import Plant  # noqa: E402
 from mpcvs.sim.loader import scenario_from_dict  # noqa: E402
 from mpcvs.world.image_sensor import ImageSource, SensorSettings  # noqa: E402
 from mpcvs.world.mujoco_plant import MujocoPlant  # noqa: E402

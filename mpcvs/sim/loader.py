@@ -38,7 +38,7 @@ The TOML layout (every table but ``camera``, ``target``, ``initial`` and ``desir
                       # depth_guess = "desired" | a constant (m): the filter's initial guess
 
     [sensor]          # kind = "ideal" | "image", detector = "apriltag" | "dots" | "klt", renderer =
-                      # "planar" | "mujoco", imaging and timing fields (mpcvs.sim.sensor.read_sensor)
+                      # "planar" | "mujoco", imaging and timing fields (read_sensor below)
 
     [robot]           # optional: an arm moves the camera (eye-in-hand) or the target (eye-to-hand)
     model = "panda"   # "planar-2r" | "ur5" | "panda" -- or urdf = "path.urdf" [, tip, base_link]
@@ -66,18 +66,22 @@ The TOML layout (every table but ``camera``, ``target``, ``initial`` and ``desir
 from __future__ import annotations
 
 import sys
+from dataclasses import fields
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
 from ..camera import PinholeCamera
-from ..constraints import SOFTENABLE, Constraints
+from ..constraints import Constraints
 from ..errors import ConfigurationError, GeometryError, MpcvsError, ScenarioError
+from ..features.base import FEATURES
 from ..robots import load_urdf, panda, planar_2r, ur5
 from ..rigs import MOUNTINGS, FreeCamera, MountedArm, Rig, rig_class
+from ..world.image_sensor import DETECTORS, RENDERERS, SENSOR_KINDS, SensorSettings
+from ..world.render import Imaging
+from ..world.timing import CameraTiming
 from .fields import Table
-from .sensor import read_sensor
 from .scenario import Estimation, Noise, Scenario, SimulationSettings, circle_target, pose, square_target
 
 if sys.version_info >= (3, 11):
@@ -86,6 +90,9 @@ else:  # pragma: no cover
     import tomli as tomllib
 
 __all__ = ["load_scenario", "scenario_from_dict"]
+
+#: The fields of a ``[constraints]`` table: those of :class:`~mpcvs.constraints.Constraints`.
+CONSTRAINT_FIELDS = tuple(f.name for f in fields(Constraints))
 
 
 def _read_camera(t: Table) -> PinholeCamera:
@@ -124,33 +131,27 @@ def _read_target(t: Table) -> tuple[np.ndarray, np.ndarray]:
 
 def _built(t: Table, make: Any, **kwargs: Any) -> Any:
     """``make(**kwargs)``, its ConfigurationError turned into a ScenarioError of the field it names
-    (``"<field> = <value>: <reason>"``), or of table ``t``."""
+    (``"<field> = <value>: <reason>"``, the field given as ``<table>.<key>`` or as the ``key`` of
+    table ``t``), or of table ``t``."""
     try:
         return make(**kwargs)
     except ConfigurationError as exc:
         text = str(exc)
         name, _, rest = text.partition(" = ")
-        key = name.rpartition(".")[2]
-        if name.startswith(f"{t.path}.") and key in t.data and ": " in rest:
-            raise ScenarioError(name, t.data[key], rest.split(": ", 1)[1], t.source) from None
+        key = name.rpartition(".")[2] if name.startswith(f"{t.path}.") else name
+        if key in t.data and ": " in rest:
+            raise ScenarioError(f"{t.path}.{key}", t.data[key], rest.split(": ", 1)[1], t.source) from None
+        if key.isidentifier() and rest.startswith("None: "):  # a field the table does not give
+            raise ScenarioError(f"{t.path}.{key}", None, rest[len("None: "):], t.source) from None
         raise ScenarioError(t.path, t.data, text, t.source) from None
 
 
 def _read_estimation(t: Table) -> Estimation:
-    depth = t.raw("depth", "true")
-    if isinstance(depth, bool) or not isinstance(depth, (str, int, float)):
-        t.fail("depth", "must be 'true', 'desired', 'homography' or a constant depth in metres")
-    pose_kind = t.string("pose", "pnp")
-    distance = t.raw("distance", "desired")
-    if isinstance(distance, bool) or not isinstance(distance, (str, int, float)):
-        t.fail("distance", "must be 'desired' or a plane distance d* in metres")
-    guess = t.raw("depth_guess", "desired")
-    if isinstance(guess, bool) or not isinstance(guess, (str, int, float)):
-        t.fail("depth_guess", "must be 'desired' or a constant depth in metres")
+    """The ``[estimation]`` table, checked by :class:`~mpcvs.sim.scenario.Estimation`."""
+    estimation = _built(t, Estimation, **{f.name: t.raw(f.name, getattr(Estimation, f.name))
+                                          for f in fields(Estimation)})
     t.done()
-    return _built(t, Estimation, depth=depth if isinstance(depth, str) else float(depth), pose=pose_kind,
-                  distance=distance if isinstance(distance, str) else float(distance),
-                  depth_guess=guess if isinstance(guess, str) else float(guess))
+    return estimation
 
 
 def _read_task(t: Table) -> tuple[Any, ...]:
@@ -164,16 +165,13 @@ def _read_task(t: Table) -> tuple[Any, ...]:
 
 
 def _feature_from_table(t: Table, entry: dict[str, Any]) -> Any:
-    """A registered feature set built with options: ``{name = "ellipse-circle", radius = 0.1}``."""
-    from ..features.base import FEATURES
-
+    """A feature set built with options: ``{name = "ellipse-circle", radius = 0.1}`` (a registered
+    name or ``"package.module:Name"``)."""
     options = {k: v for k, v in entry.items() if k != "name"}
-    if entry["name"] not in FEATURES:
-        t.fail("features", f"{entry['name']!r} is not a registered feature set ({', '.join(sorted(FEATURES))})")
     try:
-        return FEATURES[entry["name"]](**options)
-    except (TypeError, ConfigurationError) as exc:
-        t.fail("features", f"{entry['name']!r}: {exc}")
+        return FEATURES.build(entry["name"], "feature", kwargs=options)
+    except ConfigurationError as exc:
+        t.fail("features", str(exc))
 
 
 def _read_pose(t: Table, target: np.ndarray, camera: PinholeCamera, notes: dict[str, Any]) -> np.ndarray:
@@ -202,33 +200,11 @@ def _read_pose(t: Table, target: np.ndarray, camera: PinholeCamera, notes: dict[
 
 
 def _read_constraints(t: Table) -> Constraints:
-    kwargs: dict[str, Any] = {
-        "margin_px": t.number("margin_px", 0.0, minimum=0.0),
-        "z_min": t.number("z_min", Constraints.z_min, positive=True),
-        "terminal": t.boolean("terminal", False),
-        "joint_margin": t.number("joint_margin", 0.0, minimum=0.0),
-    }
-    for name in ("max_linear", "max_angular", "max_linear_change", "max_angular_change"):
-        kwargs[name] = t.bound(name)
-    lower = t.array("workspace_lower", None, shape=(3,), allow_inf=True)
-    upper = t.array("workspace_upper", None, shape=(3,), allow_inf=True)
-    if (lower is None) != (upper is None):
-        t.fail("workspace_lower" if lower is None else "workspace_upper",
-               "workspace_lower and workspace_upper go together")
-    if lower is not None:
-        if (lower >= upper).any():
-            t.fail("workspace_lower", f"must be below workspace_upper = {upper.tolist()} on every axis")
-        kwargs["workspace_lower"] = tuple(float(v) for v in lower)
-        kwargs["workspace_upper"] = tuple(float(v) for v in upper)
-    soft = t.raw("soft", [])
-    if not isinstance(soft, list) or any(s not in SOFTENABLE for s in soft):
-        t.fail("soft", f"must be a list of names from {SOFTENABLE}")
-    kwargs["soft"] = tuple(soft)
+    """The ``[constraints]`` table: its values as given (lists as tuples), checked once, by
+    :class:`~mpcvs.constraints.Constraints`, whose errors name the table's field."""
+    kwargs = {name: t.raw(name) for name in CONSTRAINT_FIELDS if not t.absent(name, None)}
     t.done()
-    try:
-        return Constraints(**kwargs)
-    except ConfigurationError as exc:
-        raise ScenarioError(t.path, t.data, str(exc), t.source) from None
+    return _built(t, Constraints, **{k: tuple(v) if isinstance(v, list) else v for k, v in kwargs.items()})
 
 
 #: The arm models a scenario names in ``robot.model``.
@@ -340,21 +316,13 @@ def scenario_from_dict(data: dict[str, Any], name: str = "scenario", source: str
         root.fail("name", "must be a non-empty string")
     description = root.string("description", "")
     controllers = root.raw("controllers", list(Scenario.controllers))
-    if not isinstance(controllers, list) or not controllers or not all(isinstance(c, str) for c in controllers):
-        root.fail("controllers", "must be a non-empty list of controller names")
+    if not isinstance(controllers, list) or not controllers or \
+            not all(isinstance(c, str) and c.strip() for c in controllers):
+        root.fail("controllers", "must be a non-empty list of non-empty controller specs")
     repeated = sorted({c for c in controllers if controllers.count(c) > 1})
     if repeated:
         root.fail("controllers", f"{repeated[0]!r} is given twice (each controller once: its runs are named by it)")
-    from ..registry import CONTROLLERS, parse_spec  # the registry imports every controller
-
-    for spec in controllers:
-        try:
-            controller_name = parse_spec(spec)[0]
-        except ConfigurationError as exc:
-            root.fail("controllers", str(exc))
-        if controller_name not in CONTROLLERS and ":" not in controller_name:
-            root.fail("controllers", f"{spec!r} is not a registered controller ({', '.join(sorted(CONTROLLERS))}; "
-                                     "or give 'package.module:Name')")
+    # the names are resolved by the registry when the controllers are built (make_comparison)
     camera = _read_camera(root.table("camera", required=True))
     target, target_twist = _read_target(root.table("target", required=True))
     notes: dict[str, Any] = {}
@@ -375,25 +343,13 @@ def scenario_from_dict(data: dict[str, Any], name: str = "scenario", source: str
     else:
         desired = _read_pose(root.table("desired", required=True), target, camera, notes)
 
+    # the values as given: each settings class checks its own fields, named (one check each)
     sim = root.table("simulation")
-    if sim.has("dt") and sim.has("duration") and sim.number("dt", positive=True) > sim.number("duration", positive=True):
-        sim.fail("dt", f"must not exceed simulation.duration = {sim.data['duration']}")
-    simulation = _built(
-        sim, SimulationSettings,
-        dt=sim.number("dt", SimulationSettings.dt, positive=True),
-        duration=sim.number("duration", SimulationSettings.duration, positive=True),
-        tolerance_px=sim.number("tolerance_px", SimulationSettings.tolerance_px, positive=True),
-        max_depth=sim.number("max_depth", None, positive=True),
-        camera_plane=sim.number("camera_plane", SimulationSettings.camera_plane, positive=True),
-        stop_on_lost=sim.boolean("stop_on_lost", SimulationSettings.stop_on_lost))
+    simulation = _built(sim, SimulationSettings, **{f.name: sim.raw(f.name, getattr(SimulationSettings, f.name))
+                                                    for f in fields(SimulationSettings)})
     sim.done()
-
     nz = root.table("noise")
-    noise = _built(nz, Noise, pixel_std=nz.number("pixel_std", 0.0, minimum=0.0),
-                   depth_error=nz.number("depth_error", 0.0, minimum=0.0),
-                   focal_error=nz.number("focal_error", 0.0, minimum=0.0),
-                   principal_point_error=nz.number("principal_point_error", 0.0, minimum=0.0),
-                   seed=nz.integer("seed", 0, minimum=0))
+    noise = _built(nz, Noise, **{f.name: nz.raw(f.name, getattr(Noise, f.name)) for f in fields(Noise)})
     nz.done()
     constraints = _read_constraints(root.table("constraints"))
     features = _read_task(root.table("task"))
@@ -428,3 +384,45 @@ def load_scenario(path: str | Path) -> Scenario:
         raise
     except MpcvsError as exc:
         raise ScenarioError("<scenario>", path.stem, str(exc), source) from None
+
+
+def read_sensor(t: Table) -> SensorSettings:
+    """The scenario's ``[sensor]`` table, field by field::
+
+        [sensor]
+        kind = "image"            # "ideal" (default) | "image"
+        renderer = "planar"       # "planar" (default) | "mujoco" (an arm rig; mpcvs.world.mujoco_sensor)
+        detector = "apriltag"     # "apriltag" | "dots" | "klt"
+        tag_id = 0
+        dot_radius = 0.01         # m (dots; default a sixth of the smallest point distance)
+        exposure = 1000.0         # electrons from white
+        gain = 0.2                # grey levels per electron
+        background = 0.5          # reflectance behind the target
+        blur_sigma = 0.0          # px
+        read_noise = 0.0          # electrons
+        shot_noise = false
+        supersample = 2
+        frame_rate = 30.0         # Hz (default: one frame per control period)
+        latency_frames = 0
+        jitter = 0.0              # s
+        drop_rate = 0.0
+    """
+    def fields(cls: type, names: tuple[str, ...]) -> dict[str, object]:
+        return {name: t.raw(name, getattr(cls, name)) for name in names}
+
+    kind = t.string("kind", "ideal", choices=SENSOR_KINDS)
+    detector = t.string("detector", "apriltag", choices=DETECTORS)
+    renderer = t.string("renderer", "planar", choices=RENDERERS)
+    imaging_names = ("exposure", "gain", "background", "blur_sigma", "read_noise", "shot_noise", "supersample")
+    timing_names = ("frame_rate", "latency_frames", "jitter", "drop_rate")
+    try:
+        imaging = Imaging(**fields(Imaging, imaging_names))
+        timing = CameraTiming(**fields(CameraTiming, timing_names))
+        settings = SensorSettings(kind=kind, detector=detector, renderer=renderer, tag_id=t.raw("tag_id", 0),
+                                  dot_radius=t.raw("dot_radius", None), imaging=imaging, timing=timing)
+    except ConfigurationError as exc:
+        name, _, rest = str(exc).partition(" = ")
+        value, _, reason = rest.partition(": ")
+        raise ScenarioError(name, t.data.get(name.rpartition(".")[2], value), reason, t.source) from None
+    t.done()
+    return settings

@@ -28,7 +28,7 @@ import numpy as np
 
 from ..camera import PinholeCamera
 from ..errors import ConfigurationError
-from ..sim.plant import Plant
+from .plant import Plant
 from .image_sensor import ImageSource, SensorSettings, make_detector, target_texture
 from .mujoco_plant import MujocoPlant, MujocoSettings
 from .render import Imaging
