@@ -37,7 +37,7 @@ from ..rigs.base import JointRange, Rig
 from ..rigs.free import FreeCamera, pose_state, state_pose
 from ..robots.joints import braking_speed
 
-__all__ = ["Plant", "stop_at_limits", "rig_step_function"]
+__all__ = ["Plant", "stop_at_limits", "rig_step_function", "rig_view_function"]
 
 
 def rig_step_function(rig: Rig) -> ca.Function:
@@ -45,6 +45,18 @@ def rig_step_function(rig: Rig) -> ca.Function:
     x, dt = ca.SX.sym("x", rig.state_dimension), ca.SX.sym("dt")
     u = ca.SX.sym("u", rig.control_space(Constraints(), 1.0).dimension)
     return ca.Function("rig_step", [x, u, dt], [rig.step(x, u, dt)], ["x", "u", "dt"], ["next"])
+
+
+def rig_view_function(rig: Rig) -> ca.Function:
+    """``view(x) -> (wMc, J, wMo)``: where the camera is and its Jacobian at the state, one CasADi
+    Function (what the plant reads after each move); ``wMo`` is an output only when it moves with
+    the state (eye-to-hand), so that a rig's fixed target placement is not compiled into it."""
+    x = ca.SX.sym("x", rig.state_dimension)
+    outputs, names = [rig.camera_pose(x), ca.SX(rig.camera_jacobian(x))], ["wMc", "J"]
+    wMo = rig.target_pose(x)
+    if ca.depends_on(ca.vec(wMo), x):
+        outputs, names = [*outputs, wMo], [*names, "wMo"]
+    return ca.Function("rig_view", [x], outputs, ["x"], names)
 
 
 def stop_at_limits(joints: JointRange | None, x: np.ndarray, moved: np.ndarray, control: np.ndarray,
@@ -89,7 +101,11 @@ class Plant:
         self.rig = rig
         self.control = control
         self._range = rig.joint_range
+        self._joint_index = (None, None) if self._range is None else \
+            (np.array(self._range.state), np.array(self._range.control))
+        self._braking: tuple[float, np.ndarray, np.ndarray] = (np.nan, np.zeros(0), np.zeros(0))
         self._step = _Step(rig)
+        self._view = _View(rig)
         twist = np.zeros(6) if target_twist is None else np.asarray(target_twist, dtype=float)
         self._target_twist = twist if twist.any() else None
         self._target_offset = np.eye(4)  # wMo(x)^-1 wMo(t): the target's own motion
@@ -101,8 +117,7 @@ class Plant:
 
     def _moved_to(self, x: np.ndarray) -> None:
         self.x = x
-        self._wMc = self.rig.camera_pose(x)
-        wMo = self.rig.target_pose(x)
+        self._wMc, self._jacobian, wMo = self._view(x)
         self._wMo = wMo if self._target_step is None else wMo @ self._target_offset
 
     @property
@@ -124,7 +139,7 @@ class Plant:
 
     def camera_jacobian(self) -> np.ndarray:
         r""":math:`J(x)` (6 x n) now."""
-        return self.rig.camera_jacobian(self.x)
+        return self._jacobian
 
     def apply(self, command: np.ndarray, previous: np.ndarray, dt: float) -> tuple[np.ndarray, np.ndarray, bool]:
         """Saturate like a drive, move, stop the joints at their limits; returns
@@ -150,20 +165,46 @@ class Plant:
 
     def _brake(self, x: np.ndarray, applied: np.ndarray, dt: float) -> np.ndarray | None:
         """Lower, in place, each limited joint's rate toward its limit to the braking speed of its
-        distance (module docstring, step 2); returns the joints it slowed, per state component."""
+        distance (module docstring, step 2); returns the joints it slowed, per state component.
+
+        A joint farther from both limits than the distance :math:`d^*` at which the braking speed
+        reaches the speed bound (:meth:`_braking_for`; :math:`V` increases) is not slowed, so
+        the braking speeds are computed only near a limit."""
         joints = self._range
         if joints is None:
             return None
-        s, c = list(joints.state), list(joints.control)
-        acceleration = self.control.rate[c] / dt
-        up = braking_speed(joints.upper - x[s], acceleration, dt)
-        down = braking_speed(x[s] - joints.lower, acceleration, dt)
-        rate = applied[c]
-        lowered = np.clip(rate, -down, up)
+        s, c = self._joint_index
+        acceleration, far = self._braking_for(dt)
+        position, rate = x[s], applied[c]
         slowed = np.zeros(x.size, dtype=bool)
+        if (np.minimum(joints.upper - position, position - joints.lower) >= far).all() \
+                and (np.abs(rate) <= self.control.bound[c]).all():
+            return slowed
+        m = len(s)
+        speed = braking_speed(np.concatenate([joints.upper - position, position - joints.lower]), acceleration, dt)
+        lowered = np.clip(rate, -speed[m:], speed[:m])
         slowed[s] = lowered != rate
         applied[c] = lowered
         return slowed
+
+    def _braking_for(self, dt: float) -> tuple[np.ndarray, np.ndarray]:
+        """``(acceleration twice, d*)`` for the period ``dt``: each limited joint's acceleration
+        bound (for both limits at once) and a distance from which its braking speed is at least
+        its speed bound (doubled from :math:`\bar v\,\Delta t` until it is; ``inf`` for an
+        unbounded speed). Computed once per period length."""
+        if self._braking[0] != dt:
+            c = self._joint_index[1]
+            acceleration, bound = self.control.rate[c] / dt, self.control.bound[c]
+            far = np.where(np.isfinite(bound), bound * dt, np.inf)
+            for _ in range(200):
+                short = np.isfinite(far) & (braking_speed(far, acceleration, dt) < bound)
+                if not short.any():
+                    break
+                far = np.where(short, 2.0 * far, far)
+            else:
+                far = np.full_like(far, np.inf)
+            self._braking = (dt, np.tile(acceleration, 2), far)
+        return self._braking[1], self._braking[2]
 
     def _advance(self, x: np.ndarray, control: np.ndarray, dt: float) -> np.ndarray:
         """The state after the period with ``control`` held, before the joint-limit stop: the
@@ -200,3 +241,20 @@ class _Step:
         self._dt[0] = dt
         self._f.evaluate()
         return self._next.copy()
+
+
+class _View:
+    """The rig's compiled :func:`rig_view_function`: ``(wMc, J, wMo)`` at a state, fresh arrays."""
+
+    def __init__(self, rig: Rig):
+        f = self._f = compiled(rig_view_function, rig)
+        self._x, self._wMc, self._J = f.input("x"), f.output_matrix("wMc"), f.output_matrix("J")
+        moving = "wMo" in f.function.name_out()
+        self._wMo = f.output_matrix("wMo") if moving else None
+        self._fixed = None if moving else np.array(rig.target_pose(np.zeros(rig.state_dimension)), dtype=float)
+
+    def __call__(self, x: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        self._x[:] = x
+        self._f.evaluate()
+        wMo = self._fixed if self._wMo is None else self._wMo.copy()
+        return self._wMc.copy(), self._J.copy(), wMo
