@@ -5,7 +5,8 @@ the mobile base's compiled step (:func:`mpcvs.sim.plant.rig_step_function`, the 
 the pan, one generated-C call through :class:`~mpcvs.compiled.CompiledFunction`) at most 10 us;
 the free camera's compiled step (the SE(3) exponential) is the baseline. ``plant.apply`` is the
 whole step of the simulated plant: the drive's saturation, the camera Jacobian at the state, the
-compiled step and the joint-limit stop.
+compiled step and the joint-limit stop, away from the joint limits (forth and back) and with a
+limited joint held at its limit (the braking speeds computed).
 """
 
 from __future__ import annotations
@@ -42,15 +43,20 @@ def main() -> None:
 
     cases = {"free camera": (FreeCamera(), pose_state(np.eye(4)), np.array([0.1, 0.0, 0.05, 0.0, 0.1, 0.02])),
              "mobile base + pan": (MobileBasePan(np.eye(4)), np.array([0.1, 0.2, 0.3, 0.1]), np.array([0.2, 0.3, 0.1]))}
-    print(f"{'rig':20s} {'compiled step (us)':>20s} {'plant.apply (us)':>18s}")
+    print(f"{'rig':20s} {'compiled step (us)':>20s} {'plant.apply (us)':>18s} {'at a limit (us)':>18s}")
     for label, (rig, x, u) in cases.items():
         f = compiled(rig_step_function, rig)
         f.input("x")[:], f.input("u")[:], f.input("dt")[0] = x, u, 0.05
         step = _median_us(f.evaluate, args.repeat)
         plant = Plant(rig, x, rig.control_space(Constraints(), 0.05))
-        previous = u.copy()
-        apply = _median_us(lambda: plant.apply(u, previous, 0.05), args.repeat // 4)
-        print(f"{label:20s} {step:20.2f} {apply:18.2f}")
+        back = -u
+        # forth and back: the state stays near x, away from the joint limits (the usual case)
+        apply = _median_us(lambda: (plant.apply(u, u, 0.05), plant.apply(back, back, 0.05)), args.repeat // 8) / 2
+        at_limit = Plant(rig, x, rig.control_space(Constraints(), 0.05))
+        for _ in range(2000):  # held on: a limited joint (the pan) ends at its limit
+            at_limit.apply(u, u, 0.05)
+        limit = _median_us(lambda: at_limit.apply(u, u, 0.05), args.repeat // 4) if rig.joint_range else float("nan")
+        print(f"{label:20s} {step:20.2f} {apply:18.2f} {limit:18.2f}")
     print("target: the mobile base's compiled step <= 10 us")
 
 

@@ -8,6 +8,11 @@ Each configuration runs the same sweep (scenario, distribution, seed) into a fre
 and prints its wall time, runs per second and the success rate; the tables of all configurations
 are checked to be identical (the wall-clock columns aside). The wall time includes drawing and
 checking the samples, starting the workers and writing the results file.
+
+It then prints the per-sample time outside the simulated steps (issue 19 target: < 1 ms), in this
+process: the median over ``--overhead`` samples of drawing the sample, building its scenario,
+``simulate`` cut to one control period (its set-up, one step, its metrics) and the results row,
+beside the median of a whole run of the same samples and its steps.
 """
 
 from __future__ import annotations
@@ -25,8 +30,33 @@ sys.path.insert(0, str(REPOSITORY))
 import pandas as pd  # noqa: E402
 
 from mpcvs.analysis.distribution import SweepDistribution  # noqa: E402
-from mpcvs.analysis.sweep import Sweep, deterministic_columns, run_sweep  # noqa: E402
-from mpcvs.sim import load_scenario  # noqa: E402
+from mpcvs.analysis.sweep import (Sweep, _controllers, deterministic_columns, run_row, run_sweep,  # noqa: E402
+                                  sample_scenario)
+from mpcvs.sim import load_scenario, simulate  # noqa: E402
+
+
+def per_sample_overhead(sweep: Sweep, count: int) -> None:
+    """Print the per-sample time outside the simulated steps (module docstring)."""
+    import statistics
+
+    scenario, distribution = sweep.scenario, sweep.distribution
+    controller = _controllers(sweep.controllers[:1])[0]
+    dt = scenario.simulation.dt
+
+    def sample_cost(index: int, duration: float | None) -> tuple[float, int]:
+        start = time.perf_counter()
+        run = simulate(sample_scenario(scenario, distribution, sweep.sample(index)), controller, duration=duration,
+                       conditioning=False)
+        run_row(run)
+        return time.perf_counter() - start, len(run)
+
+    sample_cost(0, dt)  # warm-up: the controller's first set-up
+    count = min(count, sweep.samples - 1)
+    outside = statistics.median(sample_cost(i, dt)[0] for i in range(1, count + 1))
+    whole = [sample_cost(i, None) for i in range(1, min(count, 50) + 1)]
+    print(f"{sweep.controllers[0]}: per-sample time outside the simulated steps (one step included) "
+          f"median {outside * 1e3:.2f} ms; a whole run median {statistics.median(w for w, _ in whole) * 1e3:.2f} ms "
+          f"({statistics.median(n for _, n in whole):.0f} rows)", flush=True)
 
 
 def main() -> None:
@@ -37,6 +67,7 @@ def main() -> None:
     parser.add_argument("--workers", "-j", type=int, nargs="*", default=[os.cpu_count() or 1])
     parser.add_argument("--dask", type=int, nargs="*", default=[], help="local Dask cluster sizes (processes)")
     parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--overhead", type=int, default=200, help="samples of the per-sample overhead (0: none)")
     args = parser.parse_args()
 
     scenario = load_scenario(REPOSITORY / "problems" / f"{args.scenario}.toml")
@@ -72,6 +103,9 @@ def main() -> None:
                 pd.testing.assert_frame_equal(reference[cols], frame[cols], check_exact=True)
             print(f"{samples:>8} {f'{kind} x{workers}':>14} {wall:>8.2f} {len(frame) / wall:>8.1f} "
                   f"{frame['success'].mean():>8.3f}", flush=True)
+    if args.overhead:
+        per_sample_overhead(Sweep(scenario, specs, distribution, samples=args.overhead + 1, seed=args.seed),
+                            args.overhead)
 
 
 if __name__ == "__main__":

@@ -266,8 +266,8 @@ class PredictiveController(Controller):
 
     def _project(self, twist: np.ndarray, previous: np.ndarray) -> np.ndarray:
         """Clip to the rate bounds around the previous twist, then to the twist bounds."""
-        out = np.clip(twist, previous - self._change, previous + self._change)
-        return np.clip(out, -self._bound, self._bound)
+        out = np.minimum(np.maximum(twist, previous - self._change), previous + self._change)
+        return np.minimum(np.maximum(out, -self._bound), self._bound)
 
     def shifted_plan(self) -> np.ndarray:
         """The previous plan shifted by one period (its last control repeated), or zeros."""
