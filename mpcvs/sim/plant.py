@@ -19,7 +19,8 @@ r"""The simulated plant: a rig (:mod:`mpcvs.rigs`) integrated exactly, behind a 
 It says where the camera and the target are (:math:`{}^wM_c(x)`, :math:`{}^wM_o(x)`, the target
 moving by itself with a constant body twist if the scenario says so,
 :math:`{}^wM_o(t) = {}^wM_o(x)\exp(\xi_o t)`, integrated by the free camera's step) and the camera
-twist the applied control gave, :math:`\xi = J(x)u`. A rig with joints records, per step, its
+twist the applied control gave, :math:`\xi = J(x)u`; :math:`{}^wM_c(x)` and :math:`J(x)` come from one
+compiled Function per step (:func:`rig_view_function`), evaluated after each move. A rig with joints records, per step, its
 state, the rate it had, which joints their position limit slowed or stopped and which clip acted
 (:meth:`Plant.record`).
 """
@@ -105,7 +106,7 @@ class Plant:
             (np.array(self._range.state), np.array(self._range.control))
         self._braking: tuple[float, np.ndarray, np.ndarray] = (np.nan, np.zeros(0), np.zeros(0))
         self._step = _Step(rig)
-        self._view = _View(rig)
+        self._view = _View(rig, np.array(x0, dtype=float).reshape(-1))
         twist = np.zeros(6) if target_twist is None else np.asarray(target_twist, dtype=float)
         self._target_twist = twist if twist.any() else None
         self._target_offset = np.eye(4)  # wMo(x)^-1 wMo(t): the target's own motion
@@ -244,14 +245,15 @@ class _Step:
 
 
 class _View:
-    """The rig's compiled :func:`rig_view_function`: ``(wMc, J, wMo)`` at a state, fresh arrays."""
+    """The rig's compiled :func:`rig_view_function`: ``(wMc, J, wMo)`` at a state, fresh arrays (a
+    fixed target's ``wMo``, evaluated once at ``x0``, is shared)."""
 
-    def __init__(self, rig: Rig):
+    def __init__(self, rig: Rig, x0: np.ndarray):
         f = self._f = compiled(rig_view_function, rig)
         self._x, self._wMc, self._J = f.input("x"), f.output_matrix("wMc"), f.output_matrix("J")
         moving = "wMo" in f.function.name_out()
         self._wMo = f.output_matrix("wMo") if moving else None
-        self._fixed = None if moving else np.array(rig.target_pose(np.zeros(rig.state_dimension)), dtype=float)
+        self._fixed = None if moving else np.array(rig.target_pose(x0), dtype=float)  # the same at every state
 
     def __call__(self, x: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         self._x[:] = x
