@@ -152,17 +152,23 @@ class Plant:
             change, self._acceleration_clipped = scale_into_box(applied - previous, space.rate)
             applied = previous + change
         x = self.x
-        braked = self._brake(x, applied, dt) if space.has_rate else None
         twist_of = self.camera_jacobian()
-        moved, applied, self._contact = stop_at_limits(self._range, x, self._advance(x, applied, dt), applied, dt)
-        if braked is not None:
-            self._contact |= braked
-        self._rate = (moved - x) / dt
+        braked = None
+        if self._range is None:  # nothing to brake or stop (the free camera)
+            moved = self._advance(x, applied, dt)
+        else:
+            braked = self._brake(x, applied, dt) if space.has_rate else None
+            moved, applied, self._contact = stop_at_limits(self._range, x, self._advance(x, applied, dt), applied, dt)
+            if braked is not None:
+                self._contact |= braked
+        if self.rig.n_joints:  # what record() writes
+            self._rate = (moved - x) / dt
         if self._target_step is not None:
             self._target_offset = state_pose(self._target_step(pose_state(self._target_offset), self._target_twist, dt))
         self._moved_to(moved)
         slowed = braked is not None and bool(braked.any())
-        return applied, twist_of @ applied, bool(self._velocity_clipped or self._acceleration_clipped or slowed)
+        twist = applied if self.rig.twist_control else twist_of @ applied  # J = I exactly
+        return applied, twist, bool(self._velocity_clipped or self._acceleration_clipped or slowed)
 
     def _brake(self, x: np.ndarray, applied: np.ndarray, dt: float) -> np.ndarray | None:
         """Lower, in place, each limited joint's rate toward its limit to the braking speed of its
