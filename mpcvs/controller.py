@@ -288,15 +288,19 @@ class Controller(ABC):
     def step(self, observation: Observation) -> Command:
         """Compute the control to apply during the next control period."""
 
+    #: True when the controller maps its camera twist to a rig's own control through
+    #: :math:`J(x)^+` (the classical laws: :class:`mpcvs.laws.through_rig.TwistLaw`).
+    through_rig: bool = False
+
     def serves(self, rig: Any) -> str:
-        """Why this controller cannot serve ``rig`` (``""`` when it can). By default a controller
-        commands the camera twist, so it serves the rigs whose control is the twist; the
-        proportional laws map their twist through :math:`J(x)^+` (:mod:`mpcvs.laws.joint_space`)
-        and the predictive controllers predict with the rig (:mod:`mpcvs.mpc.models`)."""
-        if rig.twist_control:
+        """Why this controller cannot serve ``rig`` (``""`` when it can). A controller that commands
+        the camera twist serves the rigs whose control is the twist, and every rig when it maps the
+        twist through :math:`J(x)^+` (:attr:`through_rig`: every classical law); the predictive
+        controllers predict with the rig (:mod:`mpcvs.mpc.models`)."""
+        if rig.twist_control or self.through_rig:
             return ""
         return (f"it commands the camera twist, and the {rig.kind} rig is commanded by its own control "
-                "(no mapping through J(x)^+ for this law)")
+                "(no mapping through J(x)^+ for this controller)")
 
     def check_rig(self, task: ServoTask) -> None:
         """Raise :class:`~mpcvs.errors.ConfigurationError` naming the controller and the rig when

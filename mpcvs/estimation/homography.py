@@ -16,8 +16,8 @@ A wrong :math:`\hat d^*` scales the translation and the depths by :math:`\hat d^
 :math:`R`, :math:`\alpha_i` -- hence the 2.5D error :math:`\ln(z_i/z_i^*) = -\ln\alpha_i` -- unchanged.
 The sign ambiguity of the decomposition is resolved with the previous step's :math:`(R, n^*)` and,
 at the first step, with the plane normal of the goal pose (:func:`~mpcvs.vision.decompose_homography`).
-When the homography cannot be estimated or decomposed (a point not visible, fewer than four points,
-collinear points, noise so large that no solution keeps the points in front of both cameras) the
+The homography is that of the visible points (the depths of the others are NaN). When it cannot
+be estimated or decomposed (fewer than four visible points, collinear points, noise so large that no solution keeps the points in front of both cameras) the
 pose and the depths are NaN, and the laws report ``invalid_input`` with a zero twist.
 """
 
@@ -102,13 +102,14 @@ class HomographyEstimator:
             return
         self._pixels = np.array(measured, float)
         self.cMo, self.depths = np.full((4, 4), np.nan), np.full(len(self.depths), np.nan)
-        if not np.all(visible) or not np.isfinite(measured).all():
+        seen = np.asarray(visible, bool) & np.isfinite(self._pixels).all(axis=1)
+        if seen.sum() < 4:
             self.failures += 1
             return
         from ..vision import homography_from_pixels
 
-        try:
-            dec = homography_from_pixels(measured, self.desired_pixels, self.camera,
+        try:  # the homography of the visible points; the depths of the others stay NaN
+            dec = homography_from_pixels(self._pixels[seen], self.desired_pixels[seen], self.camera,
                                          normal_prior=self.normal_prior, previous=self._previous)
         except GeometryError:
             self.failures += 1
@@ -118,7 +119,7 @@ class HomographyEstimator:
             return
         self._previous = (dec.rotation, dec.normal)
         self.cMo = homogeneous(dec.rotation, self.distance * dec.translation) @ self.cdMo
-        self.depths = self.desired_depths / dec.depth_ratios
+        self.depths[seen] = self.desired_depths[seen] / dec.depth_ratios
 
     def settings(self) -> dict[str, Any]:
         return {"distance": "desired" if self.distance_given else self.distance}

@@ -77,8 +77,12 @@ Parameter updates are integrated by explicit Euler over the control period.
   decomposition of :math:`\widehat H` as if it were Euclidean, which is only approximately
   :math:`\tilde A R\tilde A^{-1}`. The convergence region is measured in notebook 06.
 
-Any failure of the homography (fewer than 4 visible points, degenerate pixels) is reported as
-``invalid_input`` with a zero twist; the adaptive estimates are then held.
+The homography is that of the visible points (:mod:`mpcvs.laws.visible`): with fewer than 4 of them,
+or the law's own point i (or, with lines, a point of the lines or of the plane) not visible, the
+step is reported ``insufficient_features``, a failure of the homography (degenerate pixels)
+``invalid_input``, both with a zero twist and the adaptive estimates held; the image-adaptive law
+servoes :math:`e_6 = C_v e_v` with :math:`C_v` the pseudo-inverse of the visible rows of
+:math:`L^*_1`, and updates the :math:`\hat\varphi_i` of the visible points only.
 """
 
 from __future__ import annotations
@@ -90,7 +94,7 @@ from typing import Any, Sequence
 import numpy as np
 
 from ..camera import PinholeCamera
-from ..controller import Command, Controller, Observation, ServoTask, Status, require
+from ..controller import Command, Observation, ServoTask, Status, require
 from ..errors import GeometryError
 from ..features.points import depth_interaction_rows, point_interaction_matrix, point_interaction_rows
 from ..geometry import unit_quaternion
@@ -99,6 +103,8 @@ from ..vision.homography import (decompose_homography, depth_ratios, estimate_ho
                                  homogeneous_normalized)
 from ..vision.vanishing import (line_intersection, projective_depth_ratios, rotation_from_vanishing_points,
                                 similar_quaternion)
+from .through_rig import TwistLaw
+from .visible import insufficient, loss_message, lost_points, point_rows
 
 __all__ = ["HomographyAdaptiveLaw", "ImageAdaptiveLaw", "RobustQuaternionLaw", "calibration_margin",
            "translation_blocks"]
@@ -119,18 +125,17 @@ def calibration_margin(camera: PinholeCamera, guess: PinholeCamera) -> float:
     return float(np.linalg.eigvalsh(0.5 * (a_tilde + a_tilde.T)).min())
 
 
-class _HomographyLaw(Controller):
+class _HomographyLaw(TwistLaw):
     """What the three laws share: the desired image, the homography of each step, the statuses."""
 
     def __init__(self, name: str | None, default: str):
         self.name = name or default
         self._task: ServoTask | None = None
 
-    def needs(self, task: ServoTask) -> frozenset[str]:
+    def twist_needs(self, task: ServoTask) -> frozenset[str]:
         return frozenset()
 
-    def reset(self, task: ServoTask) -> None:
-        self.check_rig(task)
+    def reset_twist(self, task: ServoTask) -> None:
         require(task.n_points >= 4, "task", task.n_points, "the homography needs at least 4 coplanar points")
         guess = getattr(self, "guess", None)
         if guess is not None:
@@ -140,34 +145,46 @@ class _HomographyLaw(Controller):
         self._m_star = homogeneous_normalized(self._desired, task.camera)
         self._previous: tuple[np.ndarray, np.ndarray] | None = None
 
-    def _homography(self, observation: Observation, decompose: bool
-                    ) -> tuple[np.ndarray, np.ndarray, np.ndarray | None] | str:
-        """``(m (N, 3), alpha (N,), R or None)`` now, or the reason it failed."""
+    def _homography(self, observation: Observation, decompose: bool, required: Sequence[int] = ()
+                    ) -> tuple[np.ndarray, np.ndarray, np.ndarray | None, np.ndarray] | Command:
+        """``(m (N, 3), alpha (N,), R or None, visible (N,))`` now, NaN in the rows of the points not
+        visible (the homography of the visible ones, four at least, with the points ``required``);
+        or the command of a step that cannot have it (estimates held)."""
         if self._task is None:
             raise RuntimeError(f"{self.name}: call reset(task) before step()")
-        pixels = np.asarray(observation.pixels, float)
-        if not np.isfinite(pixels).all():
-            return "a point is not visible"
-        camera = self._task.camera
+        lost = lost_points(observation)
+        if lost[list(required)].any():
+            return insufficient(6, f"{loss_message(lost)}, among them the law's point(s) {list(required)}; "
+                                   "estimates held")
+        if (~lost).sum() < 4:
+            return insufficient(6, f"{loss_message(lost)}: the homography needs 4 visible points; estimates held")
+        visible, camera = ~lost, self._task.camera
+        pixels = np.asarray(observation.pixels, float)[visible]
+        m, alpha = np.full((lost.size, 3), np.nan), np.full(lost.size, np.nan)
         try:
-            fit = estimate_homography(pixels, self._desired, camera)
-            m = homogeneous_normalized(pixels, camera)
-            alpha = depth_ratios(fit.euclidean, m, self._m_star)
+            fit = estimate_homography(pixels, self._desired[visible], camera)
+            m[visible] = homogeneous_normalized(pixels, camera)
+            alpha[visible] = depth_ratios(fit.euclidean, m[visible], self._m_star[visible])
             rotation = None
             if decompose:
-                dec = decompose_homography(fit.euclidean, m, self._m_star, previous=self._previous)
+                dec = decompose_homography(fit.euclidean, m[visible], self._m_star[visible], previous=self._previous)
                 self._previous = (dec.rotation, dec.normal)
                 rotation = dec.rotation
         except GeometryError as exc:
-            return str(exc)
-        if not (np.all(np.isfinite(alpha)) and np.all(alpha > 0)):
-            return "non-positive depth ratios"
-        return m, alpha, rotation
+            return self._invalid(str(exc))
+        if not (np.all(np.isfinite(alpha[visible])) and np.all(alpha[visible] > 0)):
+            return self._invalid("non-positive depth ratios")
+        return m, alpha, rotation, visible
 
     @staticmethod
     def _invalid(reason: str) -> Command:
         return Command(control=np.zeros(6), status=Status.INVALID_INPUT,
                        message=f"{reason}: zero twist, estimates held")
+
+    @staticmethod
+    def _seen(visible: np.ndarray) -> str:
+        """The step's message about lost points (empty when every point is visible)."""
+        return "" if visible.all() else loss_message(~visible)
 
 
 class HomographyAdaptiveLaw(_HomographyLaw):
@@ -196,8 +213,8 @@ class HomographyAdaptiveLaw(_HomographyLaw):
         self.depth_estimate = float(initial_depth)
         self.history: list[float] = []
 
-    def reset(self, task: ServoTask) -> None:
-        super().reset(task)
+    def reset_twist(self, task: ServoTask) -> None:
+        super().reset_twist(task)
         require(self.point < task.n_points, "point", self.point, f"the task has {task.n_points} points")
         self.depth_estimate = float(self.initial_depth)
         self.history = []
@@ -207,11 +224,11 @@ class HomographyAdaptiveLaw(_HomographyLaw):
         i = self.point
         return np.array([m[i, 0] - self._m_star[i, 0], m[i, 1] - self._m_star[i, 1], -math.log(alpha[i])])
 
-    def step(self, observation: Observation) -> Command:
-        view = self._homography(observation, decompose=True)
-        if isinstance(view, str):
-            return self._invalid(view)
-        m, alpha, rotation = view
+    def twist_step(self, observation: Observation) -> Command:
+        view = self._homography(observation, decompose=True, required=(self.point,))
+        if isinstance(view, Command):
+            return view
+        m, alpha, rotation, visible = view
         i = self.point
         e_v = self.error(m, alpha)
         _, q_v = unit_quaternion(rotation.T)
@@ -221,7 +238,7 @@ class HomographyAdaptiveLaw(_HomographyLaw):
         v = np.linalg.solve(l_v, self.k_v * e_v + self.depth_estimate * coupling) / alpha[i]
         self.history.append(self.depth_estimate)
         self.depth_estimate += self._task.dt * self.adaptation * float(e_v @ coupling)
-        return Command(control=np.concatenate([v, omega]))
+        return Command(control=np.concatenate([v, omega]), message=self._seen(visible))
 
     def settings(self) -> dict[str, Any]:
         return {"law": type(self).__name__, "point": self.point, "k_v": self.k_v, "k_omega": self.k_omega,
@@ -270,35 +287,40 @@ class ImageAdaptiveLaw(_HomographyLaw):
         self.history: list[np.ndarray] = []
         self.reduced_history: list[np.ndarray] = []
 
-    def reset(self, task: ServoTask) -> None:
-        super().reset(task)
+    def reset_twist(self, task: ServoTask) -> None:
+        super().reset_twist(task)
         self.parameters = np.full(task.n_points, 1.0 / self.initial_depth)
         self.history = []
         self.reduced_history = []
-        desired = point_interaction_matrix(self._m_star[:, 0], self._m_star[:, 1], np.ones(len(self._m_star)))
-        self.combination = np.linalg.pinv(desired)   # C = L*_1^+ (6 x 2N)
+        self._unit_goal = point_interaction_matrix(self._m_star[:, 0], self._m_star[:, 1], np.ones(len(self._m_star)))
+        self.combination = np.linalg.pinv(self._unit_goal)   # C = L*_1^+ (6 x 2N)
 
-    def step(self, observation: Observation) -> Command:
+    def twist_step(self, observation: Observation) -> Command:
         view = self._homography(observation, decompose=False)
-        if isinstance(view, str):
-            return self._invalid(view)
-        m, alpha, _ = view
-        error = (m[:, :2] - self._m_star[:, :2]).reshape(-1)
+        if isinstance(view, Command):
+            return view
+        m, alpha, _, visible = view
+        m, alpha, rows = m[visible], alpha[visible], point_rows(visible)
+        error = (m[:, :2] - self._m_star[visible, :2]).reshape(-1)
         unit = point_interaction_matrix(m[:, 0], m[:, 1], np.ones(len(m)))
         l_hat = unit.copy()
-        l_hat[:, :3] *= np.repeat(alpha * self.parameters, 2)[:, None]
-        e_6 = self.combination @ error
-        reduced = self.combination @ l_hat
+        l_hat[:, :3] *= np.repeat(alpha * self.parameters[visible], 2)[:, None]
+        # C of the visible rows: C = (L*_1 rows)^+ (the rows of four points or more have rank 6)
+        combination = self.combination if visible.all() else np.linalg.pinv(self._unit_goal[rows])
+        e_6 = combination @ error
+        reduced = combination @ l_hat
         singular_values = np.linalg.svd(reduced, compute_uv=False)
         twist = -self.gain * np.linalg.lstsq(reduced, e_6, rcond=None)[0]
-        status, message = Status.OK, ""
+        status, message = Status.OK, self._seen(visible)
         if singular_values[-1] < singular_values[0] / self.CONDITION_LIMIT:
             status = Status.SINGULAR
-            message = (f"cond(C L_hat) = {singular_values[0] / max(singular_values[-1], 1e-300):.3g} > "
-                       f"{self.CONDITION_LIMIT:g}: the convergence condition fails (lower the adaptation)")
-        # phi_hat_i' = gamma alpha_i r_i^T L_v(m_i) v with r = C^T e_6
-        per_row = (unit[:, :3] @ twist[:3]) * (self.combination.T @ e_6)
-        rate = self.adaptation * alpha * (per_row[0::2] + per_row[1::2])
+            message = "; ".join(t for t in (message, (
+                f"cond(C L_hat) = {singular_values[0] / max(singular_values[-1], 1e-300):.3g} > "
+                f"{self.CONDITION_LIMIT:g}: the convergence condition fails (lower the adaptation)")) if t)
+        # phi_hat_i' = gamma alpha_i r_i^T L_v(m_i) v with r = C^T e_6 (the lost points' phi_i held)
+        per_row = (unit[:, :3] @ twist[:3]) * (combination.T @ e_6)
+        rate = np.zeros(visible.size)
+        rate[visible] = self.adaptation * alpha * (per_row[0::2] + per_row[1::2])
         self.history.append(self.parameters)
         self.reduced_history.append(e_6)
         self.parameters = np.clip(self.parameters + self._task.dt * rate, 1.0 / self.depth_range[1],
@@ -342,8 +364,8 @@ class RobustQuaternionLaw(_HomographyLaw):
         self.k_v = check_number("k_v", k_v, positive=True)
         self.k_omega = check_number("k_omega", k_omega, positive=True)
 
-    def reset(self, task: ServoTask) -> None:
-        super().reset(task)
+    def reset_twist(self, task: ServoTask) -> None:
+        super().reset_twist(task)
         require(self.point < task.n_points, "point", self.point, f"the task has {task.n_points} points")
         if self.lines is not None:
             require(self.point < 4, "point", self.point, "with lines, the point must be one of the first four")
@@ -352,37 +374,42 @@ class RobustQuaternionLaw(_HomographyLaw):
                     f"{task.n_points} points")
             self._vp_star = np.array([line_intersection(*(self._desired[j] for j in (a, b, c, d)))
                                       for (a, b), (c, d) in self.lines])
+            self._required = sorted({i for pair in self.lines for seg in pair for i in seg} | {0, 1, 2, 3})
 
-    def _vanishing_view(self, observation: Observation) -> tuple[np.ndarray, np.ndarray, np.ndarray] | str:
+    def _vanishing_view(self, observation: Observation) -> tuple[np.ndarray, np.ndarray, np.ndarray] | Command:
         """``(m_hat, alpha, q_hat_v)`` from the vanishing points and the projective homography."""
         pixels = np.asarray(observation.pixels, float)
-        if not np.isfinite(pixels).all():
-            return "a point is not visible"
+        lost = lost_points(observation)
+        if lost[self._required].any():
+            return insufficient(6, f"{loss_message(lost)}, among them points of the lines or of the plane; "
+                                   "estimates held")
         try:
             current = [line_intersection(pixels[a], pixels[b], pixels[c], pixels[d]) for (a, b), (c, d) in self.lines]
             rbar = rotation_from_vanishing_points(np.array(current), self._vp_star)
             alpha = projective_depth_ratios(pixels[:4], self._desired[:4], rbar)
         except GeometryError as exc:
-            return str(exc)
+            return self._invalid(str(exc))
         a_hat = self._task.camera.matrix
         _, q_v = similar_quaternion(np.linalg.solve(a_hat, rbar) @ a_hat)
         return homogeneous_normalized(pixels[:4], self._task.camera), alpha, q_v
 
-    def step(self, observation: Observation) -> Command:
+    def twist_step(self, observation: Observation) -> Command:
         if self.lines is not None:
             view = self._vanishing_view(observation)
-            if isinstance(view, str):
-                return self._invalid(view)
+            if isinstance(view, Command):
+                return view
             m_hat, alpha, q_v = view
+            message = ""
         else:
-            view = self._homography(observation, decompose=True)
-            if isinstance(view, str):
-                return self._invalid(view)
-            m_hat, alpha, rotation = view
+            view = self._homography(observation, decompose=True, required=(self.point,))
+            if isinstance(view, Command):
+                return view
+            m_hat, alpha, rotation, visible = view
             _, q_v = unit_quaternion(rotation.T)
+            message = self._seen(visible)
         i = self.point
         e_hat = m_hat[i] / alpha[i] - self._m_star[i]
-        return Command(control=np.concatenate([self.k_v * e_hat, -self.k_omega * q_v]))
+        return Command(control=np.concatenate([self.k_v * e_hat, -self.k_omega * q_v]), message=message)
 
     def settings(self) -> dict[str, Any]:
         return {"law": type(self).__name__, "point": self.point, "k_v": self.k_v, "k_omega": self.k_omega,

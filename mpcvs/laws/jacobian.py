@@ -25,8 +25,10 @@ motion is removed from the secant) and :math:`\theta_{k+1} = \theta_k - \gamma\w
 (f_k + \widehat{\partial f/\partial t}\,h_t)`.
 
 A rank-deficient :math:`\widehat J` (smallest singular value below ``rcond`` times the largest)
-is reported as ``singular_interaction`` with the truncated-SVD twist; a point not visible as
-``invalid_input`` with a zero twist (the estimate is held).
+is reported as ``singular_interaction`` with the truncated-SVD twist. With points not visible the law
+servoes on the rows of the visible ones while they have rank 6 (:mod:`mpcvs.laws.visible`), else
+reports ``insufficient_features`` with a zero twist; the estimate is held (updated only from two
+consecutive images with every point visible).
 """
 
 from __future__ import annotations
@@ -36,11 +38,13 @@ from typing import Any
 
 import numpy as np
 
-from ..controller import Command, Controller, Observation, ServoTask, Status, require
+from ..controller import Command, Observation, ServoTask, Status, require
 from ..estimation.interaction import BroydenEstimator, RlsEstimator
 from ..features.points import pixel_interaction_matrix
 from ..validation import check_number
 from .common import LawOptions, proportional_twist
+from .through_rig import TwistLaw
+from .visible import insufficient, loss_message, lost_points, point_rows, rows_solve
 
 __all__ = ["JacobianLaw", "JointGaussNewton", "ESTIMATORS", "METHODS"]
 
@@ -48,7 +52,7 @@ ESTIMATORS = ("broyden", "rls")
 METHODS = ("proportional", "gauss-newton")
 
 
-class JacobianLaw(Controller):
+class JacobianLaw(TwistLaw):
     """The law on an estimated pixel interaction matrix (module docstring).
 
     Parameters
@@ -91,11 +95,10 @@ class JacobianLaw(Controller):
         self.name = name or f"jacobian-{estimator}"
         self.estimator: BroydenEstimator | RlsEstimator | None = None
 
-    def needs(self, task: ServoTask) -> frozenset[str]:
+    def twist_needs(self, task: ServoTask) -> frozenset[str]:
         return frozenset({"previous_control"})  # the camera motion of the secant update
 
-    def reset(self, task: ServoTask) -> None:
-        self.check_rig(task)
+    def reset_twist(self, task: ServoTask) -> None:
         desired = np.asarray(task.desired_pixels, float)
         depths = task.desired_depths if self.depth == "desired" else np.full(task.n_points, float(self.depth))
         m = task.camera.to_normalized(desired)
@@ -119,45 +122,38 @@ class JacobianLaw(Controller):
         est = self.estimator
         return est.interaction if isinstance(est, RlsEstimator) else est.estimate
 
-    def step(self, observation: Observation) -> Command:
+    def twist_step(self, observation: Observation) -> Command:
         jac = self.interaction  # raises before reset
         s = np.asarray(observation.pixels, float).reshape(-1)
-        if not np.isfinite(s).all():
-            self._previous = None
-            return Command(control=np.zeros(6), status=Status.INVALID_INPUT,
-                           message="a point is not visible: zero twist, the estimate is held")
+        lost = lost_points(observation)
         est = self.estimator
-        if self._previous is not None:
+        if self._previous is not None and not lost.any():  # a secant of two full images
             motion = np.asarray(observation.previous_control, float) * self._dt
             if isinstance(est, RlsEstimator):
                 est.update(motion, s - self._previous, self._dt)
             else:
                 est.update(motion, s - self._previous)
             jac = self.interaction
-        self._previous = s.copy()
-        error = s - self._desired
+        self._previous = None if lost.any() else s.copy()
+        rows = point_rows(~lost)
+        error = (s - self._desired)[rows]
         target = error
         if isinstance(est, RlsEstimator) and est.time_varying:
-            target = error + est.feature_rate * self._dt
-        u, sv, vt = np.linalg.svd(jac, full_matrices=False)
-        keep = sv > self.rcond * sv[0]
-        direction = vt[keep].T @ ((u[:, keep].T @ target) / sv[keep])
+            target = error + (est.feature_rate * self._dt)[rows]
+        direction, rank = rows_solve(jac[rows], target, self.rcond)
+        seen = loss_message(lost, int(rows.sum()), rows.size) if lost.any() else ""
+        if lost.any() and rank < 6:
+            return insufficient(6, f"{seen}: rank {rank} < 6, the estimate is held")
         twist = proportional_twist(direction, float(np.linalg.norm(error)), self._gain, self.options.bound)
-        status = Status.OK if keep.all() else Status.SINGULAR
-        return Command(control=np.asarray(twist, float), status=status, interaction=jac.copy(),
-                       message="" if keep.all() else "rank-deficient estimated interaction matrix")
+        full = rank == min(6, int(rows.sum()))
+        message = "; ".join(m for m in (seen, "" if full else "rank-deficient estimated interaction matrix") if m)
+        return Command(control=np.asarray(twist, float), status=Status.OK if full else Status.SINGULAR,
+                       interaction=jac[rows].copy(), message=message)
 
     def settings(self) -> dict[str, Any]:
         return {"law": type(self).__name__, **self.options.as_dict(), "estimator": self.estimator_kind,
                 "method": self.method, "depth": self.depth, "alpha": self.alpha, "forgetting": self.forgetting,
                 "covariance": self.covariance, "rcond": self.rcond}
-
-
-def _truncated_solve(jac: np.ndarray, rhs: np.ndarray, rcond: float) -> tuple[np.ndarray, bool]:
-    """Minimum-norm least-squares :math:`J^+ r` through a truncated SVD; and whether J had full rank."""
-    u, sv, vt = np.linalg.svd(jac, full_matrices=False)
-    keep = sv > rcond * sv[0]
-    return vt[keep].T @ ((u[:, keep].T @ rhs) / sv[keep]), bool(keep.all())
 
 
 class JointGaussNewton:
@@ -203,6 +199,6 @@ class JointGaussNewton:
         f = y - y_star
         if not (np.isfinite(f).all() and np.isfinite(rate).all()):
             return q
-        step, full = _truncated_solve(self.estimator.estimate, f + rate * dt, self.rcond)
-        self.singular += not full
+        step, rank = rows_solve(self.estimator.estimate, f + rate * dt, self.rcond)
+        self.singular += rank < min(self.estimator.estimate.shape)
         return q - self.gain * step

@@ -46,7 +46,10 @@ The step is one compiled CasADi Function (:mod:`mpcvs.compiled`). A rank-deficie
 ``singular_interaction`` and answered with the truncated-SVD least-squares command; the rank test
 is on singular values, :math:`\sigma_r(\widehat J_s)/\sigma_1(\widehat J_s) \le` ``rcond``
 (:math:`10^{-6}` by default; :mod:`mpcvs.laws.rank`); unusable
-measurements as ``invalid_input`` with a zero command.
+measurements as ``invalid_input`` with a zero command. With points not visible the law runs on the
+rows of the visible ones (:mod:`mpcvs.laws.visible`) while they keep the structural rank
+:math:`\min(k, n, 6)`, without the secondary task, and reports ``insufficient_features`` with a zero
+command otherwise.
 """
 
 from __future__ import annotations
@@ -66,8 +69,10 @@ from ..rigs.base import Rig
 from .common import AdaptiveGain, gain_parameters, gain_value
 from .measured import MeasuredTask, qr_pseudo_inverse
 from .rank import frobenius_ratio, is_regular
+from .visible import insufficient, loss_message, lost_points, row_dependencies, rows_solve
 
-__all__ = ["JointSpaceLaw", "joint_law_function", "pseudo_inverse_factors", "stability_matrix", "stability_measure",
+__all__ = ["JointSpaceLaw", "joint_law_function", "secondary_task", "limited_positions", "control_limits",
+           "rig_readings", "pseudo_inverse_factors", "stability_matrix", "stability_measure",
            "structural_rank", "SECONDARY_TASKS"]
 
 SECONDARY_TASKS = ("none", "gradient", "activated")
@@ -113,8 +118,8 @@ def stability_matrix(true_jacobian: ca.SX, pinv: ca.SX, basis: ca.SX | None) -> 
     return 0.5 * (m + m.T)
 
 
-def _secondary(kind: str, q: ca.SX, primary: ca.SX, projector: ca.SX, lower: ca.SX, upper: ca.SX,
-               params: ca.SX) -> ca.SX:
+def secondary_task(kind: str, q: ca.SX, primary: ca.SX, projector: ca.SX, lower: ca.SX, upper: ca.SX,
+                   params: ca.SX) -> ca.SX:
     """The secondary task :math:`g` (module docstring); ``params = (kappa, rho, mu)``."""
     n = q.shape[0]
     width = upper - lower
@@ -134,10 +139,12 @@ def _secondary(kind: str, q: ca.SX, primary: ca.SX, projector: ca.SX, lower: ca.
     return ca.vertcat(*rows)
 
 
-def _joint_map(rig: Rig) -> dict[int, int]:
-    """Which state component (a limited joint position) each control component drives."""
+def limited_positions(rig: Rig, q: ca.SX, dof: int) -> ca.SX:
+    """The limited joint position (a component of the state ``q``) each of the ``dof`` control
+    components drives; 0 for a component that drives none (its limits are then +-1e6)."""
     limits = rig.joint_range
-    return {} if limits is None else dict(zip(limits.control, limits.state))
+    joint_of = {} if limits is None else dict(zip(limits.control, limits.state))
+    return ca.vertcat(*[q[joint_of[i]] if i in joint_of else ca.SX(0.0) for i in range(dof)])
 
 
 def control_limits(rig: Rig, n_controls: int) -> tuple[np.ndarray, np.ndarray]:
@@ -169,8 +176,7 @@ def joint_law_function(features: Task, n_points: int, rig: Rig, interaction: Int
     n, k = n_points, features.dimension(n_points)
     gain, bound = ca.SX.sym("gain", 3), ca.SX.sym("bound", dof)
     q, lower, upper = ca.SX.sym("q", rig.state_dimension), ca.SX.sym("lower", dof), ca.SX.sym("upper", dof)
-    joint_of = _joint_map(rig)
-    positions = ca.vertcat(*[q[joint_of[i]] if i in joint_of else ca.SX(0.0) for i in range(dof)])
+    positions = limited_positions(rig, q, dof)
     params = ca.SX.sym("secondary", 3)
     measured = MeasuredTask.of(features, n, interaction, depth)
     error, l_hat = measured.error, measured.l_hat
@@ -181,7 +187,7 @@ def joint_law_function(features: Task, n_points: int, rig: Rig, interaction: Int
     qdot = primary
     if secondary != "none":
         projector = ca.SX.eye(dof) - pinv @ j_hat
-        qdot = primary + projector @ _secondary(secondary, positions, primary, projector, lower, upper, params)
+        qdot = primary + projector @ secondary_task(secondary, positions, primary, projector, lower, upper, params)
     qdot = qdot / ca.fmax(1.0, ca.mmax(ca.fabs(qdot) / bound))
     check = ca.vertcat(measured.min_depth, ratio, ca.sum1(error) + ca.sum1(qdot))
     stability = stability_matrix(features.interaction(measured.view, measured.goal) @ c_j, pinv, basis)
@@ -190,6 +196,12 @@ def joint_law_function(features: Task, n_points: int, rig: Rig, interaction: Int
         [gain, bound, *measured.inputs, q, lower, upper, params], [qdot, error, j_hat, stability, check],
         ["gain", "bound", *MeasuredTask.NAMES, "q", "lower", "upper", "secondary"],
         ["qdot", "error", "jacobian", "stability", "check"])
+
+
+def rig_readings(rig: Rig) -> frozenset[str]:
+    """What a law through :math:`J(x)` reads of the rig's state (:data:`~mpcvs.controller.NEEDS`):
+    its joint readings, or the odometry ``wMc`` of a rig without joints."""
+    return frozenset({"joints"} if rig.n_joints else {"wMc"})
 
 
 def stability_measure(matrix: np.ndarray) -> float:
@@ -259,8 +271,7 @@ class JointSpaceLaw(Controller):
         self._function = None
 
     def needs(self, task: ServoTask) -> frozenset[str]:
-        # the rig's state: its joint readings, or the odometry wMc of a rig without joints
-        return self.task_features(task).needs | ({"joints"} if task.rig.n_joints else {"wMc"})
+        return self.task_features(task).needs | rig_readings(task.rig)
 
     def reset(self, task: ServoTask) -> None:
         rig: Rig = task.rig
@@ -283,6 +294,17 @@ class JointSpaceLaw(Controller):
         self._check_depth = "depth" in features.needs and self.interaction != "desired"
         self._check_pose = "pose" in features.needs
         self._bound = task.control.bound if self.saturate else np.full(task.control.dimension, np.inf)
+        self._desired_pixels = np.asarray(task.desired_pixels, float).reshape(-1, 2)
+        self._desired_depths = np.asarray(task.desired_depths, float)
+        self._cMo[:] = task.cdMo.ravel(order="F")
+        self._q[:] = 0.0  # the rows' dependencies on the points do not depend on the state
+
+        def evaluate(pixels: np.ndarray, depths: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+            self._pixels[:], self._depths[:] = pixels.reshape(-1), depths
+            f.evaluate()
+            return self._error, f.output_matrix("jacobian")
+
+        self._rows_of_point = row_dependencies(evaluate, self._desired_pixels, self._desired_depths)
 
     def step(self, observation: Observation) -> Command:
         f = self._function
@@ -292,12 +314,19 @@ class JointSpaceLaw(Controller):
         rig = self._rig
         if rig.n_joints and (observation.joints is None or not np.isfinite(observation.joints).all()):
             return Command(control=np.zeros(dof), status=Status.INVALID_INPUT, message="no joint measurement; zero command")
-        self._pixels[:] = observation.pixels.reshape(-1)
-        self._depths[:] = observation.depths
+        lost = lost_points(observation)
+        pixels, depths = np.asarray(observation.pixels, float), np.asarray(observation.depths, float)
+        if lost.any():  # the goal's pixels and depths in the lost points' rows, which are left out
+            pixels, depths = pixels.copy(), depths.copy()
+            pixels[lost], depths[lost] = self._desired_pixels[lost], self._desired_depths[lost]
+        self._pixels[:] = pixels.reshape(-1)
+        self._depths[:] = depths
         self._q[:] = rig.measured_state(observation.wMc, observation.joints)
         if self._check_pose:
             self._cMo[:] = observation.cMo.ravel(order="F")
         f.evaluate()
+        if lost.any():
+            return self._visible_rows_command(lost, depths)
         min_depth, ratio, finite = self._check.tolist()
         if self._check_depth and not min_depth > 0.0:
             return Command(control=np.zeros(dof), status=Status.INVALID_INPUT,
@@ -309,6 +338,25 @@ class JointSpaceLaw(Controller):
             return self._least_squares_command()
         stability = stability_measure(f.output_matrix("stability")) if self.report_stability else math.nan
         return Command(control=self._qdot.copy(), stability=stability)
+
+    def _visible_rows_command(self, lost: np.ndarray, depths: np.ndarray) -> Command:
+        r"""The law on the rows of the visible points (:mod:`mpcvs.laws.visible`):
+        :math:`u = -\lambda\,(\widehat J_s)_v^{+} e_v` by the truncated SVD, saturated, while the
+        rows have the structural rank :math:`\min(k, n, 6)` of the whole task (without the
+        secondary task); ``insufficient_features`` with a zero command otherwise."""
+        dof = self._bound.size
+        jacobian, error = self._function.output_matrix("jacobian"), self._error
+        rows = ~self._rows_of_point[lost].any(axis=0) & np.isfinite(error) & np.isfinite(jacobian).all(axis=1)
+        seen = loss_message(lost, int(rows.sum()), rows.size)
+        if self._check_depth and not (np.isfinite(depths[~lost]).all() and (depths[~lost] > 0).all()):
+            return Command(control=np.zeros(dof), status=Status.INVALID_INPUT,
+                           message=f"{seen}; a visible point has no finite depth > 0: zero command")
+        direction, rank = rows_solve(jacobian[rows], error[rows], self.rcond)
+        if rank < self._rank:
+            return insufficient(dof, f"{seen}: rank {rank} < {self._rank}")
+        qdot = -float(gain_value(self.gain_vector, float(np.linalg.norm(error[rows])))) * direction
+        qdot = qdot / max(1.0, float(np.max(np.abs(qdot) / self._bound)))
+        return Command(control=qdot, message=seen)
 
     @property
     def last_error(self) -> np.ndarray:

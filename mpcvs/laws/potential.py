@@ -17,6 +17,8 @@ through the intrinsics, taken by CasADi on the one expression of :math:`U`). Far
 (:math:`\rho > \rho_0` everywhere) it is IBVS. A local minimum where the attraction and the
 repulsion cancel is possible (the known limit of potential fields). The step is one compiled
 CasADi Function; degenerate input is reported as by :class:`~mpcvs.laws.proportional.ProportionalLaw`.
+With points not visible, the law servoes on the rows of the visible ones while they have rank 6
+(:mod:`mpcvs.laws.visible`), else reports ``insufficient_features`` with a zero twist.
 """
 
 from __future__ import annotations
@@ -29,12 +31,14 @@ import numpy as np
 
 from ..camera import normalized_to_pixel, pixel_to_normalized
 from ..compiled import Backend, compiled
-from ..controller import Command, Controller, Observation, ServoTask, Status, require
+from ..controller import Command, Observation, ServoTask, Status, require
 from ..features.points import (INTERACTION_CHOICES, Interaction, interaction_estimate, point_interaction_matrix,
                               stack_points)
 from .common import AdaptiveGain, LawOptions, gain_value, proportional_twist
 from .measured import qr_pseudo_inverse
 from .rank import frobenius_ratio, is_regular
+from .through_rig import TwistLaw
+from .visible import insufficient, loss_message, lost_points, point_rows, rows_solve
 
 __all__ = ["PotentialFieldIBVS", "border_potential", "potential_step_function"]
 
@@ -54,7 +58,7 @@ def border_potential(u: Any, v: Any, size: Any, eta: Any, rho0: Any) -> Any:
 def potential_step_function(n_points: int, interaction: Interaction = "current") -> ca.Function:
     """The step as a CasADi Function. Inputs ``gain (3), bound (6), repulsion = (eta, rho0),
     image_size (2), pixels (2N), depths (N), desired_pixels (2N), desired_depths (N), intrinsics (5)``; outputs ``twist,
-    error, interaction, potential`` (U) and ``check = (min depth, rank bound, finite)`` (:func:`~mpcvs.laws.rank.frobenius_ratio`)."""
+    error, interaction, potential`` (U), ``gradient`` (:math:`\nabla_s U`) and ``check = (min depth, rank bound, finite)`` (:func:`~mpcvs.laws.rank.frobenius_ratio`)."""
     n = n_points
     gain, bound, params = ca.SX.sym("gain", 3), ca.SX.sym("bound", 6), ca.SX.sym("repulsion", 2)
     size, pixels, depths = ca.SX.sym("image_size", 2), ca.SX.sym("pixels", 2 * n), ca.SX.sym("depths", n)
@@ -79,12 +83,13 @@ def potential_step_function(n_points: int, interaction: Interaction = "current")
     check = ca.vertcat(ca.mmin(depths), frobenius_ratio(l_hat, pinv), ca.sum1(error) + ca.sum1(twist))
     return ca.Function(f"potential_ibvs_{interaction}_{n}",
                        [gain, bound, params, size, pixels, depths, desired_pixels, desired_depths, intr],
-                       [twist, error, l_hat, u_value, check],
+                       [twist, error, l_hat, u_value, grad, check],
                        ["gain", "bound", "repulsion", "image_size", "pixels", "depths", "desired_pixels",
-                        "desired_depths", "intrinsics"], ["twist", "error", "interaction", "potential", "check"])
+                        "desired_depths", "intrinsics"],
+                       ["twist", "error", "interaction", "potential", "gradient", "check"])
 
 
-class PotentialFieldIBVS(Controller):
+class PotentialFieldIBVS(TwistLaw):
     """IBVS plus the border potential (module docstring).
 
     Parameters
@@ -118,11 +123,10 @@ class PotentialFieldIBVS(Controller):
         #: :math:`U` at the last step.
         self.potential = 0.0
 
-    def needs(self, task: ServoTask) -> frozenset[str]:
+    def twist_needs(self, task: ServoTask) -> frozenset[str]:
         return frozenset({"depth"})
 
-    def reset(self, task: ServoTask) -> None:
-        self.check_rig(task)
+    def reset_twist(self, task: ServoTask) -> None:
         require(2 * self.rho0 < min(task.camera.width, task.camera.height), "rho0", self.rho0,
                 f"leaves no image free of repulsion in a {task.camera.width} x {task.camera.height} image")
         f = self._function = compiled(potential_step_function, task.n_points, self.interaction, backend=self.backend)
@@ -135,17 +139,25 @@ class PotentialFieldIBVS(Controller):
         f.input("intrinsics")[:] = task.camera.intrinsics
         self._pixels, self._depths = f.input("pixels"), f.input("depths")
         self._twist, self._check, self._potential = f.output("twist"), f.output("check"), f.output("potential")
+        self._error, self._gradient = f.output("error"), f.output("gradient")
+        self._centre = np.array([0.5 * task.camera.width, 0.5 * task.camera.height])
+        self._desired_depths = np.asarray(task.desired_depths, float)
 
-    def step(self, observation: Observation) -> Command:
+    def twist_step(self, observation: Observation) -> Command:
         f = self._function
         if f is None:
             raise RuntimeError(f"{self.name}: call reset(task) before step()")
-        if not np.all(observation.visible):
-            return Command(control=np.zeros(6), status=Status.INVALID_INPUT, message="a point is not visible; zero twist")
-        self._pixels[:] = observation.pixels.reshape(-1)
-        self._depths[:] = observation.depths
+        lost = lost_points(observation)
+        pixels, depths = np.asarray(observation.pixels, float), np.asarray(observation.depths, float)
+        if lost.any():  # the image centre, where U is zero (2 rho0 < the image), and the goal depths
+            pixels, depths = pixels.copy(), depths.copy()
+            pixels[lost], depths[lost] = self._centre, self._desired_depths[lost]
+        self._pixels[:] = pixels.reshape(-1)
+        self._depths[:] = depths
         f.evaluate()
         self.potential = float(self._potential[0])
+        if lost.any():
+            return self._visible_command(lost)
         min_depth, ratio, finite = self._check.tolist()
         if not (min_depth > 0.0 and math.isfinite(min_depth)):
             return Command(control=np.zeros(6), status=Status.INVALID_INPUT,
@@ -155,6 +167,25 @@ class PotentialFieldIBVS(Controller):
             return Command(control=self._twist.copy(), interaction=interaction)
         return Command(control=np.zeros(6), status=Status.SINGULAR, message="rank-deficient L; zero twist",
                        interaction=interaction if np.isfinite(interaction).all() else None)
+
+    def _visible_command(self, lost: np.ndarray) -> Command:
+        r"""The law on the rows of the visible points (:mod:`mpcvs.laws.visible`), the lost ones
+        evaluated at the image centre and left out: :math:`\xi = -\widehat L_v^+(\lambda e_v +
+        \nabla_{s_v} U)`, while :math:`\widehat L_v` has rank 6."""
+        f, rows = self._function, point_rows(~lost)
+        seen = loss_message(lost, int(rows.sum()), rows.size)
+        min_depth = float(self._check[0])
+        if not (min_depth > 0.0 and math.isfinite(min_depth)):
+            return Command(control=np.zeros(6), status=Status.INVALID_INPUT,
+                           message=f"{seen}; a visible point has no finite depth > 0: zero twist")
+        interaction, error = f.output_matrix("interaction")[rows].copy(), self._error[rows]
+        norm = float(np.linalg.norm(error))
+        rhs = error + self._gradient[rows] / float(gain_value(self.options.gain_vector, norm))
+        direction, rank = rows_solve(interaction, rhs, self.rcond)
+        if rank < 6 or not np.isfinite(direction).all():
+            return insufficient(6, f"{seen}: rank {rank} < 6")
+        twist = proportional_twist(direction, norm, self.options.gain_vector, self.options.bound)
+        return Command(control=np.asarray(twist, float), interaction=interaction, message=seen)
 
     def settings(self) -> dict[str, Any]:
         return {"law": type(self).__name__, "interaction": self.interaction, **self.options.as_dict(), "eta": self.eta, "rho0": self.rho0,

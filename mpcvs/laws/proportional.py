@@ -33,13 +33,15 @@ import casadi as ca
 import numpy as np
 
 from ..compiled import Backend, compiled
-from ..controller import Command, Controller, Observation, ServoTask, Status, require
+from ..controller import Command, Observation, ServoTask, Status, require
 from ..features.base import FeatureSet
 from ..features.points import INTERACTION_CHOICES, Interaction
 from ..features.task import Task, as_task
 from .common import AdaptiveGain, LawOptions, proportional_twist
 from .measured import MeasuredTask, qr_pseudo_inverse
 from .rank import frobenius_ratio, is_regular
+from .through_rig import TwistLaw
+from .visible import insufficient, loss_message, lost_points, row_dependencies, rows_solve
 
 __all__ = ["ProportionalLaw", "law_step_function", "known_rank_solve", "declared_rank", "INVERSION_CHOICES",
            "DEPTH_CHOICES"]
@@ -118,7 +120,7 @@ def known_rank_solve(l_hat: ca.SX, combine: np.ndarray, e: ca.SX) -> tuple[ca.SX
     return direction, ca.if_else(mismatch, 0.0, ratio)
 
 
-class ProportionalLaw(Controller):
+class ProportionalLaw(TwistLaw):
     """The proportional law on a feature task (module docstring).
 
     Parameters
@@ -171,37 +173,44 @@ class ProportionalLaw(Controller):
         self._through: Controller | None = None
         self._needs_e0 = False
 
+    def _joint_space(self, rig: Any) -> bool:
+        r"""True when the law serves ``rig`` as seed 002's joint-space law, :math:`u = -\lambda
+        (\widehat L\,J(x))^+ e` (:class:`~mpcvs.laws.joint_space.JointSpaceLaw`): a rig with its own
+        control, the pseudo-inverse law without smooth start. Other forms map their twist through
+        :math:`J(x)^+` (:class:`~mpcvs.laws.through_rig.TwistLaw`)."""
+        return not rig.twist_control and self.inversion == "pinv" and self.options.smooth_start is None
+
+    def twist_needs(self, task: ServoTask) -> frozenset[str]:
+        return self.task_features(task).needs
+
     def needs(self, task: ServoTask) -> frozenset[str]:
-        needs = self.task_features(task).needs
-        if task.rig.twist_control:
-            return needs
-        from .joint_space import JointSpaceLaw  # through J(x)^+: the joint-space law reads the rig's state
+        if not self._joint_space(task.rig):
+            return super().needs(task)
+        from .joint_space import JointSpaceLaw  # the joint-space law reads the rig's state
 
         return JointSpaceLaw(features=self.features).needs(task)
 
-    def serves(self, rig: Any) -> str:
-        r"""Every rig: on a rig whose control is not the twist, the law is seed 002's joint-space
-        law on the same task, :math:`u = -\lambda (\widehat L\,J(x))^+ e`
-        (:class:`~mpcvs.laws.joint_space.JointSpaceLaw`), with the pseudo-inverse only."""
-        if rig.twist_control:
-            return ""
-        if self.inversion != "pinv" or self.options.smooth_start is not None:
-            return "through J(x)^+ only the pseudo-inverse law without smooth start is defined"
-        return ""
-
     def reset(self, task: ServoTask) -> None:
-        features = self.task_features(task)
-        self.check_rig(task)
         self._through = None
         self.control_size = task.control.dimension
-        if not task.rig.twist_control:
-            from .joint_space import JointSpaceLaw
-
-            self._through = JointSpaceLaw(features=features, interaction=self.interaction, depth=self.depth,
-                                          gain=self.options.gain, rcond=self.rcond, backend=self.backend,
-                                          report_stability=False, name=self.name)
-            self._through.reset(task)
+        if not self._joint_space(task.rig):
+            super().reset(task)
             return
+        from .joint_space import JointSpaceLaw
+
+        self._mapping = None
+        self._through = JointSpaceLaw(features=self.task_features(task), interaction=self.interaction,
+                                      depth=self.depth, gain=self.options.gain, rcond=self.rcond,
+                                      backend=self.backend, report_stability=False, name=self.name)
+        self._through.reset(task)
+
+    def step(self, observation: Observation) -> Command:
+        if self._through is not None:
+            return self._through.step(observation)
+        return super().step(observation)
+
+    def reset_twist(self, task: ServoTask) -> None:
+        features = self.task_features(task)
         k = features.dimension(task.n_points)
         require(self.inversion != "inverse" or k == 6, "inversion", self.inversion,
                 f"'inverse' needs a square L (6 rows), the task has {k}")
@@ -227,21 +236,17 @@ class ProportionalLaw(Controller):
         self._rows_of_point = self._row_dependencies(task)
 
     def _row_dependencies(self, task: ServoTask) -> np.ndarray:
-        """(N, k) bool: the task rows that read point i's pixels or depth, found by evaluating the
-        step at the goal with that point alone made NaN (NaN propagates exactly through the
-        compiled expressions)."""
+        """(N, k) bool: the task rows that read point i (:func:`~mpcvs.laws.visible.row_dependencies`)."""
         f = self._function
-        n, k = task.n_points, self._error.size
         self._cMo[:] = task.cdMo
-        out = np.zeros((n, k), dtype=bool)
-        for i in range(n):
-            pixels, depths = self._desired_pixels.copy(), self._desired_depths.copy()
-            pixels[i], depths[i] = np.nan, np.nan
+
+        def evaluate(pixels: np.ndarray, depths: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
             self._pixels[:], self._depths[:] = pixels.reshape(-1), depths
             self._decay[0] = 0.0
             f.evaluate()
-            out[i] = ~(np.isfinite(self._error) & np.isfinite(self._interaction).all(axis=1))
-        return out
+            return self._error, self._interaction
+
+        return row_dependencies(evaluate, self._desired_pixels, self._desired_depths)
 
     def _evaluate(self, observation: Observation) -> None:
         f = self._function
@@ -259,10 +264,8 @@ class ProportionalLaw(Controller):
         self._decay[0] = self.options.decay(observation.time)
         f.evaluate()
 
-    def step(self, observation: Observation) -> Command:
-        if self._through is not None:
-            return self._through.step(observation)
-        if not observation.visible.all():
+    def twist_step(self, observation: Observation) -> Command:
+        if lost_points(observation).any():
             return self._visible_rows_command(observation)
         self._evaluate(observation)
         min_depth, ratio, finite = self._check.tolist()
@@ -283,32 +286,29 @@ class ProportionalLaw(Controller):
         features computed from it, are left out; :meth:`_row_dependencies`): the pseudo-inverse
         (or transpose) of the visible rows' :math:`\widehat L`, reported ``insufficient_features``
         when they do not determine the twist (rank < 6: the minimum-norm twist)."""
-        lost = ~np.asarray(observation.visible, bool)
+        lost = lost_points(observation)
         pixels, depths = observation.pixels.copy(), np.array(observation.depths, dtype=float)
         pixels[lost], depths[lost] = self._desired_pixels[lost], self._desired_depths[lost]
         self._evaluate(replace(observation, pixels=pixels, depths=depths))
         interaction, error = self._interaction.copy(), self._error - self._e0 * self._decay[0]
         rows = ~self._rows_of_point[lost].any(axis=0) & np.isfinite(error) & np.isfinite(interaction).all(axis=1)
-        seen = f"{int(lost.sum())} of {lost.size} points not visible, {int(rows.sum())} of {rows.size} rows used"
+        seen = loss_message(lost, int(rows.sum()), rows.size)
         if self._check_depth and not (np.isfinite(depths[~lost]).all() and (depths[~lost] > 0).all()):
             return Command(control=np.zeros(6), status=Status.INVALID_INPUT,
                            message=f"{seen}; a visible point has no finite depth > 0: zero twist")
         if not rows.any():
-            return Command(control=np.zeros(6), status=Status.INSUFFICIENT_FEATURES,
-                           message=f"{seen}: zero twist")
+            return insufficient(6, seen)
         l_rows, e_rows = interaction[rows], error[rows]
         if self.inversion == "transpose":
-            direction = l_rows.T @ e_rows
+            direction, rank = l_rows.T @ e_rows, int(np.linalg.matrix_rank(l_rows, tol=None))
         else:
-            direction = np.linalg.pinv(l_rows, rcond=self.rcond) @ e_rows
-        singular = np.linalg.svd(l_rows, compute_uv=False)
-        enough = singular.size >= 6 and singular[5] > self.rcond * singular[0]
+            direction, rank = rows_solve(l_rows, e_rows, self.rcond)
         twist = proportional_twist(direction, float(np.linalg.norm(e_rows)), self.options.gain_vector,
                                    self.options.bound)
+        enough = rank >= 6
         return Command(control=np.asarray(twist, dtype=float), interaction=l_rows,
                        status=Status.OK if enough else Status.INSUFFICIENT_FEATURES,
-                       message=seen if enough else f"{seen}: rank {int((singular > self.rcond * singular[0]).sum())} "
-                                                   "< 6, minimum-norm twist")
+                       message=seen if enough else f"{seen}: rank {rank} < 6, minimum-norm twist")
 
     @property
     def step_function(self) -> Any:

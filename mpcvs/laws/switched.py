@@ -37,6 +37,8 @@ the image). A law is *border-critical* when :math:`d_\ell < b` (``border`` px). 
 factor :math:`\gamma` before the law changes again, and at least ``dwell`` steps pass between two
 switches. Both laws are evaluated at every step (one compiled call each); every switch is
 reported in the step's message (``run.meta["step_messages"]``) and kept in :attr:`SwitchedLaw.switches`.
+With points not visible both laws run on what they still see (:mod:`mpcvs.laws.visible`) and the
+border rule predicts the visible points.
 """
 
 from __future__ import annotations
@@ -47,16 +49,18 @@ from typing import Any
 import numpy as np
 
 from ..compiled import Backend
-from ..controller import Command, Controller, Observation, ServoTask, require
+from ..controller import Command, Observation, ServoTask, require
 from ..features.pose import PoseFeatures
 from ..validation import check_number
 from .common import AdaptiveGain
 from .proportional import ProportionalLaw
+from .through_rig import TwistLaw
+from .visible import lost_points
 
 __all__ = ["SwitchedLaw"]
 
 
-class SwitchedLaw(Controller):
+class SwitchedLaw(TwistLaw):
     """IBVS and PBVS switched by their Lyapunov functions (module docstring).
 
     Parameters
@@ -96,13 +100,13 @@ class SwitchedLaw(Controller):
         #: (step, time, from, to, V_s, V_p) of every switch of the last run.
         self.switches: list[tuple[int, float, str, str, float, float]] = []
 
-    def needs(self, task: ServoTask) -> frozenset[str]:
+    def twist_needs(self, task: ServoTask) -> frozenset[str]:
         return self.ibvs.needs(task) | self.pbvs.needs(task)
 
     def task_features(self, task: ServoTask) -> Any:
         return self.ibvs.task_features(task)
 
-    def reset(self, task: ServoTask) -> None:
+    def reset_twist(self, task: ServoTask) -> None:
         self.ibvs.reset(task)
         self.pbvs.reset(task)
         self.active = "pbvs"
@@ -115,13 +119,14 @@ class SwitchedLaw(Controller):
 
     def predicted_border_distance(self, observation: Observation, l_s: np.ndarray, twist: np.ndarray) -> float:
         """:math:`d_\\ell` (px) of the module docstring for the twist ``twist``."""
+        visible = ~lost_points(observation)  # l_s: the rows of the visible points
         motion = (l_s @ twist).reshape(-1, 2) @ self._camera.pixel_jacobian.T
-        predicted = np.asarray(observation.pixels, float) + self._horizon * motion
+        predicted = np.asarray(observation.pixels, float)[visible] + self._horizon * motion
         return float(self._camera.border_distance(predicted).min())
 
     def _border_distances(self, observation: Observation, commands: dict[str, Command]) -> dict[str, float] | None:
-        l_s = commands["ibvs"].interaction
-        if self.border is None or l_s is None or not np.isfinite(observation.pixels).all():
+        l_s, visible = commands["ibvs"].interaction, ~lost_points(observation)
+        if self.border is None or l_s is None or l_s.shape[0] != 2 * visible.sum() or not visible.any():
             return None
         distances = {law: self.predicted_border_distance(observation, l_s, command.control)
                      for law, command in commands.items()}
@@ -136,7 +141,7 @@ class SwitchedLaw(Controller):
         return (f"switch {previous} -> {self.active} at t = {observation.time:.3g} s: {reason} "
                 f"(V_s = {values['ibvs']:.4g}, V_p = {values['pbvs']:.4g})")
 
-    def step(self, observation: Observation) -> Command:
+    def twist_step(self, observation: Observation) -> Command:
         commands = {"ibvs": self.ibvs.step(observation), "pbvs": self.pbvs.step(observation)}
         values = {law: 0.5 * float(np.sum(getattr(self, law).last_error ** 2)) for law in ("ibvs", "pbvs")}
         if self._reference is None:

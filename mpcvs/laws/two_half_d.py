@@ -8,7 +8,10 @@ homography between the measured and the desired image (:mod:`mpcvs.estimation.ho
 rotation :math:`{}^{c}R_{c^*}`, the depth ratio :math:`\alpha_i` (so
 :math:`\ln(z_i/z_i^*) = -\ln\alpha_i`) and :math:`z_i = \hat z_i^*/\alpha_i` for :math:`L_v`, with
 :math:`d^*` given (``distance="desired"``) or guessed (a number); ``estimator="scenario"`` uses the
-scenario's depth and pose estimators instead (e.g. the oracle).
+scenario's depth and pose estimators instead (e.g. the oracle). With points not visible, the
+homography is that of the visible ones (four at least, else ``insufficient_features`` with a zero
+command) and the law servoes on the rows that do not read a lost point
+(:meth:`~mpcvs.laws.proportional.ProportionalLaw.twist_step`).
 """
 
 from __future__ import annotations
@@ -25,6 +28,7 @@ from ..estimation.homography import HomographyEstimator
 from ..features.two_half_d import TwoHalfD
 from .common import AdaptiveGain
 from .proportional import ProportionalLaw
+from .visible import insufficient, loss_message, lost_points
 
 __all__ = ["TwoHalfDLaw"]
 
@@ -71,10 +75,13 @@ class TwoHalfDLaw(ProportionalLaw):
         h = self._homography
         if h is not None:
             h.update(observation.pixels, observation.visible)
+            lost = lost_points(observation)
+            if (~lost).sum() < 4:
+                return insufficient(self.control_size, f"{loss_message(lost)}: the homography needs 4 visible points")
             if not math.isfinite(h.cMo[0, 0]):
                 return Command(control=np.zeros(self.control_size), status=Status.INVALID_INPUT,
-                               message="the homography cannot be estimated or decomposed (a point not visible, "
-                                       "degenerate or too noisy pixels); zero twist")
+                               message="the homography cannot be estimated or decomposed (degenerate or too "
+                                       "noisy pixels); zero twist")
             observation = replace(observation, depths=h.depths, cMo=h.cMo)
         return super().step(observation)
 

@@ -26,6 +26,10 @@ argument allows). The controller (eq. 113) :math:`v_{cj} = \frac1{\alpha_i}(k_{v
 computed for j = 3, 2, 1 (:math:`Y_j` uses :math:`v_{ck}`, k > j), and the update laws
 :math:`\dot{\hat\varphi}_j = \Gamma_jY_j^Te_j` (eq. 114) give
 :math:`\dot V_2 = -\sum_j k_{vj}e_j^2` (eq. 117). Parameter updates use explicit Euler steps.
+
+Lost points (:mod:`mpcvs.laws.visible`): the law needs every point of its lines (the vanishing
+points) and its point i, and four visible points of the plane (the depth ratio); otherwise the step
+is reported ``insufficient_features`` with a zero twist and the estimates held.
 """
 
 from __future__ import annotations
@@ -34,12 +38,14 @@ from typing import Any, Sequence
 
 import numpy as np
 
-from ..controller import Command, Controller, Observation, ServoTask, Status, require
+from ..controller import Command, Observation, ServoTask, Status, require
 from ..errors import GeometryError
 from ..geometry import skew
 from ..validation import check_integer, check_number
 from ..vision.vanishing import (line_intersection, projective_depth_ratios, rotation_from_vanishing_points,
                                 similar_quaternion)
+from .through_rig import TwistLaw
+from .visible import insufficient, loss_message, lost_points
 
 __all__ = ["AdaptiveVanishingLaw", "rotation_gains", "translation_terms", "translation_parameters",
            "translation_regressor"]
@@ -100,7 +106,7 @@ def translation_parameters(terms: list[Term], j: int, a: np.ndarray, z_star: flo
     return out
 
 
-class AdaptiveVanishingLaw(Controller):
+class AdaptiveVanishingLaw(TwistLaw):
     r"""The law of the module docstring.
 
     Parameters
@@ -144,39 +150,43 @@ class AdaptiveVanishingLaw(Controller):
         self.parameters = [np.zeros(len(t)) for t in self._terms]
         self.history: list[list[np.ndarray]] = []
 
-    def needs(self, task: ServoTask) -> frozenset[str]:
+    def twist_needs(self, task: ServoTask) -> frozenset[str]:
         return frozenset()
 
     def _vanishing(self, pixels: np.ndarray) -> np.ndarray:
         return np.array([line_intersection(pixels[a], pixels[b], pixels[c], pixels[d])
                          for (a, b), (c, d) in self.lines])
 
-    def reset(self, task: ServoTask) -> None:
-        self.check_rig(task)
+    def reset_twist(self, task: ServoTask) -> None:
         used = {i for pair in self.lines for seg in pair for i in seg} | set(self.plane)
         require(max(used) < task.n_points, "lines", self.lines, f"the task has {task.n_points} points")
         # pixels in units of the guessed focal length: the unknown A becomes A / f_hat, all O(1)
         self._unit = float(np.sqrt(task.camera.fx * task.camera.fy))
         self._desired = np.asarray(task.desired_pixels, float) / self._unit
         self._vp_star = self._vanishing(self._desired)
+        self._required = sorted({i for pair in self.lines for seg in pair for i in seg} | {self.point})
         self._kv = np.full(3, self.k_v)
         self._dt = task.dt
         self.parameters = [np.zeros(len(t)) for t in self._terms]
         self.history = []
 
-    def step(self, observation: Observation) -> Command:
+    def twist_step(self, observation: Observation) -> Command:
         pixels = np.asarray(observation.pixels, float) / self._unit
-        if not np.isfinite(pixels).all():
-            return Command(control=np.zeros(6), status=Status.INVALID_INPUT,
-                           message="a point is not visible: zero twist, estimates held")
+        lost = lost_points(observation)
+        seen = loss_message(lost) if lost.any() else ""
+        if lost[self._required].any():
+            return insufficient(6, f"{seen}, among them points of the lines or the law's point; estimates held")
+        plane = [j for j in self.plane if not lost[j]]  # the homography of the visible plane points
+        if len(plane) < 4:
+            return insufficient(6, f"{seen}: fewer than 4 plane points visible; estimates held")
         try:
             rbar = rotation_from_vanishing_points(self._vanishing(pixels), self._vp_star, scale=1.0)
-            alpha = projective_depth_ratios(pixels[self.plane], self._desired[self.plane], rbar)
+            alpha = projective_depth_ratios(pixels[plane], self._desired[plane], rbar)
         except GeometryError as exc:
             return Command(control=np.zeros(6), status=Status.INVALID_INPUT, message=f"{exc}: zero twist")
         _, qv_bar = similar_quaternion(rbar)
         omega = -self.gains * qv_bar
-        i, k = self.point, self.plane.index(self.point)
+        i, k = self.point, plane.index(self.point)
         a = float(alpha[k])
         p = np.array([pixels[i, 0], pixels[i, 1], 1.0])
         e = np.array([p[0] - self._desired[i, 0], p[1] - self._desired[i, 1], -np.log(a)])
@@ -189,7 +199,7 @@ class AdaptiveVanishingLaw(Controller):
         self.history.append([phi.copy() for phi in self.parameters])
         for j in range(3):
             self.parameters[j] = self.parameters[j] + self._dt * self.adaptation * regressors[j] * e[j]
-        return Command(control=np.concatenate([v, omega]))
+        return Command(control=np.concatenate([v, omega]), message=seen)
 
     def settings(self) -> dict[str, Any]:
         return {"law": type(self).__name__, "lines": self.lines, "plane": self.plane, "point": self.point,
