@@ -25,6 +25,7 @@ from .errors import ConfigurationError
 from .features.base import import_object
 from .features.stereo import StereoPoints
 from .laws import IBVS, PBVS, PartitionedIBVS, PotentialFieldIBVS, SwitchedLaw, TwoHalfDLaw
+from .laws.common import DEFAULT_LAW_GAIN
 from .laws.joint_space import JointSpaceLaw
 from .mpc import MpcWeights, Nmpc, QpMpc
 from .mpc.models import JointSpaceModel
@@ -122,7 +123,7 @@ def make_controller(spec: str) -> Controller:
 #: The rate (gain, 1/s) at which a comparison runs every controller whose spec does not set one:
 #: the classical laws' default. The predictive controllers' own default (1/s) would make them
 #: converge twice as fast for a reason that has nothing to do with prediction.
-COMPARISON_GAIN = 0.5
+COMPARISON_GAIN = DEFAULT_LAW_GAIN
 
 
 def make_comparison(specs: Sequence[str], gain: float = COMPARISON_GAIN) -> tuple[list[Controller], list[str]]:

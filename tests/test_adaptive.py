@@ -263,9 +263,10 @@ def test_adaptive_laws_registered_and_report_bad_input(scenario):
         pixels[2] = np.nan
         obs = Observation(time=0.0, pixels=pixels, depths=np.full(4, np.nan), cMo=np.full((4, 4), np.nan),
                           points=np.full((4, 3), np.nan), wMc=np.eye(4), previous_control=np.zeros(6))
-        command = law.step(obs)
-        assert command.status == "invalid_input" and np.array_equal(command.control, np.zeros(6))
+        command = law.step(obs)  # three visible points: no homography
+        assert command.status == "insufficient_features" and np.array_equal(command.control, np.zeros(6))
         obs.pixels = np.tile(scenario.initial_pixels()[:1], (4, 1))   # degenerate: all in one place
+        obs.visible = np.ones(4, bool)
         command = law.step(obs)
         assert command.status == "invalid_input" and np.all(np.isfinite(command.control))
     with pytest.raises(ConfigurationError, match="adaptation"):

@@ -1,7 +1,7 @@
 """Every twist law on every rig (issue 23 item 2): on a rig commanded by its own control, a law's
 camera twist xi becomes u = J(x)^+ xi (mpcvs/laws/through_rig.py), checked here against NumPy's
 least squares of the rig's Jacobian on the same observation; the closed loop converges on the
-mobile base and on the Panda eye-in-hand, and Controller.serves refuses from one place."""
+mobile base and on a Panda eye-in-hand task, and no classical law refuses a rig."""
 
 from __future__ import annotations
 
@@ -13,8 +13,6 @@ import pytest
 
 import mpcvs
 from mpcvs import Observation, Status
-from mpcvs.controller import Command, Controller
-from mpcvs.errors import ConfigurationError
 from mpcvs.geometry import transform_points
 from mpcvs.laws.through_rig import TwistLaw
 from mpcvs.registry import make_controller
@@ -139,26 +137,12 @@ def test_a_missing_joint_reading_gives_a_zero_command_and_a_status() -> None:
     assert command.status == Status.INVALID_INPUT and not command.control.any() and command.control.shape == (3,)
 
 
-class _TwistOnly(Controller):
-    """A user's controller that commands the camera twist and maps nothing."""
-
-    name = "twist-only"
-
-    def reset(self, task):
-        self.check_rig(task)
-
-    def step(self, observation):
-        return Command(control=np.zeros(6))
-
-
-def test_serves_refuses_only_a_controller_without_the_map_from_one_place() -> None:
-    mobile = _scenario("mobile-base-approach")
-    for spec in (*TWIST_LAWS, "ibvs-current", "pbvs", "2.5d"):
-        assert make_controller(spec).serves(mobile.rig) == "", spec
-    user = _TwistOnly()
-    assert "commanded by its own control" in user.serves(mobile.rig)
-    with pytest.raises(ConfigurationError, match="twist-only.*mobile-base"):
-        user.reset(mobile.servo_task(mobile.camera))
+def test_every_classical_law_serves_the_rigs() -> None:
+    """No per-law refusal is left (a user's controller without the map: tests/test_rigs.py)."""
+    for name in RIGS:
+        rig = _scenario(name).rig
+        for spec in (*TWIST_LAWS, "ibvs-current", "pbvs", "2.5d"):
+            assert make_controller(spec).serves(rig) == "", (spec, name)
 
 
 #: The laws whose closed loop through J(x)^+ does not converge in the scenario's time, and why.

@@ -85,10 +85,10 @@ def test_partitioned_reports_degenerate_input(seed002_camera):
     law = PartitionedIBVS()
     law.reset(task_for(camera))
     obs = observe(camera, mpcvs.pose([0.01, 0.0, 0.6], rpy_deg=[0, 0, 40]))
-    obs.pixels[1] = np.nan
+    obs.pixels[1:3] = np.nan  # two of four points: no area, too few rows (tests/test_laws_lost_features.py)
     obs.visible = np.isfinite(obs.pixels).all(axis=1)
     command = law.step(obs)
-    assert command.status == Status.INVALID_INPUT and np.array_equal(command.control, np.zeros(6))
+    assert command.status == Status.INSUFFICIENT_FEATURES and np.array_equal(command.control, np.zeros(6))
     obs = observe(camera, mpcvs.pose([0.01, 0.0, 0.6]))
     obs.depths[2] = -0.1
     assert law.step(obs).status == Status.INVALID_INPUT

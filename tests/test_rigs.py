@@ -175,12 +175,27 @@ def test_rig_lookup_by_name_and_bad_names() -> None:
         MobileBasePan(np.eye(4), max_speed=-1.0)
 
 
-def test_a_twist_only_law_says_once_why_it_cannot_serve_a_rig() -> None:
+class _TwistOnly(mpcvs.Controller):
+    """A user's controller that commands the camera twist and maps nothing through J(x)^+."""
+
+    name = "twist-only"
+
+    def reset(self, task):
+        self.check_rig(task)
+
+    def step(self, observation):
+        return mpcvs.Command(control=np.zeros(6))
+
+
+def test_a_twist_only_controller_says_once_why_it_cannot_serve_a_rig() -> None:
+    """Every classical law maps its twist through J(x)^+ (tests/test_laws_on_rigs.py); a controller
+    that does not is refused by Controller.check_rig, naming itself and the rig."""
     scenario = mpcvs.load_scenario(PROBLEMS / "planar-2r-seed002.toml")
     task = scenario.servo_task(scenario.camera)
-    law = mpcvs.registry.make_controller("partitioned")
-    with pytest.raises(ConfigurationError, match="controller 'partitioned' cannot serve the eye-in-hand rig"):
-        law.reset(task)
+    assert mpcvs.registry.make_controller("partitioned").serves(task.rig) == ""
+    assert "commanded by its own control" in _TwistOnly().serves(task.rig)
+    with pytest.raises(ConfigurationError, match="controller 'twist-only' cannot serve the eye-in-hand rig"):
+        _TwistOnly().reset(task)
 
 
 

@@ -121,7 +121,7 @@ def test_homography_estimator_reports_degenerate_input_as_nan(seed002_camera):
         HomographyEstimator(camera, desired, GOAL, TARGET, -1.0)
 
 
-def test_the_law_reports_a_point_out_of_view_with_a_zero_twist(seed002_camera):
+def test_the_law_reports_too_few_points_for_the_homography_with_a_zero_twist(seed002_camera):
     law = TwoHalfDLaw()
     desired = seed002_camera.project(transform_points(GOAL, TARGET))
     law.reset(mpcvs.ServoTask(camera=seed002_camera, desired_pixels=desired,
@@ -131,7 +131,7 @@ def test_the_law_reports_a_point_out_of_view_with_a_zero_twist(seed002_camera):
     pixels[3] = np.nan
     command = law.step(Observation(time=0.0, pixels=pixels, depths=np.full(4, np.nan), cMo=np.full((4, 4), np.nan),
                                    points=np.full((4, 3), np.nan), wMc=np.eye(4), previous_control=np.zeros(6)))
-    assert command.status == Status.INVALID_INPUT and np.array_equal(command.control, np.zeros(6))
+    assert command.status == Status.INSUFFICIENT_FEATURES and np.array_equal(command.control, np.zeros(6))
 
 
 def rotation_angle(run: mpcvs.Run, scenario: mpcvs.Scenario) -> np.ndarray:

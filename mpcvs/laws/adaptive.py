@@ -103,6 +103,7 @@ from ..vision.homography import (decompose_homography, depth_ratios, estimate_ho
                                  homogeneous_normalized)
 from ..vision.vanishing import (line_intersection, projective_depth_ratios, rotation_from_vanishing_points,
                                 similar_quaternion)
+from .common import DEFAULT_LAW_GAIN
 from .through_rig import TwistLaw
 from .visible import insufficient, loss_message, lost_points, point_rows
 
@@ -269,7 +270,7 @@ class ImageAdaptiveLaw(_HomographyLaw):
     #: above this condition number of :math:`C\\widehat L` the step is reported ``singular_interaction``
     CONDITION_LIMIT = 100.0
 
-    def __init__(self, *, gain: float = 0.5, adaptation: float = 0.3, initial_depth: float = 1.0,
+    def __init__(self, *, gain: float = DEFAULT_LAW_GAIN, adaptation: float = 0.3, initial_depth: float = 1.0,
                  depth_range: Sequence[float] = (0.05, 20.0), name: str | None = None):
         super().__init__(name, "adaptive-ibvs")
         self.gain = check_number("gain", gain, positive=True)

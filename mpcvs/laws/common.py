@@ -26,7 +26,14 @@ from ..backend import ops_for
 from ..controller import require
 from ..validation import check_number
 
-__all__ = ["AdaptiveGain", "gain_parameters", "gain_value", "saturation_bound", "proportional_twist", "LawOptions"]
+__all__ = ["DEFAULT_LAW_GAIN", "AdaptiveGain", "gain_parameters", "gain_value", "saturation_bound", "proportional_twist", "LawOptions"]
+
+
+#: The classical laws' default gain :math:`\lambda` (1/s): the error decays as :math:`e^{-0.5 t}`
+#: near the goal. A comparison runs every controller at this rate
+#: (:data:`mpcvs.registry.COMPARISON_GAIN`); the predictive controllers' own default is
+#: :data:`mpcvs.mpc.weights.DEFAULT_GAIN`.
+DEFAULT_LAW_GAIN = 0.5
 
 
 @dataclass(frozen=True)
@@ -107,7 +114,7 @@ class LawOptions:
         :math:`\\mu` (1/s) of the smooth start, or None for a plain start.
     """
 
-    gain: float | AdaptiveGain = 0.5
+    gain: float | AdaptiveGain = DEFAULT_LAW_GAIN
     max_linear: float = math.inf
     max_angular: float = math.inf
     smooth_start: float | None = None

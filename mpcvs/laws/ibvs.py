@@ -14,7 +14,7 @@ import math
 
 from ..compiled import Backend
 from ..features.points import INTERACTION_CHOICES, Interaction
-from .common import AdaptiveGain
+from .common import DEFAULT_LAW_GAIN, AdaptiveGain
 from .proportional import INVERSION_CHOICES, Inversion, ProportionalLaw
 
 __all__ = ["IBVS", "INTERACTION_CHOICES", "INVERSION_CHOICES"]
@@ -25,7 +25,7 @@ class IBVS(ProportionalLaw):
     (default name ``"ibvs-<interaction>"``)."""
 
     def __init__(self, *, interaction: Interaction = "current", inversion: Inversion = "pinv",
-                 depth: str = "estimated", gain: float | AdaptiveGain = 0.5,
+                 depth: str = "estimated", gain: float | AdaptiveGain = DEFAULT_LAW_GAIN,
                  max_linear: float = math.inf, max_angular: float = math.inf,
                  smooth_start: float | None = None, rcond: float = 1e-6,
                  features=None, backend: Backend = "auto", name: str | None = None):

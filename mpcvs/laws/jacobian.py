@@ -42,7 +42,7 @@ from ..controller import Command, Observation, ServoTask, Status, require
 from ..estimation.interaction import BroydenEstimator, RlsEstimator
 from ..features.points import pixel_interaction_matrix
 from ..validation import check_number
-from .common import LawOptions, proportional_twist
+from .common import DEFAULT_LAW_GAIN, LawOptions, proportional_twist
 from .through_rig import TwistLaw
 from .visible import insufficient, loss_message, lost_points, point_rows, rows_solve
 
@@ -75,7 +75,7 @@ class JacobianLaw(TwistLaw):
         Rank threshold of :math:`\\widehat J`.
     """
 
-    def __init__(self, *, estimator: str = "broyden", method: str = "proportional", gain: float = 0.5,
+    def __init__(self, *, estimator: str = "broyden", method: str = "proportional", gain: float = DEFAULT_LAW_GAIN,
                  depth: str | float = "desired", alpha: float = 1.0, forgetting: float = 0.95,
                  covariance: float = 1.0, max_linear: float = math.inf, max_angular: float = math.inf,
                  rcond: float = 1e-6, name: str | None = None):

@@ -66,7 +66,7 @@ from ..controller import Command, Controller, Observation, ServoTask, Status, re
 from ..features.points import INTERACTION_CHOICES, Interaction
 from ..features.task import Task, as_task
 from ..rigs.base import Rig
-from .common import AdaptiveGain, gain_parameters, gain_value
+from .common import DEFAULT_LAW_GAIN, AdaptiveGain, gain_parameters, gain_value
 from .measured import MeasuredTask, qr_pseudo_inverse
 from .rank import frobenius_ratio, is_regular
 from .visible import insufficient, loss_message, lost_points, row_dependencies, rows_solve
@@ -245,7 +245,7 @@ class JointSpaceLaw(Controller):
     """
 
     def __init__(self, *, features: Any = None, interaction: Interaction = "current", depth: str = "estimated",
-                 gain: float | AdaptiveGain = 0.5, secondary: Secondary = "none", secondary_gain: float = 1.0,
+                 gain: float | AdaptiveGain = DEFAULT_LAW_GAIN, secondary: Secondary = "none", secondary_gain: float = 1.0,
                  band: float = 0.1, overshoot: float = 0.5, saturate: bool = True,
                  report_stability: bool = True, rcond: float = 1e-6, backend: Backend = "auto",
                  name: str | None = None):

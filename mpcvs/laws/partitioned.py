@@ -41,7 +41,7 @@ from ..controller import Command, Observation, ServoTask, Status, require
 from ..features.base import wrap_angle
 from ..features.moments import polygon_moments
 from ..features.points import point_interaction_matrix, stack_points
-from .common import AdaptiveGain, LawOptions, gain_value, proportional_twist
+from .common import DEFAULT_LAW_GAIN, AdaptiveGain, LawOptions, gain_value, proportional_twist
 from .measured import qr_pseudo_inverse
 from .rank import frobenius_ratio, has_rank, is_regular
 from .through_rig import TwistLaw
@@ -131,7 +131,7 @@ class PartitionedIBVS(TwistLaw):
     name : str or None
     """
 
-    def __init__(self, *, gain: float | AdaptiveGain = 0.5, gain_vz: float = 0.5, gain_wz: float = 0.5,
+    def __init__(self, *, gain: float | AdaptiveGain = DEFAULT_LAW_GAIN, gain_vz: float = 0.5, gain_wz: float = 0.5,
                  max_linear: float = math.inf, max_angular: float = math.inf, rcond: float = 1e-6,
                  backend: Backend = "auto", name: str | None = None):
         for field, value in (("gain_vz", gain_vz), ("gain_wz", gain_wz)):

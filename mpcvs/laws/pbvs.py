@@ -15,7 +15,7 @@ import math
 from ..compiled import Backend
 from ..features.pose import PBVS_VARIANTS, PbvsVariant, PoseFeatures
 from ..controller import require
-from .common import AdaptiveGain
+from .common import DEFAULT_LAW_GAIN, AdaptiveGain
 from .proportional import ProportionalLaw
 
 __all__ = ["PBVS"]
@@ -34,7 +34,7 @@ class PBVS(ProportionalLaw):
         Name in tables and figures (default ``"pbvs"`` for ``cdMc``, ``"pbvs-cMo"`` otherwise).
     """
 
-    def __init__(self, *, variant: PbvsVariant = "cdMc", gain: float | AdaptiveGain = 0.5,
+    def __init__(self, *, variant: PbvsVariant = "cdMc", gain: float | AdaptiveGain = DEFAULT_LAW_GAIN,
                  max_linear: float = math.inf, max_angular: float = math.inf,
                  smooth_start: float | None = None, backend: Backend = "auto", name: str | None = None):
         require(variant in PBVS_VARIANTS, "variant", variant, f"must be one of {PBVS_VARIANTS}")

@@ -34,7 +34,7 @@ from ..compiled import Backend, compiled
 from ..controller import Command, Observation, ServoTask, Status, require
 from ..features.points import (INTERACTION_CHOICES, Interaction, interaction_estimate, point_interaction_matrix,
                               stack_points)
-from .common import AdaptiveGain, LawOptions, gain_value, proportional_twist
+from .common import DEFAULT_LAW_GAIN, AdaptiveGain, LawOptions, gain_value, proportional_twist
 from .measured import qr_pseudo_inverse
 from .rank import frobenius_ratio, is_regular
 from .through_rig import TwistLaw
@@ -106,7 +106,7 @@ class PotentialFieldIBVS(TwistLaw):
         As for :class:`~mpcvs.laws.proportional.ProportionalLaw`.
     """
 
-    def __init__(self, *, interaction: Interaction = "current", gain: float | AdaptiveGain = 0.5, eta: float = 5.0, rho0: float = 100.0,
+    def __init__(self, *, interaction: Interaction = "current", gain: float | AdaptiveGain = DEFAULT_LAW_GAIN, eta: float = 5.0, rho0: float = 100.0,
                  max_linear: float = math.inf, max_angular: float = math.inf, rcond: float = 1e-6,
                  backend: Backend = "auto", name: str | None = None):
         require(interaction in INTERACTION_CHOICES, "interaction", interaction, f"must be one of {INTERACTION_CHOICES}")

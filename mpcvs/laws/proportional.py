@@ -19,8 +19,14 @@ no Python-to-CasADi call. A rank-deficient :math:`\widehat L` is reported as
 a structural rank below :math:`\min(k, 6)` that the task declares (the ellipse of a sphere,
 :meth:`~mpcvs.features.base.FeatureSet.independent_rows`) is not a singularity: the compiled step
 inverts :math:`\widehat L` at that rank (:func:`known_rank_solve`) and reports ``ok``;
-a point estimated at :math:`\hat Z \le 0`, an unusable pose estimate or a point that is not visible
-is reported as ``invalid_input`` with a zero twist.
+a point estimated at :math:`\hat Z \le 0` or an unusable pose estimate is reported as
+``invalid_input`` with a zero twist. With points not visible the law servoes on the rows that do
+not read them (:mod:`mpcvs.laws.visible`), reported ``insufficient_features`` with the minimum-norm
+twist when those rows have rank below 6 (a zero twist when none is left).
+
+On a rig commanded by its own control the pseudo-inverse law without smooth start is seed 002's
+joint-space law, :math:`u = -\lambda(\widehat L J(x))^+ e` (:mod:`mpcvs.laws.joint_space`); its
+other forms map their twist by :math:`u = J(x)^+\xi` (:mod:`mpcvs.laws.through_rig`).
 """
 
 from __future__ import annotations
@@ -37,7 +43,7 @@ from ..controller import Command, Observation, ServoTask, Status, require
 from ..features.base import FeatureSet
 from ..features.points import INTERACTION_CHOICES, Interaction
 from ..features.task import Task, as_task
-from .common import AdaptiveGain, LawOptions, proportional_twist
+from .common import DEFAULT_LAW_GAIN, AdaptiveGain, LawOptions, proportional_twist
 from .measured import MeasuredTask, qr_pseudo_inverse
 from .rank import frobenius_ratio, is_regular
 from .through_rig import TwistLaw
@@ -151,7 +157,7 @@ class ProportionalLaw(TwistLaw):
 
     def __init__(self, *, features: Task | FeatureSet | str | list | None = None,
                  interaction: Interaction = "current", inversion: Inversion = "pinv",
-                 depth: str = "estimated", gain: float | AdaptiveGain = 0.5,
+                 depth: str = "estimated", gain: float | AdaptiveGain = DEFAULT_LAW_GAIN,
                  max_linear: float = math.inf, max_angular: float = math.inf,
                  smooth_start: float | None = None, rcond: float = 1e-6,
                  backend: Backend = "auto", name: str | None = None):

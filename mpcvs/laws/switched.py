@@ -52,7 +52,7 @@ from ..compiled import Backend
 from ..controller import Command, Observation, ServoTask, require
 from ..features.pose import PoseFeatures
 from ..validation import check_number
-from .common import AdaptiveGain
+from .common import DEFAULT_LAW_GAIN, AdaptiveGain
 from .proportional import ProportionalLaw
 from .through_rig import TwistLaw
 from .visible import lost_points
@@ -80,7 +80,7 @@ class SwitchedLaw(TwistLaw):
         As for :class:`~mpcvs.laws.proportional.ProportionalLaw`.
     """
 
-    def __init__(self, *, gain: float | AdaptiveGain = 0.5, image_factor: float = 1.2, pose_factor: float = 1.2,
+    def __init__(self, *, gain: float | AdaptiveGain = DEFAULT_LAW_GAIN, image_factor: float = 1.2, pose_factor: float = 1.2,
                  dwell: int = 5, border: float | None = 20.0, lookahead: float | None = None, max_linear: float = math.inf, max_angular: float = math.inf,
                  backend: Backend = "auto", name: str | None = None):
         for field, value in (("image_factor", image_factor), ("pose_factor", pose_factor)):

@@ -26,7 +26,7 @@ from ..compiled import Backend
 from ..controller import Command, Observation, ServoTask, Status, require
 from ..estimation.homography import HomographyEstimator
 from ..features.two_half_d import TwoHalfD
-from .common import AdaptiveGain
+from .common import DEFAULT_LAW_GAIN, AdaptiveGain
 from .proportional import ProportionalLaw
 from .visible import insufficient, loss_message, lost_points
 
@@ -49,7 +49,7 @@ class TwoHalfDLaw(ProportionalLaw):
     """
 
     def __init__(self, *, reference: int = 0, estimator: str = "homography", distance: str | float = "desired",
-                 gain: float | AdaptiveGain = 0.5, max_linear: float = math.inf, max_angular: float = math.inf,
+                 gain: float | AdaptiveGain = DEFAULT_LAW_GAIN, max_linear: float = math.inf, max_angular: float = math.inf,
                  smooth_start: float | None = None, backend: Backend = "auto", name: str | None = None):
         require(estimator in ("homography", "scenario"), "estimator", estimator, "must be 'homography' or 'scenario'")
         require(distance == "desired" or (isinstance(distance, (int, float)) and not isinstance(distance, bool)
