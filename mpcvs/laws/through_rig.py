@@ -27,6 +27,7 @@ The proportional laws have their own form, :math:`u = -\lambda(\widehat L J)^+ e
 
 from __future__ import annotations
 
+import copy
 import math
 from dataclasses import replace
 from typing import Any
@@ -92,9 +93,10 @@ class RigMapping:
         f.input("secondary")[:] = secondary_params
         self._x, self._twist = f.input("x"), f.input("twist")
         self._control, self._check = f.output("control"), f.output("check")
+        self._jacobian = f.output_matrix("jacobian")  # a view: J at the state of the last evaluation
         self._bound = np.asarray(task.control.bound, float)
         self._rank, self.rcond = min(6, dof), rcond
-        self._previous_jacobian: np.ndarray | None = None
+        self._evaluated = False
 
     @property
     def size(self) -> int:
@@ -103,34 +105,30 @@ class RigMapping:
 
     def read_state(self, observation: Observation) -> str:
         """Write the rig's state from ``observation``; the reason it cannot (``""`` when it can)."""
-        if self.rig.n_joints and (observation.joints is None or not np.isfinite(observation.joints).all()):
+        if self.rig.n_joints and observation.joints is None:
             return "no joint measurement"
-        state = np.asarray(self.rig.measured_state(observation.wMc, observation.joints), float).reshape(-1)
-        if not np.isfinite(state).all():
-            return "no finite odometry"
-        self._x[:] = state
-        return ""
+        self._x[:] = self.rig.measured_state(observation.wMc, observation.joints)
+        return "" if np.isfinite(self._x).all() else "no finite joint or odometry measurement"
 
     def previous_twist(self, previous_control: np.ndarray) -> np.ndarray:
         """The camera twist of the last period's control, :math:`J(x_{k-1})\\,u_{k-1}` (zero at the
         start)."""
-        if self._previous_jacobian is None or not np.isfinite(previous_control).all():
+        if not self._evaluated:
             return np.zeros(6)
-        return self._previous_jacobian @ np.asarray(previous_control, float)
+        return self._jacobian @ np.asarray(previous_control, float)
 
     def control(self, twist: np.ndarray) -> tuple[np.ndarray, bool]:
         """``(u, regular)`` for ``twist`` at the state last read (:meth:`read_state`)."""
         f = self._function
         self._twist[:] = twist
         f.evaluate()
-        jacobian = f.output_matrix("jacobian").copy()
-        self._previous_jacobian = jacobian
+        self._evaluated = True
         ratio, finite = self._check.tolist()
-        if math.isfinite(finite) and is_regular(ratio, jacobian, self._rank, self.rcond):
+        if math.isfinite(finite) and is_regular(ratio, self._jacobian, self._rank, self.rcond):
             return self._control.copy(), True
-        if not np.isfinite(jacobian).all():
+        if not np.isfinite(self._jacobian).all():
             return np.zeros(self._bound.size), False
-        u = np.linalg.pinv(jacobian, rcond=self.rcond) @ twist
+        u = np.linalg.pinv(self._jacobian, rcond=self.rcond) @ twist
         return u / max(1.0, float(np.max(np.abs(u) / self._bound))), False
 
 
@@ -145,6 +143,7 @@ class TwistLaw(Controller):
     #: The null-space term of the map on a redundant rig (:class:`RigMapping`).
     secondary: Secondary = "activated"
     _mapping: RigMapping | None = None
+    _reads_previous = False
 
     def twist_needs(self, task: ServoTask) -> frozenset[str]:
         """What the twist law reads (:meth:`Controller.needs`)."""
@@ -175,7 +174,9 @@ class TwistLaw(Controller):
         self.check_rig(task)
         self._mapping = None if task.rig.twist_control else RigMapping(
             task, self.secondary, backend=getattr(self, "backend", "auto"))
-        self.reset_twist(self.twist_task(task))
+        twist_task = self.twist_task(task)
+        self._reads_previous = "previous_control" in self.twist_needs(twist_task)
+        self.reset_twist(twist_task)
 
     def step(self, observation: Observation) -> Command:
         mapping = self._mapping
@@ -185,14 +186,17 @@ class TwistLaw(Controller):
         reason = mapping.read_state(observation)
         if reason:
             return Command(control=np.zeros(size), status=Status.INVALID_INPUT, message=f"{reason}; zero command")
-        command = self.twist_step(replace(observation,
-                                          previous_control=mapping.previous_twist(observation.previous_control)))
+        if self._reads_previous:  # the twist of the last period, not the rig's control
+            observation = copy.copy(observation)
+            observation.previous_control = mapping.previous_twist(observation.previous_control)
+        command = self.twist_step(observation)  # a fresh Command: its control is replaced in place
         twist = np.asarray(command.control, float)
         if not twist.any():
-            return replace(command, control=np.zeros(size))
-        control, regular = mapping.control(twist)
-        if regular:
-            return replace(command, control=control)
-        note = "rank-deficient camera Jacobian J(x) (a singular rig): truncated-SVD least-squares control"
-        return replace(command, control=control, status=Status.SINGULAR if command.status == Status.OK else command.status,
-                       message=f"{command.message}; {note}" if command.message else note)
+            command.control = np.zeros(size)
+            return command
+        command.control, regular = mapping.control(twist)
+        if not regular:
+            note = "rank-deficient camera Jacobian J(x) (a singular rig): truncated-SVD least-squares control"
+            command.status = Status.SINGULAR if command.status == Status.OK else command.status
+            command.message = f"{command.message}; {note}" if command.message else note
+        return command
