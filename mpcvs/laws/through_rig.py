@@ -29,6 +29,7 @@ from __future__ import annotations
 
 import copy
 import math
+from abc import abstractmethod
 from dataclasses import replace
 from typing import Any
 
@@ -142,6 +143,8 @@ class TwistLaw(Controller):
     through_rig = True
     #: The null-space term of the map on a redundant rig (:class:`RigMapping`).
     secondary: Secondary = "activated"
+    #: How the map's Function is evaluated (a law's own ``backend`` when it has one).
+    backend: Backend = "auto"
     _mapping: RigMapping | None = None
     _reads_previous = False
 
@@ -149,13 +152,13 @@ class TwistLaw(Controller):
         """What the twist law reads (:meth:`Controller.needs`)."""
         return super().needs(task)
 
+    @abstractmethod
     def reset_twist(self, task: ServoTask) -> None:
         """Prepare the twist law for ``task`` (on the free camera)."""
-        raise NotImplementedError
 
+    @abstractmethod
     def twist_step(self, observation: Observation) -> Command:
-        """The twist law's step: a :class:`Command` whose control is the camera twist."""
-        raise NotImplementedError
+        """The twist law's step: a fresh :class:`Command` whose control is the camera twist."""
 
     @staticmethod
     def twist_task(task: ServoTask) -> ServoTask:
@@ -173,7 +176,7 @@ class TwistLaw(Controller):
     def reset(self, task: ServoTask) -> None:
         self.check_rig(task)
         self._mapping = None if task.rig.twist_control else RigMapping(
-            task, self.secondary, backend=getattr(self, "backend", "auto"))
+            task, self.secondary, backend=self.backend)
         twist_task = self.twist_task(task)
         self._reads_previous = "previous_control" in self.twist_needs(twist_task)
         self.reset_twist(twist_task)
@@ -191,10 +194,11 @@ class TwistLaw(Controller):
             observation.previous_control = mapping.previous_twist(observation.previous_control)
         command = self.twist_step(observation)  # a fresh Command: its control is replaced in place
         twist = np.asarray(command.control, float)
+        control, regular = mapping.control(twist)  # also J(x) of this period, for the next one
         if not twist.any():
             command.control = np.zeros(size)
             return command
-        command.control, regular = mapping.control(twist)
+        command.control = control
         if not regular:
             note = "rank-deficient camera Jacobian J(x) (a singular rig): truncated-SVD least-squares control"
             command.status = Status.SINGULAR if command.status == Status.OK else command.status
