@@ -4,7 +4,8 @@ On any rig (:mod:`mpcvs.rigs`) commanded by its own control :math:`u` (an arm's 
 :math:`\dot q`, a mobile base's :math:`(v, \omega, \dot\varphi)`), the features move as
 :math:`\dot s = J_s u` with :math:`J_s = L_s\,J(x)`, :math:`J(x)` the rig's camera Jacobian (for an
 arm :math:`{}^cV_e\,{}^eJ_e(q)`); this is how every proportional law serves such a rig
-(:meth:`mpcvs.laws.proportional.ProportionalLaw.serves`). Seed 002 gives the law
+(:meth:`mpcvs.laws.proportional.ProportionalLaw.reset`; the other classical laws map their twist by
+:math:`u = J(x)^+\xi`, :mod:`mpcvs.laws.through_rig`). Seed 002 gives the law
 :math:`\dot q = -\lambda \widehat J_s^{+} e` for any number n of joints, with :math:`\widehat J_s = \widehat L_s\,{}^cJ(q)` and :math:`\widehat L_s`
 one of the three choices of :mod:`mpcvs.laws.proportional` (current, desired, mean). The
 pseudo-inverse is computed by QR factorizations, by the rank of :math:`J_s` (k features):
