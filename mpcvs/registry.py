@@ -26,6 +26,7 @@ from .controller import Controller
 from .errors import ConfigurationError, ScenarioError
 from .features.stereo import StereoPoints
 from .laws import IBVS, PBVS, PartitionedIBVS, PotentialFieldIBVS, SwitchedLaw, TwoHalfDLaw
+from .laws.common import DEFAULT_LAW_GAIN
 from .laws.joint_space import JointSpaceLaw
 from .mpc import MpcWeights, Nmpc, QpMpc
 from .mpc.latency import with_latency_option
@@ -108,7 +109,7 @@ def make_controller(spec: str) -> Controller:
 #: The rate (gain, 1/s) at which a comparison runs every controller whose spec does not set one:
 #: the classical laws' default. The predictive controllers' own default (1/s) would make them
 #: converge twice as fast for a reason that has nothing to do with prediction.
-COMPARISON_GAIN = 0.5
+COMPARISON_GAIN = DEFAULT_LAW_GAIN
 
 
 def make_comparison(specs: Sequence[str], gain: float = COMPARISON_GAIN, *, field: str | None = None,
