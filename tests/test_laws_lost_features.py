@@ -19,7 +19,7 @@ from mpcvs.geometry import transform_points
 from mpcvs.registry import make_controller
 from mpcvs.sim.harness import scenario_servo
 from mpcvs.sim.scenario import pose
-from mpcvs.sim.sensor import CameraSensor
+from mpcvs.world.sensor import CameraSensor
 
 PROBLEMS = Path(__file__).resolve().parent.parent / "problems"
 #: Eight coplanar points (a square's corners and the middles of its sides).
