@@ -25,5 +25,21 @@ RIGS.register("mobile-base", MobileBasePan, "a unicycle base with a pan camera (
 
 
 def rig_class(kind: str) -> type[Rig]:
-    """The rig class named ``kind``: one of :data:`RIGS` or ``"package.module:Name"``."""
+    """The rig class named ``kind``.
+
+    Parameters
+    ----------
+    kind : str
+        One of :data:`RIGS` or ``"package.module:Name"``, a :class:`Rig` subclass.
+
+    Returns
+    -------
+    type
+        The :class:`Rig` subclass.
+
+    Raises
+    ------
+    ConfigurationError
+        Naming ``rig.kind`` when the name is unknown or not a :class:`Rig`.
+    """
     return RIGS.resolve_class(kind, "rig.kind")

@@ -65,10 +65,12 @@ class ArmRig(Rig):
 
     @property
     def eye_in_hand(self) -> bool:
+        """Whether the camera is on the flange (else it is fixed and the arm carries the target)."""
         return self.mounting == "eye-in-hand"
 
     @property
     def dof(self) -> int:
+        """The arm's number of joints."""
         return self.arm.dof
 
     @property
@@ -76,8 +78,20 @@ class ArmRig(Rig):
         return self.arm.dof
 
     def control_space(self, constraints: Constraints, dt: float) -> ControlSpace:
-        """Joint velocities bounded by the speed limits, their change per period by the
-        acceleration limits times ``dt``."""
+        """Joint velocities bounded by the speed limits, their change per period by the accelerations.
+
+        Parameters
+        ----------
+        constraints : Constraints
+            The scenario's bounds (unused: the arm's own limits apply).
+        dt : float
+            The control period (s): the rate limit is the acceleration limit times ``dt``.
+
+        Returns
+        -------
+        ControlSpace
+            The joint velocities.
+        """
         limits = self.arm.limits
         return ControlSpace("joint velocities", tuple(self.arm.joint_names), limits.velocity.copy(),
                             limits.acceleration * dt)
@@ -91,11 +105,34 @@ class ArmRig(Rig):
         return x + dt * u
 
     def poses(self, q: Any) -> tuple[Any, Any]:
-        """``(bMc, bMo)`` for joints ``q``."""
+        """The camera's and the target's poses in the base frame.
+
+        Parameters
+        ----------
+        q : array_like or casadi.SX or casadi.MX
+            The joints.
+
+        Returns
+        -------
+        tuple
+            ``(bMc, bMo)``, 4x4 each.
+        """
         return self.camera_pose(q), self.target_pose(q)
 
     def kinematics(self, q: Any) -> Any:
-        """The arm's kinematics at ``q`` (symbolic when ``q`` is)."""
+        """The arm's kinematics at ``q`` (symbolic when ``q`` is).
+
+        Parameters
+        ----------
+        q : array_like or casadi.SX or casadi.MX
+            The joints.
+
+        Returns
+        -------
+        object
+            The kinematics of :meth:`SerialArm.kinematics` or :meth:`SerialArm.symbolic_kinematics`
+            (``bMe``, ``eJe``).
+        """
         if isinstance(q, (ca.SX, ca.MX)):
             return self.arm.symbolic_kinematics(q)
         return self.arm.kinematics(q)
@@ -103,8 +140,31 @@ class ArmRig(Rig):
     @classmethod
     def placed(cls, arm: SerialArm, mounting: str, camera_mount: np.ndarray, q0: Any,
                cMo: np.ndarray) -> "ArmRig":
-        """The rig of ``mounting`` whose target is where the camera sees it at ``cMo`` when the
-        joints are ``q0``."""
+        """The rig of ``mounting`` whose target is where the camera sees it at ``cMo`` at joints ``q0``.
+
+        Parameters
+        ----------
+        arm : SerialArm
+            The arm.
+        mounting : str
+            One of :data:`MOUNTINGS`.
+        camera_mount : numpy.ndarray
+            ``eMc`` (eye-in-hand) or ``bMc`` (eye-to-hand), 4x4.
+        q0 : array_like
+            The initial joints.
+        cMo : numpy.ndarray
+            The target's pose in the camera frame at ``q0`` (4x4).
+
+        Returns
+        -------
+        ArmRig
+            An :class:`EyeInHand` or :class:`EyeToHand`.
+
+        Raises
+        ------
+        ConfigurationError
+            When ``mounting`` is not one of :data:`MOUNTINGS`.
+        """
         rig = _mounting(mounting)
         return rig(arm, np.asarray(camera_mount, dtype=float), rig.target_for(arm, camera_mount, q0, cMo))
 
@@ -118,14 +178,41 @@ class ArmRig(Rig):
 
 
 class EyeInHand(ArmRig):
-    """The camera on the flange at ``eMc``, the target fixed at ``bMo`` (module docstring)."""
+    """The camera on the flange at ``eMc``, the target fixed at ``bMo`` (module docstring).
+
+    Parameters
+    ----------
+    arm : SerialArm
+        The arm.
+    camera_mount : (4, 4) array_like
+        ``eMc``.
+    target_mount : (4, 4) array_like
+        ``bMo``.
+    """
 
     mounting = kind = "eye-in-hand"
     camera_name, target_name = "eMc", "bMo"
 
     @staticmethod
     def target_for(arm: SerialArm, camera_mount: Any, q0: Any, cMo: Any) -> np.ndarray:
-        """:math:`{}^bM_o = {}^bM_e(q_0)\\,{}^eM_c\\,{}^cM_o`."""
+        """The fixed target's pose, :math:`{}^bM_o = {}^bM_e(q_0)\\,{}^eM_c\\,{}^cM_o`.
+
+        Parameters
+        ----------
+        arm : SerialArm
+            The arm.
+        camera_mount : (4, 4) array_like
+            ``eMc``.
+        q0 : array_like
+            The joints.
+        cMo : (4, 4) numpy.ndarray
+            The target's pose in the camera frame at ``q0``.
+
+        Returns
+        -------
+        numpy.ndarray
+            ``bMo`` (4x4).
+        """
         return arm.forward_kinematics(q0) @ np.asarray(camera_mount, float) @ cMo
 
     def camera_pose(self, q: Any) -> Any:
@@ -138,19 +225,59 @@ class EyeInHand(ArmRig):
         return camera_jacobian(self.kinematics(q).eJe, constant(self.camera_mount, q))
 
     def point_motion(self, q: Any, q0: Any) -> Any:
-        """:math:`{}^{c(q)}M_{c(q_0)}`: the camera's motion among static points."""
+        """The camera's motion among static points, :math:`{}^{c(q)}M_{c(q_0)}`.
+
+        Parameters
+        ----------
+        q : array_like or casadi.SX or casadi.MX
+            The joints the points are moved to.
+        q0 : array_like or casadi.SX or casadi.MX
+            The joints the points were measured at.
+
+        Returns
+        -------
+        numpy.ndarray or casadi.SX or casadi.MX
+            The 4x4 motion.
+        """
         return pose_inverse(self.camera_pose(q)) @ self.camera_pose(q0)
 
 
 class EyeToHand(ArmRig):
-    """The camera fixed at ``bMc``, the target on the end effector at ``eMo`` (module docstring)."""
+    """The camera fixed at ``bMc``, the target on the end effector at ``eMo`` (module docstring).
+
+    Parameters
+    ----------
+    arm : SerialArm
+        The arm.
+    camera_mount : (4, 4) array_like
+        ``bMc``.
+    target_mount : (4, 4) array_like
+        ``eMo``.
+    """
 
     mounting = kind = "eye-to-hand"
     camera_name, target_name = "bMc", "eMo"
 
     @staticmethod
     def target_for(arm: SerialArm, camera_mount: Any, q0: Any, cMo: Any) -> np.ndarray:
-        """:math:`{}^eM_o = {}^bM_e(q_0)^{-1}{}^bM_c\\,{}^cM_o`."""
+        """The carried target's pose, :math:`{}^eM_o = {}^bM_e(q_0)^{-1}{}^bM_c\\,{}^cM_o`.
+
+        Parameters
+        ----------
+        arm : SerialArm
+            The arm.
+        camera_mount : (4, 4) array_like
+            ``bMc``.
+        q0 : array_like
+            The joints.
+        cMo : (4, 4) numpy.ndarray
+            The target's pose in the camera frame at ``q0``.
+
+        Returns
+        -------
+        numpy.ndarray
+            ``eMo`` (4x4).
+        """
         return pose_inverse(arm.forward_kinematics(q0)) @ np.asarray(camera_mount, float) @ cMo
 
     def camera_pose(self, q: Any) -> Any:
@@ -164,13 +291,38 @@ class EyeToHand(ArmRig):
         return -eye_to_hand_twist_jacobian(constant(self.camera_mount, q), k.bMe, k.eJe)
 
     def point_motion(self, q: Any, q0: Any) -> Any:
-        r"""The motion of the points carried by the end effector seen by the fixed camera,
-        :math:`{}^cM_b\,{}^bM_e(q)\,{}^bM_e(q_0)^{-1}\,{}^bM_c`."""
+        r"""The motion of the points carried by the end effector, seen by the fixed camera.
+
+        :math:`{}^cM_b\,{}^bM_e(q)\,{}^bM_e(q_0)^{-1}\,{}^bM_c`.
+
+        Parameters
+        ----------
+        q : array_like or casadi.SX or casadi.MX
+            The joints the points are moved to.
+        q0 : array_like or casadi.SX or casadi.MX
+            The joints the points were measured at.
+
+        Returns
+        -------
+        numpy.ndarray or casadi.SX or casadi.MX
+            The 4x4 motion.
+        """
         bMc = constant(self.camera_mount, q)
         return pose_inverse(bMc) @ self.kinematics(q).bMe @ pose_inverse(self.kinematics(q0).bMe) @ bMc
 
     def workspace_point(self, q: Any) -> Any:
-        """The end effector's position (the camera does not move)."""
+        """The point the workspace box bounds: the end effector's position (the camera does not move).
+
+        Parameters
+        ----------
+        q : array_like or casadi.SX or casadi.MX
+            The joints.
+
+        Returns
+        -------
+        numpy.ndarray or casadi.SX or casadi.MX
+            The position (3,), base frame.
+        """
         return self.kinematics(q).bMe[:3, 3]
 
 
@@ -191,9 +343,22 @@ class _ArmRigType(type):
 
 
 class MountedArm(metaclass=_ArmRigType):
-    """``MountedArm(arm, mounting, camera_mount, target_mount)``: the :class:`EyeInHand` or
-    :class:`EyeToHand` rig of a mounting named by a string; ``isinstance(rig, MountedArm)`` holds
-    for both."""
+    """The :class:`EyeInHand` or :class:`EyeToHand` rig of a mounting named by a string.
+
+    ``MountedArm(arm, mounting, camera_mount, target_mount)``; ``isinstance(rig, MountedArm)`` holds
+    for both.
+
+    Parameters
+    ----------
+    arm : SerialArm
+        The arm.
+    mounting : str
+        One of :data:`MOUNTINGS`.
+    camera_mount : (4, 4) array_like
+        ``eMc`` (eye-in-hand) or ``bMc`` (eye-to-hand).
+    target_mount : (4, 4) array_like
+        ``bMo`` (eye-in-hand) or ``eMo`` (eye-to-hand).
+    """
 
     def __new__(cls, arm: SerialArm, mounting: str, camera_mount: Any, target_mount: Any) -> ArmRig:  # type: ignore[misc]
         return _mounting(mounting)(arm, camera_mount, target_mount)

@@ -37,8 +37,20 @@ __all__ = ["Rig", "JointRange", "constant", "checked_pose"]
 
 
 def constant(value: Any, like: Any) -> Any:
-    """``value`` (a NumPy constant) as an ``SX``/``MX`` when ``like`` is symbolic, else itself
-    (``numpy @ SX`` is not defined)."""
+    """A NumPy constant in the symbolic type of ``like`` (``numpy @ SX`` is not defined).
+
+    Parameters
+    ----------
+    value : array_like
+        The constant.
+    like : numpy.ndarray or casadi.SX or casadi.MX
+        An operand it will be combined with.
+
+    Returns
+    -------
+    numpy.ndarray or casadi.SX or casadi.MX
+        ``value`` as an ``SX``/``MX`` when ``like`` is symbolic, else ``value`` itself.
+    """
     if isinstance(like, ca.SX):
         return ca.SX(value)
     if isinstance(like, ca.MX):
@@ -47,8 +59,26 @@ def constant(value: Any, like: Any) -> Any:
 
 
 def checked_pose(name: str, value: Any) -> np.ndarray:
-    """``value`` as a finite 4x4 rigid pose; a :class:`~mpcvs.errors.ConfigurationError` naming
-    ``name`` otherwise."""
+    """Check that a value is a finite 4x4 rigid pose.
+
+    Parameters
+    ----------
+    name : str
+        The field's name, for the error message.
+    value : array_like
+        The candidate pose.
+
+    Returns
+    -------
+    numpy.ndarray
+        ``value`` as a (4, 4) float array.
+
+    Raises
+    ------
+    ConfigurationError
+        Naming ``name`` when ``value`` is not 4x4 and finite, its last row not ``[0, 0, 0, 1]`` or
+        its rotation part not a rotation matrix.
+    """
     m = np.asarray(value, dtype=float)
     if m.shape != (4, 4) or not np.isfinite(m).all() or not np.allclose(m[3], [0, 0, 0, 1]):
         raise ConfigurationError(f"{name} = {value!r}: must be a finite 4x4 pose")
@@ -101,71 +131,252 @@ class Rig(ABC):
 
     @abstractmethod
     def control_space(self, constraints: Constraints, dt: float) -> ControlSpace:
-        """The control: its components, bounds and rate limits (per period of ``dt`` s)."""
+        """The control: its components, bounds and rate limits.
+
+        Parameters
+        ----------
+        constraints : Constraints
+            The scenario's bounds.
+        dt : float
+            The control period (s); rate limits are per period.
+
+        Returns
+        -------
+        ControlSpace
+            The control's components, bounds and rate limits.
+        """
 
     @abstractmethod
     def step(self, x: Any, u: Any, dt: Any) -> Any:
-        """The state after ``dt`` seconds with the control ``u`` held (exact)."""
+        r"""The state after ``dt`` seconds with the control ``u`` held, :math:`x^+ = f(x, u, \Delta t)` (exact).
+
+        Parameters
+        ----------
+        x : array_like or casadi.SX or casadi.MX
+            The state.
+        u : array_like or casadi.SX or casadi.MX
+            The control, held over the period.
+        dt : float or casadi.SX or casadi.MX
+            The period (s).
+
+        Returns
+        -------
+        numpy.ndarray or casadi.SX or casadi.MX
+            The next state.
+        """
 
     @abstractmethod
     def camera_pose(self, x: Any) -> Any:
-        """:math:`{}^wM_c(x)` (4x4)."""
+        """The camera's pose in the world, :math:`{}^wM_c(x)`.
+
+        Parameters
+        ----------
+        x : array_like or casadi.SX or casadi.MX
+            The state.
+
+        Returns
+        -------
+        numpy.ndarray or casadi.SX or casadi.MX
+            The 4x4 pose.
+        """
 
     @abstractmethod
     def target_pose(self, x: Any) -> Any:
-        """:math:`{}^wM_o(x)` (4x4)."""
+        """The target's pose in the world, :math:`{}^wM_o(x)`.
+
+        Parameters
+        ----------
+        x : array_like or casadi.SX or casadi.MX
+            The state.
+
+        Returns
+        -------
+        numpy.ndarray or casadi.SX or casadi.MX
+            The 4x4 pose.
+        """
 
     @abstractmethod
     def camera_jacobian(self, x: Any) -> Any:
-        r""":math:`J(x)` (6 x n): the camera twist per unit of control, :math:`\xi = J(x)u`."""
+        r"""The camera twist per unit of control, :math:`J(x)` with :math:`\xi = J(x)u`.
+
+        Parameters
+        ----------
+        x : array_like or casadi.SX or casadi.MX
+            The state.
+
+        Returns
+        -------
+        numpy.ndarray or casadi.SX or casadi.MX
+            The (6, n) Jacobian (camera frame; relative to the target when the target moves).
+        """
 
     def camera_target(self, x: Any) -> Any:
-        """:math:`{}^cM_o(x) = {}^wM_c(x)^{-1}\\,{}^wM_o(x)`."""
+        """The target's pose in the camera frame, :math:`{}^cM_o(x) = {}^wM_c(x)^{-1}\\,{}^wM_o(x)`.
+
+        Parameters
+        ----------
+        x : array_like or casadi.SX or casadi.MX
+            The state.
+
+        Returns
+        -------
+        numpy.ndarray or casadi.SX or casadi.MX
+            The 4x4 pose.
+        """
         return pose_inverse(self.camera_pose(x)) @ self.target_pose(x)
 
     def point_motion(self, x: Any, x0: Any) -> Any:
-        r"""The motion that takes points of the target from the camera frame at ``x0`` to the
-        camera frame at ``x``, :math:`{}^cM_o(x)\,{}^cM_o(x_0)^{-1}`; a controller predicts the
-        points it measures with it. Rigs override it with the form in which the target's
-        placement cancels."""
+        r"""The motion of the target's points from the camera frame at ``x0`` to that at ``x``.
+
+        :math:`{}^cM_o(x)\,{}^cM_o(x_0)^{-1}`; a controller predicts the points it measures with
+        it. Rigs override it with the form in which the target's placement cancels.
+
+        Parameters
+        ----------
+        x : array_like or casadi.SX or casadi.MX
+            The state the points are moved to.
+        x0 : array_like or casadi.SX or casadi.MX
+            The state the points were measured in.
+
+        Returns
+        -------
+        numpy.ndarray or casadi.SX or casadi.MX
+            The 4x4 motion.
+        """
         return self.camera_target(x) @ pose_inverse(self.camera_target(x0))
 
     # -- the frame a prediction works in ------------------------------------------------------
     def model_start(self, wMc: Any, joints: Any) -> tuple[Any, Any]:
-        """``(x0, reference)``: the state a prediction starts from and what it is measured
-        against; by default the measured state, twice. The free camera predicts in the current
-        camera frame instead (:class:`~mpcvs.rigs.free.FreeCamera`)."""
+        """The state a prediction starts from and the reference it is measured against.
+
+        By default the measured state, twice. The free camera predicts in the current camera frame
+        instead (:class:`~mpcvs.rigs.free.FreeCamera`).
+
+        Parameters
+        ----------
+        wMc : numpy.ndarray
+            The camera pose the robot reports (4x4).
+        joints : numpy.ndarray
+            The joint readings the robot reports.
+
+        Returns
+        -------
+        tuple
+            ``(x0, reference)``.
+        """
         x = self.measured_state(wMc, joints)
         return x, x
 
     def model_motion(self, x: Any, reference: Any) -> Any:
-        """The motion of the target's points from the camera frame of ``reference`` to that of the
-        predicted state ``x`` (:meth:`point_motion`)."""
+        """The motion of the target's points from the camera frame of ``reference`` to that of ``x``.
+
+        Parameters
+        ----------
+        x : array_like or casadi.SX or casadi.MX
+            The predicted state.
+        reference : array_like or casadi.SX or casadi.MX
+            The reference of :meth:`model_start`.
+
+        Returns
+        -------
+        numpy.ndarray or casadi.SX or casadi.MX
+            The 4x4 motion (:meth:`point_motion`).
+        """
         return self.point_motion(x, reference)
 
     def model_points(self, x: Any, reference: Any, points: Any) -> Any:
-        """``points`` (3 x N, camera frame of ``reference``) in the camera frame of ``x``."""
+        """Points measured in the camera frame of ``reference``, in the camera frame of ``x``.
+
+        Parameters
+        ----------
+        x : array_like or casadi.SX or casadi.MX
+            The predicted state.
+        reference : array_like or casadi.SX or casadi.MX
+            The reference of :meth:`model_start`.
+        points : numpy.ndarray or casadi.SX or casadi.MX
+            The points (3 x N), camera frame of ``reference``.
+
+        Returns
+        -------
+        casadi.SX or casadi.MX or casadi.DM
+            The points (3 x N), camera frame of ``x``.
+        """
         motion = self.model_motion(x, reference)
         return motion[:3, :3] @ points + ca.repmat(motion[:3, 3], 1, points.shape[1])
 
     def model_position(self, x: Any, reference: Any) -> Any:
-        """The predicted :meth:`workspace_point`."""
+        """The predicted :meth:`workspace_point`.
+
+        Parameters
+        ----------
+        x : array_like or casadi.SX or casadi.MX
+            The predicted state.
+        reference : array_like or casadi.SX or casadi.MX
+            The reference of :meth:`model_start`.
+
+        Returns
+        -------
+        numpy.ndarray or casadi.SX or casadi.MX
+            The point (3,).
+        """
         return self.workspace_point(x)
 
     def workspace_point(self, x: Any) -> Any:
-        """The point the workspace box bounds: the camera's position in the world."""
+        """The point the workspace box bounds: the camera's position in the world.
+
+        Parameters
+        ----------
+        x : array_like or casadi.SX or casadi.MX
+            The state.
+
+        Returns
+        -------
+        numpy.ndarray or casadi.SX or casadi.MX
+            The point (3,).
+        """
         return self.camera_pose(x)[:3, 3]
 
     def state_for(self, cMo: np.ndarray) -> np.ndarray | None:
-        """The state in which the camera sees the target at ``cMo``, when the pose alone fixes it
-        (the free camera); None when the state must be given (joints, a base)."""
+        """The state in which the camera sees the target at ``cMo``, when the pose alone fixes it.
+
+        Parameters
+        ----------
+        cMo : numpy.ndarray
+            The target's pose in the camera frame (4x4).
+
+        Returns
+        -------
+        numpy.ndarray or None
+            The state (the free camera); None when the state must be given (joints, a base).
+        """
         return None
 
     @classmethod
     def placed(cls, x0: Any, cMo: Any, **parameters: Any) -> "Rig":
-        r"""The rig ``cls(wMo, **parameters)`` whose fixed target is where the camera sees it at
-        ``cMo`` in the state ``x0``, :math:`{}^wM_o = {}^wM_c(x_0)\,{}^cM_o` (the convention of
-        rigs with a fixed target: ``wMo`` is their first parameter)."""
+        r"""The rig whose fixed target is where the camera sees it at ``cMo`` in the state ``x0``.
+
+        :math:`{}^wM_o = {}^wM_c(x_0)\,{}^cM_o`, the rig ``cls(wMo, **parameters)`` (the convention
+        of rigs with a fixed target: ``wMo`` is their first parameter).
+
+        Parameters
+        ----------
+        x0 : array_like
+            The initial state.
+        cMo : array_like
+            The target's pose in the camera frame in ``x0`` (4x4).
+        **parameters
+            The rig's other constructor arguments.
+
+        Returns
+        -------
+        Rig
+            The placed rig.
+
+        Raises
+        ------
+        ConfigurationError
+            When ``x0`` is not a state of the rig or ``cMo`` not a pose.
+        """
         probe = cls(np.eye(4), **parameters)  # type: ignore[call-arg]
         x0 = np.asarray(x0, dtype=float).reshape(-1)
         if not probe.is_state(x0):
@@ -174,7 +385,20 @@ class Rig(ABC):
         return cls(probe.camera_pose(x0) @ checked_pose("initial", cMo), **parameters)  # type: ignore[call-arg]
 
     def measured_state(self, wMc: Any, joints: Any) -> Any:
-        """The state from what the robot reports: its joint readings (the free camera: its pose)."""
+        """The state from what the robot reports.
+
+        Parameters
+        ----------
+        wMc : numpy.ndarray
+            The camera pose the robot reports (4x4).
+        joints : numpy.ndarray
+            The joint readings the robot reports.
+
+        Returns
+        -------
+        numpy.ndarray
+            The state: the joint readings (the free camera: its pose).
+        """
         return joints
 
     @property
@@ -183,14 +407,35 @@ class Rig(ABC):
         return None
 
     def control_groups(self) -> tuple[tuple[str, str, tuple[int, ...]], ...]:
-        """``(residual name, weight name, control components)``: how the predictive controllers
-        price the control (:class:`~mpcvs.mpc.weights.MpcWeights` ``linear`` / ``angular``)."""
+        """How the predictive controllers price the control.
+
+        Returns
+        -------
+        tuple of tuple
+            ``(residual name, weight name, control components)`` per group; the weight names are
+            :class:`~mpcvs.mpc.weights.MpcWeights` ``linear`` / ``angular``.
+        """
         n = self.control_space(Constraints(), 1.0).dimension
         return (("joint_speed", "linear", tuple(range(n))),)
 
     def limits_metadata(self, control: ControlSpace, dt: float) -> dict[str, list[float]]:
-        """Per state component: its position limits and the speed and acceleration bounds of the
-        control that drives it (``inf`` where none), for the joint metrics of a run."""
+        """Per state component: its position limits and the bounds of the control that drives it.
+
+        For the joint metrics of a run.
+
+        Parameters
+        ----------
+        control : ControlSpace
+            The rig's control space.
+        dt : float
+            The control period (s): the acceleration bound is the rate limit over ``dt``.
+
+        Returns
+        -------
+        dict of str to list of float
+            ``lower``, ``upper``, ``velocity`` and ``acceleration``, one number per state component
+            (``inf`` where none).
+        """
         n = self.state_dimension
         out = {key: [-math.inf if key == "lower" else math.inf] * n
                for key in ("lower", "upper", "velocity", "acceleration")}
@@ -202,12 +447,29 @@ class Rig(ABC):
         return out
 
     def is_state(self, x: Any) -> bool:
-        """True when ``x`` is a finite state of this rig (NumPy)."""
+        """Whether ``x`` is a finite state of this rig.
+
+        Parameters
+        ----------
+        x : array_like
+            The candidate state (NumPy).
+
+        Returns
+        -------
+        bool
+            True when it has :attr:`state_dimension` finite numbers.
+        """
         arr = np.asarray(x, dtype=float).reshape(-1)
         return arr.shape == (self.state_dimension,) and bool(np.isfinite(arr).all())
 
     def settings(self) -> dict[str, Any]:
-        """The rig's description for the run metadata (JSON types)."""
+        """The rig's description for the run metadata.
+
+        Returns
+        -------
+        dict
+            JSON types; ``kind`` at least.
+        """
         return {"kind": self.kind}
 
     def __repr__(self) -> str:

@@ -30,7 +30,18 @@ _IDENTITY.flags.writeable = False  # returned by every numeric camera_jacobian
 
 
 def pose_state(pose: Any) -> Any:
-    """``(t, vec R)``: the 12 numbers of a pose (NumPy or CasADi)."""
+    """The 12 numbers ``(t, vec R)`` of a pose (R column by column).
+
+    Parameters
+    ----------
+    pose : array_like or casadi.SX or casadi.MX
+        A 4x4 pose.
+
+    Returns
+    -------
+    numpy.ndarray or casadi.SX or casadi.MX
+        The (12,) state.
+    """
     if isinstance(pose, (ca.SX, ca.MX)):
         return ca.vertcat(pose[:3, 3], ca.vec(pose[:3, :3]))
     m = np.asarray(pose, dtype=float)
@@ -38,7 +49,18 @@ def pose_state(pose: Any) -> Any:
 
 
 def state_pose(x: Any) -> Any:
-    """The 4x4 pose of the 12 numbers ``(t, vec R)``."""
+    """The 4x4 pose of the 12 numbers ``(t, vec R)`` (inverse of :func:`pose_state`).
+
+    Parameters
+    ----------
+    x : array_like or casadi.SX or casadi.MX
+        The (12,) state.
+
+    Returns
+    -------
+    numpy.ndarray or casadi.SX or casadi.MX
+        The 4x4 pose.
+    """
     if isinstance(x, (ca.SX, ca.MX)):
         return homogeneous(ca.reshape(x[3:12], 3, 3), x[:3])
     m = np.eye(4)
@@ -86,34 +108,115 @@ class FreeCamera(Rig):
         return ops_for(x).eye(6) if is_symbolic(x) else _IDENTITY
 
     def point_motion(self, x: Any, x0: Any) -> Any:
-        """:math:`{}^wM_c(x)^{-1}\\,{}^wM_c(x_0)`: the target's placement cancels."""
+        """The motion :math:`{}^wM_c(x)^{-1}\\,{}^wM_c(x_0)`: the target's placement cancels.
+
+        Parameters
+        ----------
+        x : array_like or casadi.SX or casadi.MX
+            The state the points are moved to.
+        x0 : array_like or casadi.SX or casadi.MX
+            The state the points were measured in.
+
+        Returns
+        -------
+        numpy.ndarray or casadi.SX or casadi.MX
+            The 4x4 motion.
+        """
         return pose_inverse(state_pose(x)) @ state_pose(x0)
 
     def state_for(self, cMo: np.ndarray) -> np.ndarray:
-        r""":math:`{}^wM_c = {}^wM_o\,{}^cM_o^{-1}`."""
+        r"""The state whose camera pose is :math:`{}^wM_c = {}^wM_o\,{}^cM_o^{-1}`.
+
+        Parameters
+        ----------
+        cMo : numpy.ndarray
+            The target's pose in the camera frame (4x4).
+
+        Returns
+        -------
+        numpy.ndarray
+            The (12,) state.
+        """
         return pose_state(self.wMo @ pose_inverse(np.asarray(cMo, dtype=float)))
 
     def measured_state(self, wMc: Any, joints: Any) -> Any:
         return pose_state(wMc)
 
     def model_start(self, wMc: Any, joints: Any) -> tuple[Any, Any]:
-        r"""The prediction works in the current camera frame :math:`c_0`: it starts at the identity,
-        measured against the camera's world pose (the step, :math:`M\exp(\xi\Delta t)`, is the
-        same in every frame)."""
+        r"""The prediction works in the current camera frame :math:`c_0`.
+
+        It starts at the identity, measured against the camera's world pose (the step,
+        :math:`M\exp(\xi\Delta t)`, is the same in every frame).
+
+        Parameters
+        ----------
+        wMc : numpy.ndarray
+            The camera pose the odometry reports (4x4).
+        joints : numpy.ndarray
+            The joint readings (none for the free camera; unused).
+
+        Returns
+        -------
+        tuple
+            ``(x0, reference)``: the identity pose's state (CasADi ``DM``) and the state of ``wMc``.
+        """
         identity = ca.vertcat(ca.DM.zeros(3), ca.vec(ca.DM.eye(3)))
         return identity, pose_state(wMc)
 
     def model_motion(self, x: Any, reference: Any) -> Any:
-        """:math:`{}^{c_0}M_{c_k}^{-1}`."""
+        """The motion :math:`{}^{c_0}M_{c_k}^{-1}` from the current camera frame to the predicted one.
+
+        Parameters
+        ----------
+        x : array_like or casadi.SX or casadi.MX
+            The predicted state, :math:`{}^{c_0}M_{c_k}`.
+        reference : array_like or casadi.SX or casadi.MX
+            The camera's world pose at the start (unused: the motion is relative).
+
+        Returns
+        -------
+        numpy.ndarray or casadi.SX or casadi.MX
+            The 4x4 motion.
+        """
         return pose_inverse(state_pose(x))
 
     def model_points(self, x: Any, reference: Any, points: Any) -> Any:
-        r""":math:`P_k = R_k^T (P_0 - q_k)`, :math:`{}^{c_0}M_{c_k} = (R_k, q_k)`."""
+        r"""The points in the predicted camera frame, :math:`P_k = R_k^T (P_0 - q_k)`.
+
+        With :math:`{}^{c_0}M_{c_k} = (R_k, q_k)`.
+
+        Parameters
+        ----------
+        x : array_like or casadi.SX or casadi.MX
+            The predicted state, :math:`{}^{c_0}M_{c_k}`.
+        reference : array_like or casadi.SX or casadi.MX
+            The camera's world pose at the start (unused).
+        points : numpy.ndarray or casadi.SX or casadi.MX
+            The points :math:`P_0` (3 x N), current camera frame.
+
+        Returns
+        -------
+        casadi.SX or casadi.MX or casadi.DM
+            The points :math:`P_k` (3 x N).
+        """
         pose = state_pose(x)
         return pose[:3, :3].T @ (points - ca.repmat(pose[:3, 3], 1, points.shape[1]))
 
     def model_position(self, x: Any, reference: Any) -> Any:
-        r""":math:`{}^wp_{c_0} + {}^wR_{c_0}\,q_k`."""
+        r"""The predicted camera position in the world, :math:`{}^wp_{c_0} + {}^wR_{c_0}\,q_k`.
+
+        Parameters
+        ----------
+        x : array_like or casadi.SX or casadi.MX
+            The predicted state, :math:`{}^{c_0}M_{c_k} = (R_k, q_k)`.
+        reference : array_like or casadi.SX or casadi.MX
+            The camera's world pose at the start, as a state.
+
+        Returns
+        -------
+        casadi.SX or casadi.MX or casadi.DM
+            The position (3,).
+        """
         return reference[:3] + ca.reshape(reference[3:12], 3, 3) @ x[:3]
 
     def control_groups(self) -> tuple[tuple[str, str, tuple[int, ...]], ...]:

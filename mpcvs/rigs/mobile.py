@@ -65,7 +65,21 @@ _SMALL = 1e-4
 
 
 def sinc(a: Any) -> Any:
-    r""":math:`\sin a / a`, smooth through 0 (series below :math:`|a| = 10^{-4}`), NumPy or CasADi."""
+    r"""The cardinal sine :math:`\sin a / a`, smooth through 0.
+
+    Below :math:`|a| = 10^{-4}` the series :math:`1 - a^2/6 + a^4/120`, exact to double precision
+    (module docstring).
+
+    Parameters
+    ----------
+    a : float or numpy.ndarray or casadi.SX or casadi.MX
+        The argument.
+
+    Returns
+    -------
+    float or numpy.ndarray or casadi.SX or casadi.MX
+        :math:`\operatorname{sinc}(a)`, elementwise.
+    """
     ops = ops_for(a)
     small = ops.fabs(a) < _SMALL
     safe = ops.where(small, 1.0, a)
@@ -137,8 +151,29 @@ class MobileBasePan(Rig):
 
     @classmethod
     def placed(cls, x0: Any, cMo: Any, **parameters: Any) -> "MobileBasePan":
-        """The rig whose target is where the camera sees it at ``cMo`` in the state ``x0``:
-        :math:`{}^wM_o = {}^wM_c(x_0)\\,{}^cM_o`."""
+        """The rig whose target is where the camera sees it at ``cMo`` in the state ``x0``.
+
+        :math:`{}^wM_o = {}^wM_c(x_0)\\,{}^cM_o`.
+
+        Parameters
+        ----------
+        x0 : array_like
+            The initial state :math:`(x_b, y_b, \\theta, \\varphi)`.
+        cMo : array_like
+            The target's pose in the camera frame in ``x0`` (4x4).
+        **parameters
+            The other constructor arguments (all but ``wMo``).
+
+        Returns
+        -------
+        MobileBasePan
+            The placed rig.
+
+        Raises
+        ------
+        ConfigurationError
+            When ``x0`` is not 4 finite numbers or ``cMo`` not a pose.
+        """
         probe = cls(np.eye(4), **parameters)
         x0 = np.asarray(x0, dtype=float).reshape(-1)
         if not probe.is_state(x0):
@@ -166,12 +201,34 @@ class MobileBasePan(Rig):
                            x[3] + u[2] * dt])
 
     def base_pose(self, x: Any) -> Any:
-        """:math:`{}^wM_b`."""
+        """The base's pose in the world, :math:`{}^wM_b` (:math:`R_z(\\theta)`, :math:`(x_b, y_b, 0)`).
+
+        Parameters
+        ----------
+        x : array_like or casadi.SX or casadi.MX
+            The state.
+
+        Returns
+        -------
+        numpy.ndarray or casadi.SX or casadi.MX
+            The 4x4 pose.
+        """
         ops = ops_for(x)
         return homogeneous(_rot_z(x[2]), ops.vector([x[0], x[1], 0.0]))
 
     def head_pose(self, pan: Any) -> Any:
-        """:math:`{}^bM_p(\\varphi) = T(p)\\,R_z(\\varphi)`."""
+        """The pan head's pose in the base frame, :math:`{}^bM_p(\\varphi) = T(p)\\,R_z(\\varphi)`.
+
+        Parameters
+        ----------
+        pan : float or casadi.SX or casadi.MX
+            The pan angle :math:`\\varphi` (rad).
+
+        Returns
+        -------
+        numpy.ndarray or casadi.SX or casadi.MX
+            The 4x4 pose.
+        """
         return homogeneous(_rot_z(pan), constant(self.pan_axis, pan))
 
     def camera_pose(self, x: Any) -> Any:
@@ -188,7 +245,20 @@ class MobileBasePan(Rig):
         return ops.hcat([c_b[:, 0:1], c_b[:, 5:6], c_p[:, 5:6]])
 
     def point_motion(self, x: Any, x0: Any) -> Any:
-        """:math:`{}^{c(x)}M_{c(x_0)}`: the camera's motion among static points."""
+        """The camera's motion among static points, :math:`{}^{c(x)}M_{c(x_0)}`.
+
+        Parameters
+        ----------
+        x : array_like or casadi.SX or casadi.MX
+            The state the points are moved to.
+        x0 : array_like or casadi.SX or casadi.MX
+            The state the points were measured in.
+
+        Returns
+        -------
+        numpy.ndarray or casadi.SX or casadi.MX
+            The 4x4 motion.
+        """
         return pose_inverse(self.camera_pose(x)) @ self.camera_pose(x0)
 
     def control_groups(self) -> tuple[tuple[str, str, tuple[int, ...]], ...]:
