@@ -93,7 +93,17 @@ def _sweep_command(args: argparse.Namespace) -> int:
 
 
 def add_campaign_commands(commands: Any, positive_seconds: Any, positive_rate: Any) -> None:
-    """Add ``compare`` and ``sweep`` to the ``mpcvs`` sub-command parser."""
+    """Add ``compare`` and ``sweep`` to the ``mpcvs`` sub-command parser.
+
+    Parameters
+    ----------
+    commands : argparse._SubParsersAction
+        The sub-command parser of ``mpcvs``.
+    positive_seconds : callable
+        The argument type of a duration (s, > 0).
+    positive_rate : callable
+        The argument type of a rate (1/s, > 0).
+    """
     cmp = commands.add_parser("compare", help="run controllers x scenarios and write one metrics table (md, csv)")
     cmp.add_argument("scenario", metavar="SCENARIO", nargs="+", help="scenario files or names")
     cmp.add_argument("--controller", "-c", metavar="SPEC", action="append",

@@ -18,7 +18,13 @@ REPOSITORY_PROBLEMS = Path(__file__).resolve().parents[1] / "problems"
 
 
 def scenario_folders() -> list[Path]:
-    """The folders searched for scenario names: ``./problems`` first, then the repository's."""
+    """The folders searched for scenario names: ``./problems`` first, then the repository's.
+
+    Returns
+    -------
+    list of Path
+        The existing folders, each once.
+    """
     folders: list[Path] = []
     for folder in (Path.cwd() / "problems", REPOSITORY_PROBLEMS):
         if folder.is_dir() and all(folder.resolve() != f.resolve() for f in folders):
@@ -36,6 +42,11 @@ def find_scenario(spec: str, folders: Sequence[Path] | None = None) -> Path:
         :func:`~mpcvs.sim.scenario.load_scenario` reports a missing one) or a scenario name.
     folders : sequence of Path, optional
         Where to look for ``<name>.toml``, in order (default :func:`scenario_folders`).
+
+    Returns
+    -------
+    Path
+        The scenario file.
 
     Raises
     ------

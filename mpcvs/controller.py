@@ -58,7 +58,24 @@ NEEDS = ("depth", "pose", "points", "wMc", "previous_control", "joints")
 
 
 def require(condition: bool, name: str, value: Any, reason: str) -> None:
-    """Raise :class:`~mpcvs.errors.ConfigurationError` naming ``name`` unless ``condition``."""
+    """Raise :class:`~mpcvs.errors.ConfigurationError` naming ``name`` unless ``condition``.
+
+    Parameters
+    ----------
+    condition : bool
+        What must hold.
+    name : str
+        The field's name.
+    value : object
+        The field's value, shown in the message.
+    reason : str
+        What the value must be.
+
+    Raises
+    ------
+    ConfigurationError
+        ``"{name} = {value!r}: {reason}"`` when ``condition`` is false.
+    """
     if not condition:
         raise ConfigurationError(f"{name} = {value!r}: {reason}")
 
@@ -130,21 +147,54 @@ class ServoTask:
 
     @property
     def n_points(self) -> int:
+        """The number of target points N."""
         return int(self.desired_pixels.shape[0])
 
     @classmethod
     def from_goal(cls, camera: PinholeCamera, target_points: Any, *, dt: float, desired_pose: Any = None,
                   desired_pixels: Any = None, desired_depths: Any = None, control: ControlSpace | None = None,
                   constraints: Constraints | None = None, features: Any = None, rig: Any = None) -> "ServoTask":
-        """The task of servoing the camera to a goal, from what a user knows: the camera model, the
-        target model and the goal -- the desired pose ``cdMo``, or the desired image
-        (``desired_pixels`` (N, 2) with the points' ``desired_depths`` (N,), the ``cdMo`` they give
-        then fitted by :func:`~mpcvs.geometry.rigid_transform`). No initial pose: the servo starts
+        """The task of servoing the camera to a goal, from what a user knows.
+
+        The camera model, the target model and the goal: the desired pose ``cdMo``, or the desired
+        image (``desired_pixels`` with the points' ``desired_depths``, the ``cdMo`` they give then
+        fitted by :func:`~mpcvs.geometry.rigid_transform`). No initial pose: the servo starts
         wherever the first measurement finds the camera.
 
-        ``rig`` defaults to the free camera (:class:`mpcvs.rigs.FreeCamera`); ``control`` defaults to
-        the camera twist bounded by ``constraints`` (it must be given with a rig commanded by its own
-        control); ``features`` (a task, feature sets or names) to the image points.
+        Parameters
+        ----------
+        camera : PinholeCamera
+            The controller's camera model.
+        target_points : array_like
+            The target model (N, 3), target frame, N >= 3.
+        dt : float
+            The control period (s, > 0).
+        desired_pose : array_like, optional
+            The goal ``cdMo`` (4x4); give it or the desired pixels and depths, not both.
+        desired_pixels : array_like, optional
+            The points in the desired image (N, 2), pixels.
+        desired_depths : array_like, optional
+            The points' depths at the goal (N,), m.
+        control : ControlSpace, optional
+            The plant's control; defaults to the camera twist bounded by ``constraints`` (it must be
+            given with a rig commanded by its own control).
+        constraints : Constraints, optional
+            The limits (none by default).
+        features : Task or sequence, optional
+            A task, feature sets or names; the image points by default.
+        rig : Rig, optional
+            What carries the camera; the free camera (:class:`mpcvs.rigs.FreeCamera`) by default.
+
+        Returns
+        -------
+        ServoTask
+            The task, its desired pixels those the goal projects to.
+
+        Raises
+        ------
+        ConfigurationError
+            Naming the field when an argument is malformed, the desired image is not a rigid view of
+            the target, or a point is behind the camera or outside the image at the goal.
         """
         from .features.task import Task, as_task
         from .geometry import rigid_transform, transform_points
@@ -290,47 +340,128 @@ class Controller(ABC):
 
     @abstractmethod
     def reset(self, task: ServoTask) -> None:
-        """Prepare for a run of ``task`` (build and compile what the steps need)."""
+        """Prepare for a run of ``task`` (build and compile what the steps need).
+
+        Parameters
+        ----------
+        task : ServoTask
+            What the controller knows about the task.
+        """
 
     @abstractmethod
     def step(self, observation: Observation) -> Command:
-        """Compute the control to apply during the next control period."""
+        """Compute the control to apply during the next control period.
+
+        Parameters
+        ----------
+        observation : Observation
+            The measurement and the estimates the controller declared (:meth:`needs`).
+
+        Returns
+        -------
+        Command
+            A finite control and the step's status.
+        """
 
     def serves(self, rig: Any) -> str:
-        """Why this controller cannot serve ``rig`` (``""`` when it can). By default a controller
-        commands the camera twist, so it serves the rigs whose control is the twist; the
-        proportional laws map their twist through :math:`J(x)^+` (:mod:`mpcvs.laws.joint_space`)
-        and the predictive controllers predict with the rig (:mod:`mpcvs.mpc.models`)."""
+        """Why this controller cannot serve ``rig``.
+
+        By default a controller commands the camera twist, so it serves the rigs whose control is
+        the twist; the proportional laws map their twist through :math:`J(x)^+`
+        (:mod:`mpcvs.laws.joint_space`) and the predictive controllers predict with the rig
+        (:mod:`mpcvs.mpc.models`).
+
+        Parameters
+        ----------
+        rig : Rig
+            What carries the camera.
+
+        Returns
+        -------
+        str
+            The reason; ``""`` when it can.
+        """
         if rig.twist_control:
             return ""
         return (f"it commands the camera twist, and the {rig.kind} rig is commanded by its own control "
                 "(no mapping through J(x)^+ for this law)")
 
     def check_rig(self, task: ServoTask) -> None:
-        """Raise :class:`~mpcvs.errors.ConfigurationError` naming the controller and the rig when
-        :meth:`serves` gives a reason: the one place a controller refuses a rig."""
+        """Refuse the task's rig when :meth:`serves` gives a reason: the one place a controller does.
+
+        Parameters
+        ----------
+        task : ServoTask
+            The task, whose ``rig`` is checked.
+
+        Raises
+        ------
+        ConfigurationError
+            Naming the controller and the rig.
+        """
         reason = self.serves(task.rig)
         if reason:
             raise ConfigurationError(f"controller {self.name!r} cannot serve the {task.rig.kind} rig: {reason}")
 
     def task_features(self, task: ServoTask) -> Any:
-        """The feature task this controller servoes on ``task``: its own :attr:`features`, else
-        the scenario's."""
+        """The feature task this controller servoes on ``task``.
+
+        Parameters
+        ----------
+        task : ServoTask
+            The task.
+
+        Returns
+        -------
+        Task
+            Its own :attr:`features`, else the scenario's.
+        """
         return self.features or task.features
 
     def needs(self, task: ServoTask) -> frozenset[str]:
-        """What this controller reads on ``task`` besides the measurement (:data:`NEEDS`), so the
-        servo computes only those; the others are NaN in the observation. Exact: a controller
-        reading more than it declares gets NaN (tests/test_servo.py checks every registered one)."""
+        """What this controller reads on ``task`` besides the measurement, so the servo computes only those.
+
+        The others are NaN in the observation. Exact: a controller reading more than it declares
+        gets NaN (tests/test_servo.py checks every registered one).
+
+        Parameters
+        ----------
+        task : ServoTask
+            The task.
+
+        Returns
+        -------
+        frozenset of str
+            Names among :data:`NEEDS`.
+        """
         return frozenset({"depth", "pose", "points"})
 
     def fallback(self, observation: Observation, reason: str) -> Command | None:
-        """The command to apply instead of the last step's, which came too late (it overran the
-        servo's deadline), with status :attr:`Status.DEADLINE`; None: the controller has none of its
-        own, and :class:`mpcvs.Servo` stops (zero control). The predictive controllers follow their
-        previous plan (:mod:`mpcvs.mpc.base`)."""
+        """The command to apply instead of the last step's, which overran the servo's deadline.
+
+        The predictive controllers follow their previous plan (:mod:`mpcvs.mpc.base`).
+
+        Parameters
+        ----------
+        observation : Observation
+            The observation of the late step.
+        reason : str
+            Why the fallback is needed (for the command's message).
+
+        Returns
+        -------
+        Command or None
+            A command with status :attr:`Status.DEADLINE`; None: the controller has none of its
+            own, and :class:`mpcvs.Servo` stops (zero control).
+        """
         return None
 
     def settings(self) -> dict[str, Any]:
-        """The controller's settings, for the run metadata (JSON-serializable)."""
+        """The controller's settings, for the run metadata.
+
+        Returns
+        -------
+        dict
+            JSON-serializable settings.
+        """
         return {}

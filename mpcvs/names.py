@@ -22,7 +22,17 @@ __all__ = ["Entry", "Registry", "import_object", "is_import_name"]
 
 @dataclass(frozen=True)
 class Entry:
-    """A registered object: how to build it and a one-line description."""
+    """A registered object: how to build it and a one-line description.
+
+    Attributes
+    ----------
+    name : str
+        The name it is registered as.
+    builder : callable
+        A class or a factory.
+    description : str
+        One line, for listings.
+    """
 
     name: str
     builder: Callable[..., Any]
@@ -30,13 +40,42 @@ class Entry:
 
 
 def is_import_name(name: str) -> bool:
-    """True for ``"package.module:Name"`` (a module part, a colon, an attribute part)."""
+    """Whether ``name`` is written ``"package.module:Name"``.
+
+    Parameters
+    ----------
+    name : str
+        The name.
+
+    Returns
+    -------
+    bool
+        True when it has a module part, a colon and an attribute part.
+    """
     module, sep, attribute = name.partition(":")
     return bool(sep and module.strip() and attribute.strip())
 
 
 def import_object(spec: str, field: str) -> Any:
-    """The object named by ``"package.module:Name"``; errors name ``field`` and the spec."""
+    """The object named by ``"package.module:Name"``.
+
+    Parameters
+    ----------
+    spec : str
+        ``"package.module:Name"``.
+    field : str
+        The field the name was given in, for the messages.
+
+    Returns
+    -------
+    object
+        The module's attribute.
+
+    Raises
+    ------
+    ConfigurationError
+        Naming ``field`` and the spec when the module cannot be imported or has no such attribute.
+    """
     module_name, _, attribute = spec.partition(":")
     try:
         module = importlib.import_module(module_name)
@@ -68,7 +107,17 @@ class Registry(MutableMapping[str, Entry]):
         self._entries: dict[str, Entry] = {}
 
     def register(self, name: str, builder: Callable[..., Any], description: str) -> None:
-        """Make ``builder`` available as ``name``."""
+        """Make ``builder`` available as ``name``.
+
+        Parameters
+        ----------
+        name : str
+            The name.
+        builder : callable
+            A class or a factory.
+        description : str
+            One line, for listings.
+        """
         self._entries[name] = Entry(name, builder, description)
 
     def __getitem__(self, name: str) -> Entry:
@@ -87,8 +136,27 @@ class Registry(MutableMapping[str, Entry]):
         return len(self._entries)
 
     def builder(self, name: str, field: str, spec: str | None = None) -> Callable[..., Any]:
-        """The builder of the registered ``name`` or the user's ``"package.module:Name"``;
-        ``spec`` (default ``name``) is the value the error messages quote."""
+        """The builder of the registered ``name`` or the user's ``"package.module:Name"``.
+
+        Parameters
+        ----------
+        name : str
+            A registered name or ``"package.module:Name"``.
+        field : str
+            The field the name was given in, for the messages.
+        spec : str, optional
+            The value the error messages quote (``name`` by default).
+
+        Returns
+        -------
+        callable
+            The builder.
+
+        Raises
+        ------
+        ConfigurationError
+            When the name is unknown or the imported object is not callable.
+        """
         spec = name if spec is None else spec
         if isinstance(name, str) and name in self._entries:
             return self._entries[name].builder
@@ -102,8 +170,32 @@ class Registry(MutableMapping[str, Entry]):
 
     def build(self, name: str, field: str, args: tuple[Any, ...] = (), kwargs: dict[str, Any] | None = None,
               spec: str | None = None) -> Any:
-        """``builder(*args, **kwargs)`` checked to be a ``base``; a builder's failure (the user's,
-        say) is a :class:`~mpcvs.errors.ConfigurationError` naming the field and the spec."""
+        """Build ``name``: ``builder(*args, **kwargs)``, checked to be a ``base``.
+
+        Parameters
+        ----------
+        name : str
+            A registered name or ``"package.module:Name"``.
+        field : str
+            The field the name was given in, for the messages.
+        args : tuple, optional
+            Positional arguments of the builder.
+        kwargs : dict, optional
+            Keyword arguments of the builder.
+        spec : str, optional
+            The value the error messages quote (``name`` by default).
+
+        Returns
+        -------
+        object
+            The built instance of ``base``.
+
+        Raises
+        ------
+        ConfigurationError
+            Naming the field and the spec when the name is unknown, the builder fails (the user's,
+            say) or what it builds is not a ``base``.
+        """
         spec = name if spec is None else spec
         builder = self.builder(name, field, spec)
         try:
@@ -117,8 +209,27 @@ class Registry(MutableMapping[str, Entry]):
         return made
 
     def resolve_class(self, name: str, field: str) -> type:
-        """The class registered as ``name`` or named ``"package.module:Name"``, checked to be a
-        subclass of ``base`` (for kinds built by a class method, as rigs are by ``placed``)."""
+        """The class registered as ``name`` or named ``"package.module:Name"``.
+
+        For kinds built by a class method, as rigs are by ``placed``.
+
+        Parameters
+        ----------
+        name : str
+            A registered name or ``"package.module:Name"``.
+        field : str
+            The field the name was given in, for the messages.
+
+        Returns
+        -------
+        type
+            The class, a subclass of ``base``.
+
+        Raises
+        ------
+        ConfigurationError
+            When the name is unknown or not a subclass of ``base``.
+        """
         cls = self.builder(name, field)
         if not (isinstance(cls, type) and issubclass(cls, self.base)):
             raise ConfigurationError(f"{field} = {name!r}: not a mpcvs {self.base.__name__} subclass")

@@ -42,7 +42,17 @@ CONTROLLERS: Registry = Registry("controller", Controller)
 
 
 def register(name: str, factory: Callable[..., Controller], description: str) -> None:
-    """Make ``factory(**kwargs)`` available as ``name`` (the factory must accept ``name=``)."""
+    """Make ``factory(**kwargs)`` available as the controller ``name``.
+
+    Parameters
+    ----------
+    name : str
+        The name specs use.
+    factory : callable
+        Builds the controller from keywords; it must accept ``name=``.
+    description : str
+        One line, for listings.
+    """
     CONTROLLERS.register(name, factory, description)
 
 
@@ -66,8 +76,24 @@ def _value(text: str) -> Any:
 
 
 def parse_spec(spec: str) -> tuple[str, dict[str, Any]]:
-    """``"name:key=value,..."`` (or ``"module:Name:key=value,..."``) -> ``(name, {key: value})``;
-    a repeated key is an error."""
+    """Split a controller spec into its name and its keyword arguments.
+
+    Parameters
+    ----------
+    spec : str
+        ``"name:key=value,..."`` or ``"module:Name:key=value,..."`` (module docstring).
+
+    Returns
+    -------
+    tuple
+        ``(name, {key: value})``, the values read as the module docstring says.
+
+    Raises
+    ------
+    ConfigurationError
+        Naming the spec when it is not a string, has no name, an item is not ``key=value`` or a key
+        is repeated.
+    """
     if not isinstance(spec, str):
         raise ConfigurationError(f"controller = {spec!r}: must be a string")
     name, _, rest = spec.partition(":")
@@ -92,7 +118,23 @@ def parse_spec(spec: str) -> tuple[str, dict[str, Any]]:
 
 
 def make_controller(spec: str) -> Controller:
-    """Build a controller from a spec (module docstring); errors name the spec and the problem."""
+    """Build a controller from a spec (module docstring).
+
+    Parameters
+    ----------
+    spec : str
+        A registered name or ``"package.module:Name"``, optionally with keywords.
+
+    Returns
+    -------
+    Controller
+        The controller, wrapped for latency compensation when the spec asks.
+
+    Raises
+    ------
+    ConfigurationError
+        Naming the spec and the problem.
+    """
     name, kwargs = parse_spec(spec)
     latency = kwargs.pop("latency_compensation", None)  # any controller (mpcvs.mpc.latency)
     controller = CONTROLLERS.build(name, "controller", spec=spec,
@@ -113,13 +155,35 @@ COMPARISON_GAIN = 0.5
 
 def make_comparison(specs: Sequence[str], gain: float = COMPARISON_GAIN, *, field: str | None = None,
                     source: str | None = None) -> tuple[list[Controller], list[str]]:
-    """Controllers for a comparison: each spec built with ``gain=gain`` unless the spec sets a gain
-    itself or the controller has no ``gain`` (its rate is then its own, e.g. ``k_v``/``k_omega``).
+    """Controllers for a comparison, each built with ``gain=gain`` unless it sets its own rate.
 
-    Returns the controllers (named as their specs) and the specs that kept their own rate, which a
-    comparison must say. Specs read from a scenario file give its ``field`` (``"controllers"``) and
-    ``source``: a spec that cannot be built is then a :class:`~mpcvs.errors.ScenarioError` naming
-    that field and the spec (the scenario loader checks only the field's shape).
+    A spec keeps its own rate when it sets a gain itself or the controller has no ``gain`` (its
+    rate is then its own, e.g. ``k_v``/``k_omega``).
+
+    Parameters
+    ----------
+    specs : sequence of str
+        Controller specs.
+    gain : float, optional
+        The common rate (1/s, > 0).
+    field : str, optional
+        For specs read from a scenario file, its field (``"controllers"``).
+    source : str, optional
+        The scenario file.
+
+    Returns
+    -------
+    tuple
+        ``(controllers, own_rate)``: the controllers (named as their specs) and the specs that kept
+        their own rate, which a comparison must say.
+
+    Raises
+    ------
+    ConfigurationError
+        When a spec cannot be built and no ``field`` is given.
+    ScenarioError
+        Naming ``field`` and the spec when one is given (the scenario loader checks only the
+        field's shape).
     """
     check_number("gain", gain, positive=True)
     controllers, own_rate = [], []

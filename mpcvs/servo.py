@@ -70,10 +70,12 @@ class ServoStep:
 
     @property
     def control(self) -> np.ndarray:
+        """The command's control (``command.control``), in the rig's control space."""
         return self.command.control
 
     @property
     def status(self) -> str:
+        """The command's status (``command.status``), one of :class:`~mpcvs.controller.Status`."""
         return self.command.status
 
 
@@ -130,7 +132,23 @@ class Servo:
         self._last_control = np.zeros(self.task.control.dimension)
 
     def step(self, measurement: Measurement) -> ServoStep:
-        """One frame: the command for the next period from this measurement (module docstring)."""
+        """One frame: the command for the next period from this measurement (module docstring).
+
+        Parameters
+        ----------
+        measurement : Measurement
+            The task's points in this frame, with their time.
+
+        Returns
+        -------
+        ServoStep
+            The command, the observation the controller was given and the step's timings.
+
+        Raises
+        ------
+        ConfigurationError
+            When ``measurement`` is not a :class:`Measurement` of the task's points.
+        """
         started = time.perf_counter()
         task, needs = self.task, self.needs
         if not isinstance(measurement, Measurement) or measurement.pixels.shape[0] != task.n_points:
