@@ -50,7 +50,18 @@ def _missed(run: Run) -> np.ndarray:
 
 
 def image_outcome(run: Run) -> str:
-    """``"success"``, ``"detector_failed"`` or the run's outcome (module docstring)."""
+    """The outcome of a run from images (module docstring).
+
+    Parameters
+    ----------
+    run : Run
+        A finished run.
+
+    Returns
+    -------
+    str
+        ``"success"``, ``"detector_failed"`` or the run's own outcome.
+    """
     if run_row(run)["success"]:
         return "success"
     missed = _missed(run)
@@ -61,7 +72,21 @@ def image_outcome(run: Run) -> str:
 
 
 def oscillation(run: Run, floor: float = 1.0) -> tuple[int, float]:
-    """``(sign changes, rebound in px)`` of the run's pixel error (module docstring)."""
+    """The oscillation of the run's pixel error (module docstring).
+
+    Parameters
+    ----------
+    run : Run
+        A finished run.
+    floor : float, optional
+        Samples at most this far from the goal (px) count no sign change.
+
+    Returns
+    -------
+    tuple
+        ``(sign_changes, rebound_px)``: the most sign changes of one pixel-error coordinate, and
+        the largest rise of the pixel error above its smallest value so far (px).
+    """
     n = len(run)
     e = (run.pixels[:n] - np.asarray(run.meta["desired_pixels"])).reshape(n, -1)
     most = 0
@@ -73,18 +98,52 @@ def oscillation(run: Run, floor: float = 1.0) -> tuple[int, float]:
 
 
 def delayed_loop_bounds(d: int) -> tuple[float, float]:
-    r"""``(overshoot, stability)``: the :math:`\lambda\Delta t` beyond which the loop with ``d``
-    periods of delay has complex dominant poles, :math:`d^d/(d+1)^{d+1}` (1 for d = 0: the
-    undelayed loop overshoots only past :math:`\lambda\Delta t = 1`), and beyond which it is
-    unstable, :math:`2\sin(\pi/(2(2d+1)))`."""
+    r"""The gains at which the delayed loop :math:`e_{k+1} = e_k - \lambda\Delta t\,e_{k-d}` overshoots and goes unstable.
+
+    Parameters
+    ----------
+    d : int
+        The delay (control periods, >= 0).
+
+    Returns
+    -------
+    tuple of float
+        ``(overshoot, stability)``: the :math:`\lambda\Delta t` beyond which the loop has complex
+        dominant poles, :math:`d^d/(d+1)^{d+1}` (1 for d = 0: the undelayed loop overshoots only
+        past :math:`\lambda\Delta t = 1`), and beyond which it is unstable,
+        :math:`2\sin(\pi/(2(2d+1)))`.
+    """
     return (d ** d / (d + 1) ** (d + 1) if d else 1.0), 2.0 * np.sin(np.pi / (2 * (2 * d + 1)))
 
 
 def random_tag_poses(camera: PinholeCamera, side: float, n: int, seed: int, *, depth: tuple[float, float] = (0.5, 0.9),
                      tilt_deg: float = 15.0, turn_deg: float = 60.0, margin_px: float = 30.0) -> list[np.ndarray]:
-    """``n`` initial poses ``cMo`` of a square tag of ``side`` (m), drawn from ``seed``: depth
-    uniform in ``depth``, offsets up to a fifth of the depth, tilts up to ``tilt_deg``, turns about
-    the optical axis up to ``turn_deg``, kept when every corner is ``margin_px`` inside the image."""
+    """Random initial poses ``cMo`` of a square tag, each with every corner inside the image.
+
+    Parameters
+    ----------
+    camera : PinholeCamera
+        The camera.
+    side : float
+        The tag's side (m).
+    n : int
+        How many poses.
+    seed : int
+        The random seed.
+    depth : tuple of float, optional
+        The range of the uniform depth (m); offsets go up to a fifth of the depth.
+    tilt_deg : float, optional
+        The largest tilt (degrees).
+    turn_deg : float, optional
+        The largest turn about the optical axis (degrees).
+    margin_px : float, optional
+        How far inside the image every corner must be (px).
+
+    Returns
+    -------
+    list of numpy.ndarray
+        ``n`` poses (4x4).
+    """
     rng = np.random.default_rng(seed)
     a = side / 2
     corners = np.array([[-a, -a, 0], [a, -a, 0], [a, a, 0], [-a, a, 0]])
@@ -100,10 +159,28 @@ def random_tag_poses(camera: PinholeCamera, side: float, n: int, seed: int, *, d
 
 def success_campaign(scenario: Scenario, poses: Sequence[np.ndarray], specs: Sequence[str],
                      sensors: dict[str, Any], *, progress: Callable[[str], None] | None = None) -> Any:
-    """One row per (pose, sensor, controller): the scenario from each initial pose with each
-    sensor (:class:`~mpcvs.world.image_sensor.SensorSettings` by name), each controller spec;
-    columns ``pose``, ``sensor``, ``controller``, ``outcome`` (:func:`image_outcome`),
-    ``converged_at`` (s, NaN unless a success), ``final_error_px``. A pandas DataFrame."""
+    """The success campaign from images: the scenario from each initial pose, sensor and controller.
+
+    Parameters
+    ----------
+    scenario : Scenario
+        The scenario.
+    poses : sequence of numpy.ndarray
+        Initial poses ``cMo`` (4x4), e.g. :func:`random_tag_poses`.
+    specs : sequence of str
+        Controller specs.
+    sensors : dict
+        Sensors by name (:class:`~mpcvs.world.image_sensor.SensorSettings`).
+    progress : callable, optional
+        Called with a line per run.
+
+    Returns
+    -------
+    pandas.DataFrame
+        One row per (pose, sensor, controller); columns ``pose``, ``sensor``, ``controller``,
+        ``outcome`` (:func:`image_outcome`), ``converged_at`` (s, NaN unless a success),
+        ``final_error_px``.
+    """
     import pandas as pd
 
     rows = []
@@ -122,9 +199,25 @@ def success_campaign(scenario: Scenario, poses: Sequence[np.ndarray], specs: Seq
 
 
 def latency_sweep(scenario: Scenario, specs: Sequence[str], frames: Sequence[int], frame_rate: float = 30.0) -> Any:
-    """One row per (latency in frames, controller) on the scenario's sensor with that latency at
-    ``frame_rate``: ``outcome``, ``sign_changes``, ``rebound_px`` (:func:`oscillation`). A pandas
-    DataFrame."""
+    """The scenario on its sensor with each latency, for each controller.
+
+    Parameters
+    ----------
+    scenario : Scenario
+        The scenario.
+    specs : sequence of str
+        Controller specs.
+    frames : sequence of int
+        Latencies (frames).
+    frame_rate : float, optional
+        The camera's frame rate (Hz).
+
+    Returns
+    -------
+    pandas.DataFrame
+        One row per (latency in frames, controller): ``outcome``, ``sign_changes``,
+        ``rebound_px`` (:func:`oscillation`).
+    """
     import pandas as pd
 
     rows = []

@@ -62,7 +62,18 @@ class EstimatorSetup:
     truth: Truth | None = None
 
     def needs_homography(self) -> HomographyEstimator:
-        """The homography estimator, or an error saying that the estimator needs one."""
+        """The homography estimator, or an error saying that the estimator needs one.
+
+        Returns
+        -------
+        HomographyEstimator
+            The set-up's homography estimator.
+
+        Raises
+        ------
+        ConfigurationError
+            When there is none.
+        """
         if self.homography is None:
             raise ConfigurationError("needs the homography estimator")
         return self.homography
