@@ -42,16 +42,39 @@ __all__ = ["Plant", "stop_at_limits", "rig_step_function", "rig_view_function"]
 
 
 def rig_step_function(rig: Rig) -> ca.Function:
-    """``step(x, u, dt) -> next``: the rig's exact step as one CasADi Function."""
+    """The rig's exact step as one CasADi Function, ``step(x, u, dt) -> next``.
+
+    Parameters
+    ----------
+    rig : Rig
+        The rig (:meth:`~mpcvs.rigs.base.Rig.step`).
+
+    Returns
+    -------
+    casadi.Function
+        Inputs ``x``, ``u``, ``dt``; output ``next``.
+    """
     x, dt = ca.SX.sym("x", rig.state_dimension), ca.SX.sym("dt")
     u = ca.SX.sym("u", rig.control_space(Constraints(), 1.0).dimension)
     return ca.Function("rig_step", [x, u, dt], [rig.step(x, u, dt)], ["x", "u", "dt"], ["next"])
 
 
 def rig_view_function(rig: Rig) -> ca.Function:
-    """``view(x) -> (wMc, J, wMo)``: where the camera is and its Jacobian at the state, one CasADi
-    Function (what the plant reads after each move); ``wMo`` is an output only when it moves with
-    the state (eye-to-hand), so that a rig's fixed target placement is not compiled into it."""
+    """Where the camera is and its Jacobian at the state, one CasADi Function ``view(x) -> (wMc, J, wMo)``.
+
+    What the plant reads after each move; ``wMo`` is an output only when it moves with the state
+    (eye-to-hand), so that a rig's fixed target placement is not compiled into it.
+
+    Parameters
+    ----------
+    rig : Rig
+        The rig.
+
+    Returns
+    -------
+    casadi.Function
+        Input ``x``; outputs ``wMc`` (4x4), ``J`` (6 x n) and, for a moving target, ``wMo``.
+    """
     x = ca.SX.sym("x", rig.state_dimension)
     outputs, names = [rig.camera_pose(x), ca.SX(rig.camera_jacobian(x))], ["wMc", "J"]
     wMo = rig.target_pose(x)
@@ -62,9 +85,30 @@ def rig_view_function(rig: Rig) -> ca.Function:
 
 def stop_at_limits(joints: JointRange | None, x: np.ndarray, moved: np.ndarray, control: np.ndarray,
                    dt: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """``(state, applied control, contact)``: the joints of ``joints`` whose motion from ``x``
-    would cross a position limit stopped at it, and the control they actually had (module
-    docstring); ``contact`` flags them, per state component."""
+    """Stop at its limit each joint whose motion from ``x`` would cross it (module docstring, step 4).
+
+    :math:`x^+_i = \\mathrm{clip}(x^+_i, x_i^{min}, x_i^{max})`, and the control the joint actually
+    had, :math:`(x^+_i - x_i)/\\Delta t`.
+
+    Parameters
+    ----------
+    joints : JointRange or None
+        The rig's limited joints (None: nothing to stop).
+    x : numpy.ndarray
+        The state before the move.
+    moved : numpy.ndarray
+        The state after the move, before the stop.
+    control : numpy.ndarray
+        The control held over the move.
+    dt : float
+        The period (s).
+
+    Returns
+    -------
+    tuple of numpy.ndarray
+        ``(state, applied control, contact)``; ``contact`` flags the stopped joints, per state
+        component.
+    """
     contact = np.zeros(x.size, dtype=bool)
     if joints is None:
         return moved, control, contact
@@ -87,6 +131,7 @@ class Plant:
     Parameters
     ----------
     rig : Rig
+        What carries the camera.
     x0 : (n,) array
         The initial state (within the joint limits).
     control : ControlSpace
@@ -127,24 +172,63 @@ class Plant:
         return self.rig.n_joints
 
     def joints(self) -> np.ndarray | None:
-        """The joint readings now (None for a rig without joints)."""
+        """The joint readings now.
+
+        Returns
+        -------
+        numpy.ndarray or None
+            The state (None for a rig without joints).
+        """
         return self.x if self.rig.n_joints else None
 
     def camera_pose(self) -> np.ndarray:
-        """``wMc`` (4x4) now."""
+        """The camera's pose now.
+
+        Returns
+        -------
+        numpy.ndarray
+            ``wMc`` (4x4).
+        """
         return self._wMc
 
     def target_pose(self) -> np.ndarray:
-        """``wMo`` (4x4) now."""
+        """The target's pose now.
+
+        Returns
+        -------
+        numpy.ndarray
+            ``wMo`` (4x4).
+        """
         return self._wMo
 
     def camera_jacobian(self) -> np.ndarray:
-        r""":math:`J(x)` (6 x n) now."""
+        r"""The camera Jacobian :math:`J(x)` now.
+
+        Returns
+        -------
+        numpy.ndarray
+            The (6, n) Jacobian, :math:`\xi = J(x)u`.
+        """
         return self._jacobian
 
     def apply(self, command: np.ndarray, previous: np.ndarray, dt: float) -> tuple[np.ndarray, np.ndarray, bool]:
-        """Saturate like a drive, move, stop the joints at their limits; returns
-        ``(applied control, camera twist, clipped)``."""
+        """Saturate like a drive, move, stop the joints at their limits (module docstring).
+
+        Parameters
+        ----------
+        command : numpy.ndarray
+            The controller's control.
+        previous : numpy.ndarray
+            The control applied over the previous period (for the rate limits).
+        dt : float
+            The period (s).
+
+        Returns
+        -------
+        tuple
+            ``(applied control, camera twist, clipped)``: ``clipped`` is True when a bound, a rate
+            limit or a joint's braking acted.
+        """
         space = self.control
         applied, self._velocity_clipped = scale_into_box(command, space.bound) if space.has_bound else (command, False)
         self._acceleration_clipped = False
@@ -219,16 +303,37 @@ class Plant:
         return self._step(x, control, dt)
 
     def recorded_fields(self) -> dict[str, tuple[tuple[int, ...], type]]:
-        """The fields the plant records beyond the run's own (name -> per-step shape, dtype)."""
+        """The fields the plant records beyond the run's own.
+
+        Returns
+        -------
+        dict
+            Name -> ``(per-step shape, dtype)``; empty for this plant.
+        """
         return {}
 
     def settings(self) -> dict[str, object]:
-        """The plant's settings for the run's metadata (empty: the plant the scenario implies)."""
+        """The plant's settings for the run's metadata.
+
+        Returns
+        -------
+        dict
+            Empty: the plant the scenario implies.
+        """
         return {}
 
     def record(self, arrays: dict[str, np.ndarray], k: int) -> None:
-        """Write this step's rate, limit contacts and clips into row ``k`` of the run's arrays
-        (a rig with joints; the joints themselves are recorded with the observation)."""
+        """Write this step's rate, limit contacts and clips into row ``k`` of the run's arrays.
+
+        For a rig with joints; the joints themselves are recorded with the observation.
+
+        Parameters
+        ----------
+        arrays : dict of str to numpy.ndarray
+            The run's arrays, with the fields of :attr:`RECORDED`.
+        k : int
+            The step's row.
+        """
         arrays["joint_velocity"][k] = self._rate
         arrays["joint_limit_contact"][k] = self._contact
         arrays["velocity_clipped"][k] = self._velocity_clipped

@@ -66,6 +66,11 @@ def sensor_function(n: int) -> ca.Function:
 class CameraSensor:
     """The true camera looking at the target, with pixel noise (module docstring).
 
+    After :meth:`observe`: ``cMo`` (4x4), ``points`` (N, 3), ``pixels`` (N, 2), ``depths`` (N,),
+    ``error`` (2N,), ``pixel_error``, ``border`` (N,), ``min_border``, ``min_depth``, ``max_depth``,
+    ``finite`` (the truth), ``visible`` (N,) and ``measured`` (N, 2, NaN where not visible). They
+    are overwritten by the next call.
+
     Parameters
     ----------
     camera : PinholeCamera
@@ -80,11 +85,6 @@ class CameraSensor:
         Depths are clipped here for the projection, so that the true pixels stay finite.
     rng : numpy Generator
         The pixel-noise stream.
-
-    After :meth:`observe`: ``cMo`` (4x4), ``points`` (N, 3), ``pixels`` (N, 2), ``depths`` (N,),
-    ``error`` (2N,), ``pixel_error``, ``border`` (N,), ``min_border``, ``min_depth``, ``max_depth``,
-    ``finite`` (the truth), ``visible`` (N,) and ``measured`` (N, 2, NaN where not visible). They
-    are overwritten by the next call.
     """
 
     def __init__(self, camera: PinholeCamera, target_points: np.ndarray, desired_pixels: np.ndarray,
@@ -114,7 +114,15 @@ class CameraSensor:
         self._all_visible = np.ones(n, dtype=bool)
 
     def observe(self, wMc: np.ndarray, wMo: np.ndarray) -> None:
-        """Look at the target from the camera pose ``wMc`` (draws this step's pixel noise)."""
+        """Look at the target from the camera pose ``wMc`` (draws this step's pixel noise).
+
+        Parameters
+        ----------
+        wMc : numpy.ndarray
+            The camera's pose in the world (4x4).
+        wMo : numpy.ndarray
+            The target's pose in the world (4x4).
+        """
         self._wMc[:] = wMc
         self._wMo[:] = wMo
         if self.pixel_std > 0:  # one (N, 2) draw per step, scaled in place
@@ -135,12 +143,41 @@ def build_sensor(sensor: SensorSettings, camera: PinholeCamera, target_points: n
                  desired_pixels: np.ndarray, pixel_std: float, camera_plane: float, dt: float,
                  streams: dict[str, np.random.Generator], plant: Any = None,
                  physics: Any = None) -> CameraSensor | MeasuredSensor:
-    """The sensor of a run: the :class:`CameraSensor` itself for the ideal sensor on the control
-    clock, else a :class:`~mpcvs.world.image_sensor.MeasuredSensor` around it (the truth), with an
+    """The sensor of a run.
+
+    The :class:`CameraSensor` itself for the ideal sensor on the control clock, else a
+    :class:`~mpcvs.world.image_sensor.MeasuredSensor` around it (the truth), with an
     :class:`~mpcvs.world.image_sensor.ImageSource` for rendered frames (the image noise is then the
-    renderer's, not ``pixel_std``); ``renderer = "mujoco"`` renders the scene of ``plant``
-    (:mod:`mpcvs.world.mujoco_sensor`; ``physics``, the scenario's MuJoCo settings, names the MJCF
-    that follows a kinematic plant)."""
+    renderer's, not ``pixel_std``).
+
+    Parameters
+    ----------
+    sensor : SensorSettings
+        The scenario's ``[sensor]`` table.
+    camera : PinholeCamera
+        The true camera.
+    target_points : numpy.ndarray
+        The target model (N, 3), target frame.
+    desired_pixels : numpy.ndarray
+        The goal image (N, 2).
+    pixel_std : float
+        Standard deviation (px) of the pixel noise of a sensor that renders no frames.
+    camera_plane : float
+        Depths are clipped here for the projection.
+    dt : float
+        The control period (s).
+    streams : dict of str to numpy.random.Generator
+        The run's random streams (``pixel``, ``timing`` and the image source's).
+    plant : Plant, optional
+        The plant whose scene ``renderer = "mujoco"`` renders (:mod:`mpcvs.world.mujoco_sensor`).
+    physics : MujocoSettings, optional
+        The scenario's MuJoCo settings: the MJCF that follows a kinematic plant.
+
+    Returns
+    -------
+    CameraSensor or MeasuredSensor
+        The sensor.
+    """
     image = sensor.kind == "image"
     truth = CameraSensor(camera, target_points, desired_pixels, 0.0 if image else pixel_std, camera_plane,
                          streams["pixel"])

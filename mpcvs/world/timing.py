@@ -65,10 +65,28 @@ class CameraTiming:
         return self.frame_rate is None and self.latency_frames == 0 and self.jitter == 0 and self.drop_rate == 0
 
     def period(self, dt: float) -> float:
-        """The frame period T (s)."""
+        """The frame period :math:`T = 1/f`.
+
+        Parameters
+        ----------
+        dt : float
+            The control period (s), the frame period when ``frame_rate`` is None.
+
+        Returns
+        -------
+        float
+            T (s).
+        """
         return dt if self.frame_rate is None else 1.0 / self.frame_rate
 
     def settings(self) -> dict[str, Any]:
+        """The timing's description for the run metadata.
+
+        Returns
+        -------
+        dict
+            The four fields (JSON types).
+        """
         return {"frame_rate": self.frame_rate, "latency_frames": self.latency_frames, "jitter": self.jitter,
                 "drop_rate": self.drop_rate}
 
@@ -79,6 +97,7 @@ class FrameClock:
     Parameters
     ----------
     timing : CameraTiming
+        The camera's timing.
     dt : float
         The control period (s).
     rng : numpy Generator
@@ -96,14 +115,35 @@ class FrameClock:
         self.dropped = 0
 
     def due(self, t: float) -> bool:
-        """True when the camera captures a frame at tick ``t`` (then call :meth:`push`)."""
+        """Whether the camera captures a frame at tick ``t`` (then call :meth:`push`).
+
+        Parameters
+        ----------
+        t : float
+            The tick's time (s).
+
+        Returns
+        -------
+        bool
+            True at the first tick at or after the next frame time.
+        """
         if t + TIME_EPS < self._next_frame:
             return False
         self._next_frame += self.period * max(1, math.floor((t + TIME_EPS - self._next_frame) / self.period) + 1)
         return True
 
     def push(self, t: float, payload: Any) -> None:
-        """The measurement of the frame captured at ``t``: scheduled, or dropped."""
+        """The measurement of the frame captured at ``t``: scheduled, or dropped.
+
+        It arrives :math:`d\\,T` plus the jitter later (module docstring).
+
+        Parameters
+        ----------
+        t : float
+            The capture time (s).
+        payload : object
+            The measurement.
+        """
         self.frames += 1
         timing = self.timing
         if timing.drop_rate > 0 and self.rng.random() < timing.drop_rate:
@@ -115,7 +155,18 @@ class FrameClock:
         heapq.heappush(self._queue, (t + delay, t, self.frames, payload))
 
     def deliver(self, t: float) -> tuple[float, Any] | None:
-        """``(capture time, payload)`` of the latest measurement arrived by tick ``t``, or None."""
+        """The latest measurement arrived by tick ``t``.
+
+        Parameters
+        ----------
+        t : float
+            The tick's time (s).
+
+        Returns
+        -------
+        tuple or None
+            ``(capture time, payload)``, or None before the first arrives.
+        """
         while self._queue and self._queue[0][0] <= t + TIME_EPS:
             _, capture, _, payload = heapq.heappop(self._queue)
             if self._latest is None or capture > self._latest[0]:  # jitter may reorder arrivals

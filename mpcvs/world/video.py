@@ -21,7 +21,23 @@ FOURCC = {".avi": "MJPG", ".mp4": "mp4v"}
 
 
 class FrameVideo:
-    """A video file of grey-level frames; ``with FrameVideo(path, fps, (w, h)) as v: v.write(frame)``."""
+    """A video file of grey-level frames; ``with FrameVideo(path, fps, (w, h)) as v: v.write(frame)``.
+
+    Parameters
+    ----------
+    path : str or Path
+        The video file; its suffix (one of :data:`FOURCC`) chooses the codec.
+    fps : float
+        Frames per second (> 0).
+    size : tuple of int
+        ``(width, height)`` of the frames (px).
+
+    Raises
+    ------
+    ConfigurationError
+        When the suffix is not one of :data:`FOURCC`, ``fps`` is not positive or OpenCV cannot write
+        the file.
+    """
 
     def __init__(self, path: str | Path, fps: float, size: tuple[int, int]):
         self.path = Path(path)
@@ -40,7 +56,18 @@ class FrameVideo:
         self.frames = 0
 
     def write(self, frame: np.ndarray) -> None:
-        """Append one (H, W) uint8 frame."""
+        """Append one frame.
+
+        Parameters
+        ----------
+        frame : numpy.ndarray
+            An (H, W) uint8 image of the video's size.
+
+        Raises
+        ------
+        ConfigurationError
+            When its shape or dtype differs.
+        """
         if frame.shape[::-1] != self.size or frame.dtype != np.uint8:
             raise ConfigurationError(f"frame of shape {frame.shape} and dtype {frame.dtype}: the video is "
                                      f"{self.size[0]} x {self.size[1]} uint8")
@@ -48,7 +75,13 @@ class FrameVideo:
         self.frames += 1
 
     def close(self, keep: bool = True) -> None:
-        """Finish the file and rename it over ``path`` (or remove it, ``keep=False``)."""
+        """Finish the file and rename it over ``path`` (or remove it).
+
+        Parameters
+        ----------
+        keep : bool, optional
+            False: remove the temporary file instead (a failed recording).
+        """
         if self._writer is None:
             return
         self._writer.release()
