@@ -110,10 +110,36 @@ class MujocoSettings:
 
     def plant(self, rig: ArmRig, q0: Any, dt: float, camera: PinholeCamera,
               target_points: np.ndarray) -> "MujocoPlant":
-        """The plant of ``rig`` at joints ``q0``, control period ``dt``."""
+        """The plant of ``rig`` at joints ``q0``, control period ``dt``.
+
+        Parameters
+        ----------
+        rig : ArmRig
+            The arm, its mounting and the target.
+        q0 : array_like
+            The initial joints.
+        dt : float
+            The control period (s), a multiple of :attr:`timestep`.
+        camera : PinholeCamera
+            The camera whose intrinsics the MJCF camera gets.
+        target_points : numpy.ndarray
+            The target points (N, 3), target frame.
+
+        Returns
+        -------
+        MujocoPlant
+            The plant, with these settings.
+        """
         return MujocoPlant(rig, q0, dt, camera, target_points, self)
 
     def as_dict(self) -> dict[str, Any]:
+        """The settings for the run metadata.
+
+        Returns
+        -------
+        dict
+            JSON types: the MJCF and its names, the timestep, the gains, gravity and compensation.
+        """
         arm = self.arm
         return {"plant": "mujoco", "mjcf": str(arm.path), "joints": list(arm.joints), "flange": arm.flange,
                 "camera": arm.camera, "target": arm.target, "texture": arm.texture, "timestep": self.timestep,
@@ -136,7 +162,8 @@ class MujocoPlant(Plant):
         The camera whose intrinsics the MJCF camera gets (and :meth:`frame`'s image size).
     target_points : (N, 3) array
         The target points in the target frame (the texture of an added target).
-    settings : MujocoSettings
+    settings : MujocoSettings, optional
+        The MJCF, the physics step and the servo gains (the defaults of :class:`MujocoSettings`).
     """
 
     #: The fields the plant adds to a run, each (n,) per step.
@@ -243,8 +270,17 @@ class MujocoPlant(Plant):
         return {name: ((self.rig.dof,), float) for name in self.PHYSICS_FIELDS}
 
     def record(self, arrays: dict[str, np.ndarray], k: int) -> None:
-        """The kinematic plant's fields (the reference's velocity, contacts and clips) and the
-        physics of the period (module docstring) into row ``k``."""
+        """Write the kinematic plant's fields and the physics of the period into row ``k``.
+
+        The reference's velocity, contacts and clips, and the physics fields (module docstring).
+
+        Parameters
+        ----------
+        arrays : dict of str to numpy.ndarray
+            The run's arrays.
+        k : int
+            The step's row.
+        """
         super().record(arrays, k)
         for name, value in self._period.items():
             arrays[name][k] = value
@@ -253,8 +289,15 @@ class MujocoPlant(Plant):
         return {**self.physics.as_dict(), "substeps": self.substeps}
 
     def place(self, q: np.ndarray) -> None:
-        """Put the arm at rest at joints ``q`` (the reference too) with the bodies and the camera
-        there, without a physics step: a pose to render (a kinematic plant's joints)."""
+        """Put the arm at rest at joints ``q`` (the reference too), without a physics step.
+
+        The bodies and the camera are computed there: a pose to render (a kinematic plant's joints).
+
+        Parameters
+        ----------
+        q : numpy.ndarray
+            The joints.
+        """
         data = self.data
         data.qpos[self._qpos] = q
         data.qvel[self._dof] = 0.0
@@ -263,8 +306,13 @@ class MujocoPlant(Plant):
         self.mujoco.mj_camlight(self.model, data)
 
     def frame(self) -> np.ndarray:
-        """The camera's image now (H, W, 3, uint8 RGB), rendered by MuJoCo's offscreen renderer at
-        the camera's size (:class:`~mpcvs.world.mujoco_render.MujocoCamera`)."""
+        """The camera's image now, rendered by MuJoCo's offscreen renderer at the camera's size.
+
+        Returns
+        -------
+        numpy.ndarray
+            The (H, W, 3) uint8 RGB frame (:class:`~mpcvs.world.mujoco_render.MujocoCamera`).
+        """
         if self._renderer is None:
             from .mujoco_render import MujocoCamera
 

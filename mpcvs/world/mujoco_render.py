@@ -23,9 +23,21 @@ __all__ = ["MujocoCamera"]
 
 
 class MujocoCamera:
-    """Offscreen renderer of camera ``camera`` (id) of ``model`` at ``width`` x ``height`` pixels
-    (within the model's offscreen buffer, ``visual/global/offwidth, offheight``), with ``samples``
-    multisamples per pixel (set in ``model.vis.quality.offsamples``, which the renderer reads)."""
+    """Offscreen renderer of one camera of a MuJoCo model.
+
+    Parameters
+    ----------
+    model : mujoco.MjModel
+        The compiled model.
+    camera : int
+        The camera's id.
+    width : int
+        The image width (px), within the model's offscreen buffer (``visual/global/offwidth``).
+    height : int
+        The image height (px), within ``visual/global/offheight``.
+    samples : int, optional
+        Multisamples per pixel (set in ``model.vis.quality.offsamples``, which the renderer reads).
+    """
 
     def __init__(self, model: Any, camera: int, width: int, height: int, samples: int = 0):
         self.mujoco = mujoco = import_mujoco()
@@ -39,7 +51,18 @@ class MujocoCamera:
             flags[getattr(mujoco.mjtRndFlag, flag)] = False
 
     def render(self, data: Any) -> np.ndarray:
-        """The frame (H, W, 3, uint8 RGB) of the state in ``data`` (its kinematics computed)."""
+        """The frame of the state in ``data``.
+
+        Parameters
+        ----------
+        data : mujoco.MjData
+            The state, its kinematics computed.
+
+        Returns
+        -------
+        numpy.ndarray
+            The (H, W, 3) uint8 RGB frame.
+        """
         self.renderer.update_scene(data, self.camera)  # keeps the flags set in __init__
         return self.renderer.render()
 

@@ -64,10 +64,18 @@ _CELL_PIXELS = 32
 
 
 def import_mujoco() -> ModuleType:
-    """The ``mujoco`` module, after setting ``MUJOCO_GL=egl`` when the variable is unset and no
-    display exists (``DISPLAY``, ``WAYLAND_DISPLAY``): headless rendering through EGL (Mesa's
-    software renderer on a machine without a GPU). MuJoCo reads the variable when it is first
-    imported: a program that imports ``mujoco`` itself before mpcvs must set it first."""
+    """Import MuJoCo, set up for headless rendering when no display exists.
+
+    Sets ``MUJOCO_GL=egl`` when the variable is unset and no display exists (``DISPLAY``,
+    ``WAYLAND_DISPLAY``): headless rendering through EGL (Mesa's software renderer on a machine
+    without a GPU). MuJoCo reads the variable when it is first imported: a program that imports
+    ``mujoco`` itself before mpcvs must set it first.
+
+    Returns
+    -------
+    module
+        The ``mujoco`` module.
+    """
     if "MUJOCO_GL" not in os.environ and not os.environ.get("DISPLAY") and not os.environ.get("WAYLAND_DISPLAY"):
         os.environ["MUJOCO_GL"] = "egl"
     try:
@@ -124,8 +132,20 @@ class MjcfArm:
 
 
 def camera_pose_from_mujoco(position: np.ndarray, rotation: np.ndarray) -> np.ndarray:
-    """``wMc`` (4x4, mpcvs's camera axes) of a MuJoCo camera at ``position`` with the world
-    rotation ``rotation`` (3x3 or MuJoCo's flat 9): :math:`{}^wR_c = {}^wR_{mj}F`."""
+    """The pose ``wMc`` in mpcvs's camera axes of a MuJoCo camera, :math:`{}^wR_c = {}^wR_{mj}F`.
+
+    Parameters
+    ----------
+    position : numpy.ndarray
+        The MuJoCo camera's position in the world (3,).
+    rotation : numpy.ndarray
+        Its world rotation, 3x3 or MuJoCo's flat 9.
+
+    Returns
+    -------
+    numpy.ndarray
+        ``wMc`` (4x4).
+    """
     pose = np.eye(4)
     pose[:3, :3] = np.asarray(rotation, dtype=float).reshape(3, 3) @ CAMERA_FLIP
     pose[:3, 3] = position
@@ -133,13 +153,34 @@ def camera_pose_from_mujoco(position: np.ndarray, rotation: np.ndarray) -> np.nd
 
 
 def mujoco_camera_rotation(rotation: np.ndarray) -> np.ndarray:
-    """The MuJoCo camera rotation of mpcvs's camera rotation ``rotation``: :math:`R F`."""
+    """The MuJoCo camera rotation of mpcvs's camera rotation, :math:`R F`.
+
+    Parameters
+    ----------
+    rotation : numpy.ndarray
+        The rotation :math:`R` of an mpcvs camera (3x3).
+
+    Returns
+    -------
+    numpy.ndarray
+        :math:`R F` (3x3).
+    """
     return np.asarray(rotation, dtype=float) @ CAMERA_FLIP
 
 
 def mujoco_intrinsics(camera: PinholeCamera) -> dict[str, list[float]]:
-    """The MuJoCo camera attributes (``resolution``, ``sensor_size``, ``focal_pixel``,
-    ``principal_pixel``) rendering ``camera``'s pinhole (module docstring)."""
+    """The MuJoCo camera attributes rendering ``camera``'s pinhole (module docstring).
+
+    Parameters
+    ----------
+    camera : PinholeCamera
+        The camera.
+
+    Returns
+    -------
+    dict of str to list of float
+        ``resolution``, ``sensor_size``, ``focal_pixel`` and ``principal_pixel``.
+    """
     if camera.skew != 0:
         raise ConfigurationError(f"camera skew = {camera.skew!r}: MuJoCo's cameras have no skew")
     w, h = camera.width, camera.height
@@ -159,15 +200,29 @@ def _is_tag_square(points: np.ndarray) -> bool:
 
 
 def target_texture(points: np.ndarray, kind: str) -> tuple[np.ndarray, tuple[float, float]]:
-    """``(image, (half_width, half_height))``: an RGB texture (H, W, 3, uint8; column j at x =
-    (j + 1/2) s - w and row i at y = (i + 1/2) s - h on the plane, s the texel size, w and h the half
-    sizes) covering ``[-w, w] x [-h, h]`` of the target plane z = 0 -- the planar renderer's
-    textures (:mod:`mpcvs.world.render`, one definition of their layout): an AprilTag 36h11 id 0
-    whose outer corners are the target's square corners in the order of
-    :func:`~mpcvs.sim.scenario.square_target` (``"apriltag"``, a white margin of one cell around
-    it: the detector's top-left corner is the target point (-a, -a)), or black dots centred on the
-    target points, the first larger (``"dots"``, the image sensor's default radius,
-    :func:`~mpcvs.world.image_sensor.target_texture`: the dot tracker tells the dots apart by it)."""
+    """An RGB texture covering ``[-w, w] x [-h, h]`` of the target plane z = 0.
+
+    Column j at x = (j + 1/2) s - w and row i at y = (i + 1/2) s - h on the plane, s the texel size,
+    w and h the half sizes: the planar renderer's textures (:mod:`mpcvs.world.render`, one
+    definition of their layout).
+
+    Parameters
+    ----------
+    points : numpy.ndarray
+        The target points (N, 3), target frame, in the plane z = 0.
+    kind : {"apriltag", "dots"}
+        An AprilTag 36h11 id 0 whose outer corners are the target's square corners in the order of
+        :func:`~mpcvs.sim.scenario.square_target` (a white margin of one cell around it: the
+        detector's top-left corner is the target point (-a, -a)), or black dots centred on the
+        target points, the first larger (the image sensor's default radius,
+        :func:`~mpcvs.world.image_sensor.target_texture`: the dot tracker tells the dots apart by
+        it).
+
+    Returns
+    -------
+    tuple
+        ``(image, (half_width, half_height))``: the (H, W, 3) uint8 texture and its half sizes (m).
+    """
     points = np.asarray(points, dtype=float)
     if kind == "apriltag":
         if not _is_tag_square(points):
@@ -215,7 +270,21 @@ def add_joint_servos(spec: Any, joints: tuple[str, ...], ranges: np.ndarray, kp:
     any :math:`k_v`); the stiffness is explicit, stable while :math:`h\sqrt{k_p / I} < 2` (the
     semi-implicit Euler oscillator), :math:`I \ge` the armature: for the Panda's wrist (armature
     0.1 kg m^2) at :math:`h` = 1 ms that is :math:`k_p < 4\cdot 10^5` N m/rad, eighty times the
-    stiff setting's 5000."""
+    stiff setting's 5000.
+
+    Parameters
+    ----------
+    spec : mujoco.MjSpec
+        The scene being built (changed in place).
+    joints : tuple of str
+        The joints' names.
+    ranges : numpy.ndarray
+        The joints' ranges (n, 2), the reference's ``actrange``.
+    kp : numpy.ndarray
+        The position gains (n,), N m/rad.
+    kv : numpy.ndarray
+        The velocity gains (n,), N m s/rad.
+    """
     mujoco = import_mujoco()
     for actuator in list(spec.actuators):
         if actuator.target in joints:
@@ -311,8 +380,20 @@ def _add_target(mujoco: ModuleType, spec: Any, rig: ArmRig, arm: MjcfArm, points
 
 
 def check_joint_count(arm: MjcfArm, rig: ArmRig) -> None:
-    """A ConfigurationError naming ``robot.mujoco.joints`` unless the MJCF names one joint per
-    joint of the rig's arm."""
+    """Check that the MJCF names one joint per joint of the rig's arm.
+
+    Parameters
+    ----------
+    arm : MjcfArm
+        The MJCF and its names.
+    rig : ArmRig
+        The rig.
+
+    Raises
+    ------
+    ConfigurationError
+        Naming ``robot.mujoco.joints`` when the counts differ.
+    """
     if len(arm.joints) != rig.dof:
         raise ConfigurationError(f"robot.mujoco.joints = {list(arm.joints)!r}: {rig.arm.name} has {rig.dof} joints")
 
@@ -320,12 +401,35 @@ def check_joint_count(arm: MjcfArm, rig: ArmRig) -> None:
 def build_scene(rig: ArmRig, camera: PinholeCamera, target_points: np.ndarray, arm: MjcfArm,
                 kp: np.ndarray, kv: np.ndarray, timestep: float, gravity: bool,
                 compensation: bool) -> Scene:
-    """Compile the scene (module docstring): the arm of ``arm``, its joint servos
-    (:func:`add_joint_servos` with gains ``kp``, ``kv``), the camera (``arm.camera`` or one added
-    at ``rig.camera_mount`` with ``camera``'s intrinsics), the target (``arm.target`` or a textured
-    plane at ``rig.target_mount``), the physics ``timestep`` (s), gravity on or off, and gravity
-    compensation (MuJoCo's ``gravcomp`` on every body, routed through the actuators so that the
-    torque limits bound it too)."""
+    """Compile the scene (module docstring).
+
+    Parameters
+    ----------
+    rig : ArmRig
+        The rig: its camera and target mounts.
+    camera : PinholeCamera
+        The intrinsics of a camera mpcvs adds at ``rig.camera_mount``.
+    target_points : numpy.ndarray
+        The target points (N, 3), for the texture of a target mpcvs adds at ``rig.target_mount``.
+    arm : MjcfArm
+        The MJCF arm and its names (``arm.camera``, ``arm.target``: used as they are when given).
+    kp : numpy.ndarray
+        The joint servos' position gains (:func:`add_joint_servos`).
+    kv : numpy.ndarray
+        The joint servos' velocity gains.
+    timestep : float
+        The physics step (s).
+    gravity : bool
+        Gravity on.
+    compensation : bool
+        Gravity compensation: MuJoCo's ``gravcomp`` on every body, routed through the actuators so
+        that the torque limits bound it too.
+
+    Returns
+    -------
+    Scene
+        The compiled model and its indices.
+    """
     mujoco = import_mujoco()
     check_number("robot.mujoco.timestep", timestep, positive=True)
     try:
