@@ -117,7 +117,13 @@ def _wrong_arrays(arrays: dict[str, np.ndarray]) -> list[str]:
 
 
 def file_mode() -> int:
-    """The permissions a new file gets here: ``0o666`` less the process's umask."""
+    """The permissions a new file gets here.
+
+    Returns
+    -------
+    int
+        ``0o666`` less the process's umask.
+    """
     mask = os.umask(0o022)  # reading the umask means setting it; put it back at once
     os.umask(mask)
     return 0o666 & ~mask
@@ -148,7 +154,20 @@ def _temporary(path: Path, write: Any, mode: str = "wb") -> str:
 
 
 def write_atomic(path: Path, write: Any, mode: str = "wb") -> None:
-    """Write a file through ``write(file_object)`` into a temporary file, then rename it."""
+    """Write a file through ``write(file_object)`` into a temporary file, then rename it.
+
+    The temporary file is synced to disk and gets the umask's permissions; it is removed on any
+    exception, so ``path`` holds the old content or the new, never a part.
+
+    Parameters
+    ----------
+    path : Path
+        The file (its folder is created).
+    write : callable
+        Called with the open file object.
+    mode : str, optional
+        The mode the temporary file is opened with (``"wb"`` or ``"w"``).
+    """
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     tmp = _temporary(path, write, mode)
@@ -235,6 +254,13 @@ class Run:
     meta : dict
         Scenario, controller and settings, outcome, camera and goal, and ``step_messages``
         (step index -> what the controller said about a non-ok step), all JSON-serializable.
+
+    Parameters
+    ----------
+    arrays : dict of str to numpy.ndarray
+        The fields, one row per step, all of the same length (see :meth:`allocate`).
+    meta : dict
+        The metadata (Attributes).
     """
 
     time = _Column()
@@ -278,14 +304,33 @@ class Run:
     @classmethod
     def allocate(cls, capacity: int, n_points: int, meta: dict[str, Any], n_controls: int = 6,
                  n_joints: int = 0, extra: dict[str, tuple[tuple[int, ...], Any]] | None = None) -> "Run":
-        """A run of ``capacity`` empty rows (zeros, NaN ``cond``) for ``n_points`` features and
-        ``n_controls`` control components (and, for an arm, ``n_joints`` joints: the fields
-        ``joints``, ``joint_velocity``, ``joint_limit_contact``, ``velocity_clipped``,
-        ``acceleration_clipped`` and ``stability``), plus the ``extra`` fields a plant records
-        (name -> per-step shape, dtype; :meth:`~mpcvs.world.plant.Plant.recorded_fields`).
+        """A run of ``capacity`` empty rows (zeros, NaN ``cond``).
 
         Start small and call :meth:`ensure` before writing each row; :meth:`truncate` keeps the
         rows written.
+
+        Parameters
+        ----------
+        capacity : int
+            Rows to allocate (>= 0).
+        n_points : int
+            The number of features N (>= 1).
+        meta : dict
+            The metadata.
+        n_controls : int, optional
+            The control components n (>= 1).
+        n_joints : int, optional
+            For an arm, its joints: the fields ``joints``, ``joint_velocity``,
+            ``joint_limit_contact``, ``velocity_clipped``, ``acceleration_clipped`` and
+            ``stability`` (0: none).
+        extra : dict, optional
+            The fields a plant records (name -> per-step shape, dtype;
+            :meth:`~mpcvs.world.plant.Plant.recorded_fields`).
+
+        Returns
+        -------
+        Run
+            The empty run.
         """
         capacity = check_integer("capacity", capacity, minimum=0)
         n_points = check_integer("n_points", n_points, minimum=1)
@@ -296,12 +341,16 @@ class Run:
         return cls(arrays, meta)
 
     def ensure(self, rows: int) -> None:
-        """Make room for at least ``rows`` rows, growing every array geometrically (at least
-        doubling, so writing K rows one by one costs O(K) copies in all).
+        """Make room for at least ``rows`` rows, growing every array geometrically.
 
-        The new rows are empty (zeros, NaN ``cond``); the existing ones are kept. The
+        At least doubling, so writing K rows one by one costs O(K) copies in all. The new rows are empty (zeros, NaN ``cond``); the existing ones are kept. The
         :attr:`arrays` dict is updated in place, so a reference to it stays valid (the arrays it
         holds are new ones: fetch them from the dict after this call).
+
+        Parameters
+        ----------
+        rows : int
+            The rows needed (>= 0).
         """
         rows = check_integer("rows", rows, minimum=0)
         capacity = len(self)
@@ -319,7 +368,13 @@ class Run:
         return len(self)
 
     def truncate(self, steps: int) -> None:
-        """Keep the first ``steps`` rows (copies, so the spare capacity is released)."""
+        """Keep the first ``steps`` rows (copies, so the spare capacity is released).
+
+        Parameters
+        ----------
+        steps : int
+            The rows to keep (>= 0).
+        """
         steps = check_integer("steps", steps, minimum=0)
         self._arrays.update({k: v[:steps].copy() for k, v in self._arrays.items()})
 
@@ -332,6 +387,7 @@ class Run:
 
     @property
     def fields(self) -> tuple[str, ...]:
+        """The names of the run's fields."""
         return tuple(self._arrays)
 
     @property
@@ -341,14 +397,17 @@ class Run:
 
     @property
     def name(self) -> str:
+        """The controller's name (``meta["controller"]``; ``"run"`` when absent)."""
         return str(self.meta.get("controller", "run"))
 
     @property
     def outcome(self) -> str:
+        """The run's outcome (``meta["outcome"]``: ``converged``, ``left_image``, ``time_limit`` ...)."""
         return str(self.meta.get("outcome", ""))
 
     @property
     def converged(self) -> bool:
+        """Whether the outcome is ``converged``."""
         return self.outcome == "converged"
 
     @property
@@ -357,7 +416,15 @@ class Run:
         return self.wMc[:, :3, 3]
 
     def columns(self) -> dict[str, np.ndarray]:
-        """Flat per-step columns (scalars and twist components), for tables and DataFrames."""
+        """Flat per-step columns, for tables and DataFrames.
+
+        Returns
+        -------
+        dict of str to numpy.ndarray
+            ``time``, the twist components ``vx`` ... ``wz``, ``camera_x`` ... ``camera_z``,
+            ``pixel_error``, ``cond``, ``compute_time``, ``solve_time``, ``iterations``, ``status``,
+            ``fallback`` and ``min_depth``, each (K,).
+        """
         cols: dict[str, np.ndarray] = {"time": self.time}
         for i, label in enumerate(("vx", "vy", "vz", "wx", "wy", "wz")):
             cols[label] = self.twist[:, i]
@@ -369,7 +436,18 @@ class Run:
         return cols
 
     def to_pandas(self) -> Any:
-        """The per-step columns as a ``pandas.DataFrame`` (needs pandas)."""
+        """The per-step columns as a ``pandas.DataFrame`` (needs pandas).
+
+        Returns
+        -------
+        pandas.DataFrame
+            The columns of :meth:`columns`.
+
+        Raises
+        ------
+        MpcvsError
+            When pandas is not installed.
+        """
         try:
             import pandas as pd
         except ImportError as exc:  # pragma: no cover - depends on the environment
@@ -377,7 +455,17 @@ class Run:
         return pd.DataFrame(self.columns())
 
     def save(self, path: str | Path) -> tuple[Path, Path]:
-        """Write ``<path>.npz`` and ``<path>.json`` as one unit (module docstring); returns both.
+        """Write ``<path>.npz`` and ``<path>.json`` as one unit (module docstring).
+
+        Parameters
+        ----------
+        path : str or Path
+            The stem (a ``.npz`` or ``.json`` suffix is dropped).
+
+        Returns
+        -------
+        tuple of Path
+            ``(npz, json)``.
 
         Raises
         ------
@@ -423,7 +511,17 @@ class Run:
 
     @classmethod
     def load(cls, path: str | Path) -> "Run":
-        """Read a run written by :meth:`save` (give the stem or either file).
+        """Read a run written by :meth:`save`.
+
+        Parameters
+        ----------
+        path : str or Path
+            The stem or either file.
+
+        Returns
+        -------
+        Run
+            The run.
 
         Raises
         ------
@@ -482,6 +580,21 @@ def jsonable(value: Any) -> Any:
 
     JSON has no infinity or NaN: they are stored as the strings ``"inf"``, ``"-inf"`` and ``"nan"``,
     which ``float()`` reads back.
+
+    Parameters
+    ----------
+    value : object
+        Dicts, lists, tuples, arrays, numbers, strings and None, nested.
+
+    Returns
+    -------
+    object
+        The same structure in JSON types (dict keys as strings).
+
+    Raises
+    ------
+    TypeError
+        When ``value`` holds something else.
     """
     if isinstance(value, dict):
         return {str(k): jsonable(v) for k, v in value.items()}
