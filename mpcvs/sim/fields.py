@@ -14,7 +14,22 @@ __all__ = ["Table"]
 
 
 class Table:
-    """Reads one TOML table, checking names, types and ranges; reports the dotted field name."""
+    """Reads one TOML table, checking names, types and ranges; reports the dotted field name.
+
+    Parameters
+    ----------
+    data : dict
+        The table, as ``tomllib`` read it.
+    path : str
+        Its dotted name (``""`` for the root).
+    source : str or None
+        The file, for the messages.
+
+    Raises
+    ------
+    ScenarioError
+        When ``data`` is not a table.
+    """
 
     def __init__(self, data: Any, path: str, source: str | None):
         if not isinstance(data, dict):
@@ -26,12 +41,57 @@ class Table:
         return f"{self.path}.{key}" if self.path else key
 
     def fail(self, key: str, reason: str) -> None:
+        """Raise the error of a malformed field.
+
+        Parameters
+        ----------
+        key : str
+            The field's name in this table.
+        reason : str
+            What the value must be.
+
+        Raises
+        ------
+        ScenarioError
+            Naming the dotted field, its value and ``reason``.
+        """
         raise ScenarioError(self._name(key), self.data.get(key), reason, self.source)
 
     def has(self, key: str) -> bool:
+        """Whether the table gives ``key`` (without marking it read).
+
+        Parameters
+        ----------
+        key : str
+            The field's name in this table.
+
+        Returns
+        -------
+        bool
+            True when it is present.
+        """
         return key in self.data
 
     def raw(self, key: str, default: Any = ...) -> Any:
+        """The field's value as it is, marked read.
+
+        Parameters
+        ----------
+        key : str
+            The field's name in this table.
+        default : object, optional
+            The value when the field is missing; none (``...``): the field is required.
+
+        Returns
+        -------
+        object
+            The value, or ``default`` when it is missing.
+
+        Raises
+        ------
+        ScenarioError
+            When it is missing and required.
+        """
         self.used.add(key)
         if key not in self.data:
             if default is ...:
@@ -40,12 +100,55 @@ class Table:
         return self.data[key]
 
     def absent(self, key: str, default: Any) -> bool:
-        """Mark ``key`` as read; True when it is missing and has a default (raise if required)."""
+        """Mark ``key`` as read and say whether it is missing.
+
+        Parameters
+        ----------
+        key : str
+            The field's name in this table.
+        default : object
+            Its default; ``...``: the field is required.
+
+        Returns
+        -------
+        bool
+            True when it is missing and has a default.
+
+        Raises
+        ------
+        ScenarioError
+            When it is missing and required.
+        """
         self.raw(key, default)
         return key not in self.data
 
     def number(self, key: str, default: Any = ..., *, minimum: float | None = None,
                positive: bool = False, allow_inf: bool = False) -> Any:
+        """A number field, as a float.
+
+        Parameters
+        ----------
+        key : str
+            The field's name in this table.
+        default : object, optional
+            The value when the field is missing; none (``...``): the field is required.
+        minimum : float, optional
+            The smallest value allowed.
+        positive : bool, optional
+            Require a value > 0.
+        allow_inf : bool, optional
+            Allow ``inf`` (never NaN).
+
+        Returns
+        -------
+        float or object
+            The value, or ``default`` when it is missing.
+
+        Raises
+        ------
+        ScenarioError
+            Naming the dotted field when it is missing and required, or malformed.
+        """
         if self.absent(key, default):
             return default
         value = self.data[key]
@@ -60,6 +163,29 @@ class Table:
         return float(value)
 
     def integer(self, key: str, default: Any = ..., *, positive: bool = False, minimum: int | None = None) -> Any:
+        """An integer field (not a boolean).
+
+        Parameters
+        ----------
+        key : str
+            The field's name in this table.
+        default : object, optional
+            The value when the field is missing; none (``...``): the field is required.
+        positive : bool, optional
+            Require a value > 0.
+        minimum : int, optional
+            The smallest value allowed.
+
+        Returns
+        -------
+        int or object
+            The value, or ``default`` when it is missing.
+
+        Raises
+        ------
+        ScenarioError
+            Naming the dotted field when it is missing and required, or malformed.
+        """
         if self.absent(key, default):
             return default
         value = self.data[key]
@@ -72,6 +198,27 @@ class Table:
         return int(value)
 
     def string(self, key: str, default: Any = ..., choices: Sequence[str] | None = None) -> Any:
+        """A string field.
+
+        Parameters
+        ----------
+        key : str
+            The field's name in this table.
+        default : object, optional
+            The value when the field is missing; none (``...``): the field is required.
+        choices : sequence of str, optional
+            The values allowed.
+
+        Returns
+        -------
+        str or object
+            The value, or ``default`` when it is missing.
+
+        Raises
+        ------
+        ScenarioError
+            Naming the dotted field when it is missing and required, or malformed.
+        """
         if self.absent(key, default):
             return default
         value = self.data[key]
@@ -82,6 +229,25 @@ class Table:
         return value
 
     def boolean(self, key: str, default: Any = ...) -> Any:
+        """A ``true``/``false`` field.
+
+        Parameters
+        ----------
+        key : str
+            The field's name in this table.
+        default : object, optional
+            The value when the field is missing; none (``...``): the field is required.
+
+        Returns
+        -------
+        bool or object
+            The value, or ``default`` when it is missing.
+
+        Raises
+        ------
+        ScenarioError
+            Naming the dotted field when it is missing and required, or malformed.
+        """
         if self.absent(key, default):
             return default
         value = self.data[key]
@@ -91,6 +257,29 @@ class Table:
 
     def array(self, key: str, default: Any = ..., *, shape: tuple[int | None, ...],
               allow_inf: bool = False) -> Any:
+        """An array-of-numbers field of a given shape.
+
+        Parameters
+        ----------
+        key : str
+            The field's name in this table.
+        default : object, optional
+            The value when the field is missing; none (``...``): the field is required.
+        shape : tuple of int or None
+            The shape required; None: any size along that axis.
+        allow_inf : bool, optional
+            Allow ``inf`` (never NaN).
+
+        Returns
+        -------
+        numpy.ndarray or object
+            The float array, or ``default`` when it is missing.
+
+        Raises
+        ------
+        ScenarioError
+            Naming the dotted field when it is missing and required, or malformed.
+        """
         if self.absent(key, default):
             return default
         value = self.data[key]
@@ -105,7 +294,23 @@ class Table:
         return arr
 
     def bound(self, key: str) -> Any:
-        """A positive bound: one number or three (``inf`` allowed)."""
+        """A positive bound: one number or three (``inf`` allowed, the default).
+
+        Parameters
+        ----------
+        key : str
+            The field's name in this table.
+
+        Returns
+        -------
+        float or tuple of float
+            The bound, ``inf`` when it is missing.
+
+        Raises
+        ------
+        ScenarioError
+            Naming the dotted field when it is missing and required, or malformed.
+        """
         if isinstance(self.data.get(key), list):
             arr = self.array(key, shape=(3,), allow_inf=True)
             if (arr <= 0).any():
@@ -114,12 +319,38 @@ class Table:
         return self.number(key, math.inf, positive=True, allow_inf=True)
 
     def table(self, key: str, required: bool = False) -> "Table":
+        """A sub-table, read by a :class:`Table` of its own.
+
+        Parameters
+        ----------
+        key : str
+            The field's name in this table.
+        required : bool, optional
+            Require it; else a missing table reads as empty.
+
+        Returns
+        -------
+        Table
+            The sub-table, its dotted name ``path.key``.
+
+        Raises
+        ------
+        ScenarioError
+            Naming the dotted field when it is missing and required, or malformed.
+        """
         if key not in self.data and not required:
             self.used.add(key)
             return Table({}, self._name(key), self.source)
         return Table(self.raw(key), self._name(key), self.source)
 
     def done(self) -> None:
+        """Check that every field of the table was read.
+
+        Raises
+        ------
+        ScenarioError
+            Naming the first unknown field and the known ones.
+        """
         unknown = sorted(set(self.data) - self.used)
         if unknown:
             key = unknown[0]
