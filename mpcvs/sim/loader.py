@@ -309,7 +309,27 @@ def _read_rig(t: Table, cMo: np.ndarray) -> tuple[Rig, np.ndarray | None, np.nda
 
 
 def scenario_from_dict(data: dict[str, Any], name: str = "scenario", source: str | None = None) -> Scenario:
-    """Build and validate a :class:`Scenario` from the parsed TOML tables (see module docstring)."""
+    """Build and validate a :class:`Scenario` from the parsed TOML tables (see module docstring).
+
+    Parameters
+    ----------
+    data : dict
+        The tables, as ``tomllib`` reads a scenario file.
+    name : str, optional
+        The scenario's name when the tables give none.
+    source : str, optional
+        The file they came from, for the messages.
+
+    Returns
+    -------
+    Scenario
+        The validated scenario.
+
+    Raises
+    ------
+    ScenarioError
+        Naming the file, the dotted field and the value.
+    """
     root = Table(data, "", source)
     name = root.string("name", name)
     if not name.strip():
@@ -365,7 +385,24 @@ def scenario_from_dict(data: dict[str, Any], name: str = "scenario", source: str
 
 
 def load_scenario(path: str | Path) -> Scenario:
-    """Load and validate a scenario file (TOML); errors name the file, the field and the value."""
+    """Load and validate a scenario file (TOML).
+
+    Parameters
+    ----------
+    path : str or Path
+        The ``.toml`` file.
+
+    Returns
+    -------
+    Scenario
+        The validated scenario, named after the file unless it names itself.
+
+    Raises
+    ------
+    ScenarioError
+        Naming the file, the field and the value (a missing or unreadable file, invalid TOML, a
+        malformed field).
+    """
     path = Path(path)
     source = str(path)
     try:

@@ -55,8 +55,17 @@ STILL_PX = 1.0
 
 @dataclass(frozen=True)
 class Verdict:
-    """``outcome`` (``"stalled"`` or ``"unreachable"``) and its message; ``since`` the time (s)
-    from which the window that showed it starts."""
+    """Why a run must end before its time limit.
+
+    Attributes
+    ----------
+    outcome : str
+        ``"stalled"`` or ``"unreachable"``.
+    message : str
+        What the run's metadata says about it.
+    since : float
+        The time (s) from which the window that showed it starts.
+    """
 
     outcome: str
     message: str
@@ -66,10 +75,35 @@ class Verdict:
 def active_constraints(saturated: bool, contact: np.ndarray | None, joints: np.ndarray | None,
                        lower: np.ndarray | None, upper: np.ndarray | None, joint_margin: float,
                        min_border: float, margin_px: float, status: str = "ok") -> tuple[str, ...]:
-    """The names of the constraints active at a step: ``"drive clip"`` (the plant clipped the
-    command), ``"joint i at its limit"`` (1-based; contact, or within ``joint_margin`` + 1e-6 of a
-    position limit), ``"image margin"`` (a feature within ``margin_px`` + 1 px of the border) and
-    ``"<status> steps"`` for a step the controller did not report ``ok``."""
+    """The names of the constraints active at a step.
+
+    Parameters
+    ----------
+    saturated : bool
+        Whether the plant clipped the command.
+    contact : numpy.ndarray or None
+        Per joint, whether a position limit stopped it (None: no joints).
+    joints : numpy.ndarray or None
+        The joints now (None: no joints).
+    lower : numpy.ndarray or None
+        The joints' lower limits.
+    upper : numpy.ndarray or None
+        The joints' upper limits.
+    joint_margin : float
+        A joint within ``joint_margin`` + 1e-6 of a limit is at it.
+    min_border : float
+        The smallest distance of a feature to the image border (px).
+    margin_px : float
+        A feature within ``margin_px`` + 1 px of the border makes the image margin active.
+    status : str, optional
+        The controller's status of the step.
+
+    Returns
+    -------
+    tuple of str
+        ``"drive clip"``, ``"joint i at its limit"`` (1-based), ``"image margin"`` and
+        ``"<status> steps"`` for a step the controller did not report ``ok``, those that apply.
+    """
     names: list[str] = ["drive clip"] if saturated else []
     if status != "ok":
         names.append(f"{status} steps")
@@ -112,8 +146,24 @@ class ProgressMonitor:
         self.constraints: tuple[str, ...] = ()
 
     def update(self, t: float, error: float, active: Sequence[str], pixels: np.ndarray) -> Verdict | None:
-        """Record step ``t`` (its pixel error, active constraints and (N, 2) feature pixels); a
-        :class:`Verdict` when the run must end on it, else None."""
+        """Record the step at time ``t``.
+
+        Parameters
+        ----------
+        t : float
+            The step's time (s).
+        error : float
+            Its pixel error (px).
+        active : sequence of str
+            Its active constraints (:func:`active_constraints`).
+        pixels : numpy.ndarray
+            The (N, 2) feature pixels.
+
+        Returns
+        -------
+        Verdict or None
+            A :class:`Verdict` when the run must end on this step, else None.
+        """
         best = min(error, self._best[-1]) if self._best else error
         self._best.append(best)
         self._active.append(tuple(active))
@@ -145,7 +195,13 @@ class ProgressMonitor:
         return bool(np.nanmax(moved, initial=0.0) <= max(STILL_PX, self.fraction * best))
 
     def time_limit_message(self) -> str:
-        """What the time-limit message adds when the error had stopped decreasing under a constraint."""
+        """What the time-limit message adds when the error had stopped decreasing under a constraint.
+
+        Returns
+        -------
+        str
+            The addition (``""`` when the error had not stopped decreasing).
+        """
         if self.stalled_since is None:
             return ""
         return (f"; the error has not decreased by {100 * self.fraction:.3g} % since t = {self.stalled_since:.2f} s, "
@@ -159,6 +215,7 @@ class RunProgress:
     Parameters
     ----------
     scenario : Scenario
+        The scenario: its tolerance, image margin and joint margin.
     task : ServoTask
         For the rig (an arm's reach is checked) and the goal ``task.cdMo``.
     plant : Plant
@@ -194,8 +251,26 @@ class RunProgress:
         self.monitor = ProgressMonitor(sim.dt, sim.tolerance_px, reachable)
 
     def update(self, t: float, k: int, pixel_error: float, min_border: float, arrays: dict) -> Verdict | None:  # noqa: D417
-        """Feed step ``k``: the drive's clip and the limit contacts of the step before it, the joints
-        and the image border distance now."""
+        """Feed step ``k``: the drive's clip and the limit contacts of the step before it, the joints and the border now.
+
+        Parameters
+        ----------
+        t : float
+            The step's time (s).
+        k : int
+            The step's row.
+        pixel_error : float
+            Its pixel error (px).
+        min_border : float
+            The smallest distance of a feature to the image border now (px).
+        arrays : dict
+            The run's arrays (the rows up to ``k`` written).
+
+        Returns
+        -------
+        Verdict or None
+            A :class:`Verdict` when the run must end on this step, else None.
+        """
         if not self.enabled:
             return None
         saturated = bool(arrays["saturated"][k - 1]) if k > 0 else False
@@ -208,7 +283,17 @@ class RunProgress:
 
     @staticmethod
     def mark(arrays: dict, verdict: Verdict, k: int) -> None:
-        """Mark the ``ok`` steps of the verdict's window (up to step ``k``) with its outcome."""
+        """Mark the ``ok`` steps of the verdict's window (up to step ``k``) with its outcome.
+
+        Parameters
+        ----------
+        arrays : dict
+            The run's arrays (``time`` and ``status`` are read and written).
+        verdict : Verdict
+            The verdict.
+        k : int
+            The last row of the window.
+        """
         rows = slice(int(np.searchsorted(arrays["time"][:k], verdict.since - 1e-9)), k)
         status = arrays["status"][rows]
         status[status == "ok"] = verdict.outcome

@@ -23,8 +23,15 @@ __all__ = ["RecordedTruth", "recorded_measurements", "replay"]
 
 
 class RecordedTruth:
-    """The truth of a recorded run at one row (:class:`~mpcvs.measurement.Truth`): the true depths
-    and target pose of row :meth:`at`."""
+    """The truth of a recorded run at one row (:class:`~mpcvs.measurement.Truth`).
+
+    The true depths and target pose of the row set by :meth:`at`.
+
+    Parameters
+    ----------
+    run : Run
+        The recorded run.
+    """
 
     def __init__(self, run: Run):
         self.run = run
@@ -32,12 +39,29 @@ class RecordedTruth:
         self.cMo = run.cMo[0]
 
     def at(self, k: int) -> None:
-        """Point at row ``k``."""
+        """Point at row ``k``.
+
+        Parameters
+        ----------
+        k : int
+            The row.
+        """
         self.depths, self.cMo = self.run.depths[k], self.run.cMo[k]
 
 
 def recorded_measurements(run: Run) -> Iterator[tuple[int, Measurement]]:
-    """``(k, measurement)`` for every row where the servo was stepped (rows with a command)."""
+    """The measurements the servo received, row by row.
+
+    Parameters
+    ----------
+    run : Run
+        The recorded run.
+
+    Yields
+    ------
+    tuple
+        ``(k, measurement)`` for every row where the servo was stepped (rows with a command).
+    """
     joints = run.arrays.get("joints")
     n_controls = run.control.shape[1]
     steps = len(run) if run.meta.get("outcome") in ("non_finite", "controller_error") else len(run) - 1
@@ -50,8 +74,22 @@ def recorded_measurements(run: Run) -> Iterator[tuple[int, Measurement]]:
 
 
 def replay(run: Run, servo: Servo, truth: RecordedTruth | None = None) -> list[Command]:
-    """The commands a fresh (or just reset) ``servo`` gives for the measurements of ``run``; its
-    oracle estimators, if any, must be bound to ``truth``, which follows the rows."""
+    """The commands a fresh (or just reset) ``servo`` gives for the measurements of ``run``.
+
+    Parameters
+    ----------
+    run : Run
+        The recorded run.
+    servo : Servo
+        The servo to step.
+    truth : RecordedTruth, optional
+        The truth its oracle estimators, if any, are bound to; it follows the rows.
+
+    Returns
+    -------
+    list of Command
+        One command per measurement.
+    """
     commands = []
     for k, measurement in recorded_measurements(run):
         if truth is not None:
