@@ -45,18 +45,42 @@ def _numbers(field_name: str, value: Any, source: str | None) -> np.ndarray:
 
 
 def square_target(side: float) -> np.ndarray:
-    """Four corners (4, 3) of a square of the given side, centred on the origin of the plane z = 0.
+    """Four corners of a square of the given side, centred on the origin of the plane z = 0.
 
     Order: (-a, -a), (a, -a), (a, a), (-a, a) with a = side / 2.
+
+    Parameters
+    ----------
+    side : float
+        The side (m).
+
+    Returns
+    -------
+    numpy.ndarray
+        The corners (4, 3).
     """
     a = side / 2.0
     return np.array([[-a, -a, 0.0], [a, -a, 0.0], [a, a, 0.0], [-a, a, 0.0]])
 
 
 def circle_target(radius: float, samples: int = 8) -> np.ndarray:
-    """``samples`` points (samples, 3) equally spaced on the circle of the given radius centred on the
-    origin of the plane z = 0, counter-clockwise from the x axis: the contour of a circular target
-    (the points the sensor, the pose estimator and the field-of-view constraints see)."""
+    """Points equally spaced on a circle centred on the origin of the plane z = 0.
+
+    Counter-clockwise from the x axis: the contour of a circular target (the points the sensor, the
+    pose estimator and the field-of-view constraints see).
+
+    Parameters
+    ----------
+    radius : float
+        The radius (m).
+    samples : int, optional
+        How many points.
+
+    Returns
+    -------
+    numpy.ndarray
+        The points (samples, 3).
+    """
     if isinstance(radius, bool) or not isinstance(radius, (int, float)) or not 0 < radius < math.inf:
         raise ConfigurationError(f"radius = {radius!r}: must be a finite number > 0 (m)")
     if isinstance(samples, bool) or not isinstance(samples, int) or samples < 3:
@@ -69,8 +93,21 @@ def pose(translation: Sequence[float], *, rpy_deg: Sequence[float] | None = None
          thetau_deg: Sequence[float] | None = None) -> np.ndarray:
     """4x4 pose from a translation and a rotation given as roll-pitch-yaw or theta-u, in degrees.
 
-    ``rpy_deg = (r, p, y)`` means :math:`R_z(y) R_y(p) R_x(r)`; ``thetau_deg`` is the rotation
-    vector in degrees. With neither, the rotation is the identity.
+    With neither rotation, the rotation is the identity.
+
+    Parameters
+    ----------
+    translation : sequence of float
+        The translation (m).
+    rpy_deg : sequence of float, optional
+        ``(r, p, y)``, degrees: :math:`R_z(y) R_y(p) R_x(r)`.
+    thetau_deg : sequence of float, optional
+        The rotation vector :math:`\\theta u`, in degrees.
+
+    Returns
+    -------
+    numpy.ndarray
+        The 4x4 pose.
     """
     if rpy_deg is not None and thetau_deg is not None:
         raise ConfigurationError("give rpy_deg or thetau_deg, not both")
@@ -139,13 +176,35 @@ class Estimation:
         return self.depth == "homography" or self.pose == "homography"
 
     def depth_estimator(self, setup: EstimatorSetup) -> DepthEstimator:
-        """The depth estimator named by ``depth``, built from the run's ``setup``."""
+        """The depth estimator named by ``depth``, built from the run's ``setup``.
+
+        Parameters
+        ----------
+        setup : EstimatorSetup
+            What the run's estimators may use (camera, goal, noise streams, truth).
+
+        Returns
+        -------
+        DepthEstimator
+            The estimator.
+        """
         if not isinstance(self.depth, str):
             return ConstantDepth(float(self.depth), len(setup.desired_depths))
         return DEPTH_ESTIMATORS.build(self.depth, "estimation.depth", (setup,))
 
     def pose_estimator(self, setup: EstimatorSetup) -> PoseEstimator:
-        """The pose estimator named by ``pose``, built from the run's ``setup``."""
+        """The pose estimator named by ``pose``, built from the run's ``setup``.
+
+        Parameters
+        ----------
+        setup : EstimatorSetup
+            What the run's estimators may use (camera, goal, noise streams, truth).
+
+        Returns
+        -------
+        PoseEstimator
+            The estimator.
+        """
         return POSE_ESTIMATORS.build(self.pose, "estimation.pose", (setup,))
 
 
@@ -313,6 +372,7 @@ class Scenario:
 
     @property
     def n_points(self) -> int:
+        """The number of target points N."""
         return int(self.target_points.shape[0])
 
     @property
@@ -325,26 +385,65 @@ class Scenario:
         return 5.0 * max(z0, zd)
 
     def desired_pixels(self) -> np.ndarray:
-        """(N, 2) the features in the desired image."""
+        """The features in the desired image.
+
+        Returns
+        -------
+        numpy.ndarray
+            (N, 2) pixels.
+        """
         return self.camera.project(transform_points(self.desired_pose, self.target_points))
 
     def initial_pixels(self) -> np.ndarray:
-        """(N, 2) the features in the initial image."""
+        """The features in the initial image.
+
+        Returns
+        -------
+        numpy.ndarray
+            (N, 2) pixels.
+        """
         return self.camera.project(transform_points(self.initial_pose, self.target_points))
 
     def with_changes(self, **changes: Any) -> "Scenario":
-        """A copy with some fields replaced (e.g. ``simulation=SimulationSettings(dt=0.01)``)."""
+        """A copy with some fields replaced.
+
+        Parameters
+        ----------
+        **changes
+            Fields and their new values (e.g. ``simulation=SimulationSettings(dt=0.01)``).
+
+        Returns
+        -------
+        Scenario
+            The copy, validated again.
+        """
         return replace(self, **changes)
 
     def start_state(self) -> np.ndarray:
-        """The rig's state at the start: ``initial_state``, or the state ``initial_pose`` fixes."""
+        """The rig's state at the start.
+
+        Returns
+        -------
+        numpy.ndarray
+            ``initial_state``, or the state ``initial_pose`` fixes.
+        """
         if self.initial_state is not None:
             return self.initial_state
         return np.asarray(self.rig.state_for(self.initial_pose), dtype=float)
 
     def controller_camera(self, streams: dict[str, np.random.Generator]) -> PinholeCamera:
-        """The controller's camera model: the true one with the calibration error drawn from the
-        focal and principal-point streams."""
+        """The controller's camera model: the true one with the calibration error drawn from the streams.
+
+        Parameters
+        ----------
+        streams : dict of str to numpy.random.Generator
+            The run's random streams (the focal and principal-point ones are drawn from).
+
+        Returns
+        -------
+        PinholeCamera
+            The camera model.
+        """
         noise = self.noise
         if noise.focal_error == 0 and noise.principal_point_error == 0:
             return self.camera
@@ -358,9 +457,21 @@ class Scenario:
 
     def controller_view(self, streams: dict[str, np.random.Generator] | None = None, truth: Truth | None = None
                         ) -> tuple[PinholeCamera, DepthEstimator, PoseEstimator]:
-        """The controller's camera model and the depth and pose estimators of a run, drawn from the
-        noise streams (by default the scenario's, as :func:`mpcvs.simulate` draws them); oracle
-        estimators read the truth from ``truth`` (the simulated world)."""
+        """The controller's camera model and the depth and pose estimators of a run.
+
+        Parameters
+        ----------
+        streams : dict of str to numpy.random.Generator, optional
+            The noise streams they are drawn from (by default the scenario's, as
+            :func:`mpcvs.simulate` draws them).
+        truth : Truth, optional
+            Where oracle estimators read the truth (the simulated world).
+
+        Returns
+        -------
+        tuple
+            ``(camera, depth estimator, pose estimator)``.
+        """
         streams = streams or self.noise.streams()
         camera = self.controller_camera(streams)
         desired_depths = transform_points(self.desired_pose, self.target_points)[:, 2]
@@ -371,8 +482,21 @@ class Scenario:
         return camera, self.estimation.depth_estimator(setup), self.estimation.pose_estimator(setup)
 
     def servo_task(self, camera: PinholeCamera, depth_factors: np.ndarray | None = None) -> ServoTask:
-        """What a controller may know about this scenario, seen through ``camera``; the desired
-        depths carry the depth-error factors of the ``"true"`` depth estimator, if any."""
+        """What a controller may know about this scenario, seen through ``camera``.
+
+        Parameters
+        ----------
+        camera : PinholeCamera
+            The controller's camera model.
+        depth_factors : numpy.ndarray, optional
+            The depth-error factors of the ``"true"`` depth estimator, which the desired depths
+            carry.
+
+        Returns
+        -------
+        ServoTask
+            The task.
+        """
         desired_points = transform_points(self.desired_pose, self.target_points)
         factors = np.ones(self.n_points) if depth_factors is None else depth_factors
         return ServoTask(camera=camera, desired_pixels=self.desired_pixels(),
@@ -386,9 +510,14 @@ class Scenario:
         return self.rig.control_space(self.constraints, self.simulation.dt)
 
     def plant(self) -> Plant:
-        """The plant at the start of a run: the rig in its initial state behind its drive (an arm
-        simulated by MuJoCo with ``physics``), the target moving with ``target_twist`` (the free
-        camera)."""
+        """The plant at the start of a run.
+
+        Returns
+        -------
+        Plant
+            The rig in its initial state behind its drive (an arm simulated by MuJoCo with
+            ``physics``), the target moving with ``target_twist`` (the free camera).
+        """
         if self.physics is not None:
             return self.physics.plant(self.rig, self.start_state(), self.simulation.dt, self.camera,
                                       self.target_points)
