@@ -98,7 +98,9 @@ def oscillation(run: Run, floor: float = 1.0) -> tuple[int, float]:
 
 
 def delayed_loop_bounds(d: int) -> tuple[float, float]:
-    r"""The gains at which the delayed loop :math:`e_{k+1} = e_k - \lambda\Delta t\,e_{k-d}` overshoots and goes unstable.
+    r"""The gains at which the delayed loop overshoots and goes unstable.
+
+    The loop :math:`e_{k+1} = e_k - \lambda\Delta t\,e_{k-d}` (module docstring).
 
     Parameters
     ----------

@@ -251,7 +251,7 @@ class RunProgress:
         self.monitor = ProgressMonitor(sim.dt, sim.tolerance_px, reachable)
 
     def update(self, t: float, k: int, pixel_error: float, min_border: float, arrays: dict) -> Verdict | None:  # noqa: D417
-        """Feed step ``k``: the drive's clip and the limit contacts of the step before it, the joints and the border now.
+        """Feed step ``k``: the clip and contacts of the step before it, the joints and the border now.
 
         Parameters
         ----------

@@ -156,9 +156,6 @@ def _temporary(path: Path, write: Any, mode: str = "wb") -> str:
 def write_atomic(path: Path, write: Any, mode: str = "wb") -> None:
     """Write a file through ``write(file_object)`` into a temporary file, then rename it.
 
-    The temporary file is synced to disk and gets the umask's permissions; it is removed on any
-    exception, so ``path`` holds the old content or the new, never a part.
-
     Parameters
     ----------
     path : Path
@@ -311,21 +308,16 @@ class Run:
 
         Parameters
         ----------
-        capacity : int
-            Rows to allocate (>= 0).
-        n_points : int
-            The number of features N (>= 1).
+        capacity, n_points : int
+            Rows to allocate (>= 0) and the number of features N (>= 1).
         meta : dict
             The metadata.
         n_controls : int, optional
             The control components n (>= 1).
         n_joints : int, optional
-            For an arm, its joints: the fields ``joints``, ``joint_velocity``,
-            ``joint_limit_contact``, ``velocity_clipped``, ``acceleration_clipped`` and
-            ``stability`` (0: none).
+            For an arm, its joints (0: none): the fields ``joints`` ... ``stability`` (Attributes).
         extra : dict, optional
-            The fields a plant records (name -> per-step shape, dtype;
-            :meth:`~mpcvs.world.plant.Plant.recorded_fields`).
+            Fields a plant records (:meth:`~mpcvs.world.plant.Plant.recorded_fields`).
 
         Returns
         -------
@@ -343,9 +335,10 @@ class Run:
     def ensure(self, rows: int) -> None:
         """Make room for at least ``rows`` rows, growing every array geometrically.
 
-        At least doubling, so writing K rows one by one costs O(K) copies in all. The new rows are empty (zeros, NaN ``cond``); the existing ones are kept. The
-        :attr:`arrays` dict is updated in place, so a reference to it stays valid (the arrays it
-        holds are new ones: fetch them from the dict after this call).
+        At least doubling, so writing K rows one by one costs O(K) copies in all. The new rows are
+        empty (zeros, NaN ``cond``); the existing ones are kept. The :attr:`arrays` dict is updated
+        in place, so a reference to it stays valid (the arrays it holds are new ones: fetch them
+        from the dict after this call).
 
         Parameters
         ----------
@@ -421,9 +414,8 @@ class Run:
         Returns
         -------
         dict of str to numpy.ndarray
-            ``time``, the twist components ``vx`` ... ``wz``, ``camera_x`` ... ``camera_z``,
-            ``pixel_error``, ``cond``, ``compute_time``, ``solve_time``, ``iterations``, ``status``,
-            ``fallback`` and ``min_depth``, each (K,).
+            ``time``, ``vx`` ... ``wz`` (the twist), ``camera_x`` ... ``camera_z``, ``min_depth``
+            and the scalar fields, each (K,).
         """
         cols: dict[str, np.ndarray] = {"time": self.time}
         for i, label in enumerate(("vx", "vy", "vz", "wx", "wy", "wz")):
@@ -436,17 +428,12 @@ class Run:
         return cols
 
     def to_pandas(self) -> Any:
-        """The per-step columns as a ``pandas.DataFrame`` (needs pandas).
+        """The per-step columns as a ``pandas.DataFrame`` (needs pandas, else an MpcvsError).
 
         Returns
         -------
         pandas.DataFrame
             The columns of :meth:`columns`.
-
-        Raises
-        ------
-        MpcvsError
-            When pandas is not installed.
         """
         try:
             import pandas as pd
@@ -584,17 +571,12 @@ def jsonable(value: Any) -> Any:
     Parameters
     ----------
     value : object
-        Dicts, lists, tuples, arrays, numbers, strings and None, nested.
+        Dicts, lists, tuples, arrays, numbers, strings and None, nested (else a TypeError).
 
     Returns
     -------
     object
         The same structure in JSON types (dict keys as strings).
-
-    Raises
-    ------
-    TypeError
-        When ``value`` holds something else.
     """
     if isinstance(value, dict):
         return {str(k): jsonable(v) for k, v in value.items()}
