@@ -112,16 +112,44 @@ __all__ = ["HomographyAdaptiveLaw", "ImageAdaptiveLaw", "RobustQuaternionLaw", "
 
 
 def translation_blocks(x: float, y: float) -> tuple[np.ndarray, np.ndarray]:
-    r""":math:`(\bar L_v, L_{v\omega})` of eq. 21/25 for the point ``(x, y)``: the rows of
-    :math:`(x, y, \ln z)` at :math:`z = 1` are :math:`(-\bar L_v \;\; L_{v\omega})`."""
+    r""":math:`(\bar L_v, L_{v\omega})` of eq. 21/25 for the point ``(x, y)``.
+
+    The rows of :math:`(x, y, \ln z)` at :math:`z = 1` are :math:`(-\bar L_v \;\; L_{v\omega})`
+    (:func:`~mpcvs.features.points.point_interaction_rows`,
+    :func:`~mpcvs.features.points.depth_interaction_rows`).
+
+    Parameters
+    ----------
+    x, y : float
+        Normalized coordinates of the point.
+
+    Returns
+    -------
+    tuple of numpy.ndarray
+        (3, 3) :math:`\bar L_v` and (3, 3) :math:`L_{v\omega}`.
+    """
     rows = point_interaction_rows(x, y, 1.0) + [depth_interaction_rows(x, y, 1.0)]
     m = np.array(rows, dtype=float)
     return -m[:, :3], m[:, 3:]
 
 
 def calibration_margin(camera: PinholeCamera, guess: PinholeCamera) -> float:
-    r""":math:`\lambda_{min}\big(\tfrac12(\tilde A + \tilde A^T)\big)`, :math:`\tilde A = \hat A^{-1}A`
-    (eq. 51, 69): the robust law's condition asks it positive."""
+    r"""The calibration margin of the robust law (seed 003 VI-B, eq. 51, 69).
+
+    .. math:: \lambda_{min}\big(\tfrac12(\tilde A + \tilde A^T)\big),\qquad \tilde A = \hat A^{-1}A
+
+    Parameters
+    ----------
+    camera : PinholeCamera
+        The true camera, :math:`A`.
+    guess : PinholeCamera
+        The best guess, :math:`\hat A`.
+
+    Returns
+    -------
+    float
+        The margin; the robust law's condition asks it positive.
+    """
     a_tilde = np.linalg.solve(guess.matrix, camera.matrix)
     return float(np.linalg.eigvalsh(0.5 * (a_tilde + a_tilde.T)).min())
 
@@ -201,6 +229,8 @@ class HomographyAdaptiveLaw(_HomographyLaw):
         :math:`\\gamma_i` (> 0).
     initial_depth : float
         :math:`\\hat z_i^*(0)` (m).
+    name : str or None
+        Name in tables and figures (default ``"adaptive-homography"``).
     """
 
     def __init__(self, *, point: int = 0, k_v: float = 0.5, k_omega: float = 0.5, adaptation: float = 1.0,
@@ -221,7 +251,22 @@ class HomographyAdaptiveLaw(_HomographyLaw):
         self.history = []
 
     def error(self, m: np.ndarray, alpha: np.ndarray) -> np.ndarray:
-        """:math:`e_v` (eq. 18)."""
+        """:math:`e_v` of the module docstring (eq. 18).
+
+        .. math:: e_v = (m_{xi} - m_{xi}^*,\\; m_{yi} - m_{yi}^*,\\; -\\ln\\alpha_i)
+
+        Parameters
+        ----------
+        m : numpy.ndarray
+            (N, 3) homogeneous normalized coordinates of the points now.
+        alpha : numpy.ndarray
+            (N,) depth ratios :math:`\\alpha_i = z_i^*/z_i`.
+
+        Returns
+        -------
+        numpy.ndarray
+            (3,) :math:`e_v` of point i.
+        """
         i = self.point
         return np.array([m[i, 0] - self._m_star[i, 0], m[i, 1] - self._m_star[i, 1], -math.log(alpha[i])])
 
@@ -259,12 +304,14 @@ class ImageAdaptiveLaw(_HomographyLaw):
         :math:`\\gamma` (> 0).
     initial_depth : float
         :math:`1/\\hat\\varphi_i(0)` for every point (m, inside ``depth_range``).
-    depth_range : (float, float)
+    depth_range : tuple of float
         Known bounds :math:`0 < z_{min} < z_{max}` (m) on the desired depths: the estimates are
         projected onto :math:`[1/z_{max}, 1/z_{min}]` after each update, which keeps
         :math:`\\hat\\varphi_i > 0` and does not increase :math:`|\\tilde\\varphi|` when the
         true :math:`\\varphi` lies in the box (the standard projection argument), so :math:`\\dot V \\le
         -k\\,e_6^Te_6` still holds.
+    name : str or None
+        Name in tables and figures (default ``"adaptive-ibvs"``).
     """
 
     #: above this condition number of :math:`C\\widehat L` the step is reported ``singular_interaction``
@@ -339,18 +386,20 @@ class RobustQuaternionLaw(_HomographyLaw):
     Parameters
     ----------
     point : int
-        Index i of the point of :math:`\\hat e`.
+        Index i of the point of :math:`\hat e`.
     k_v, k_omega : float
         Gains (> 0); the text asks :math:`k_v` large enough.
     guess : PinholeCamera or None
         The best-guess :math:`\hat A`; None uses the controller's camera of the scenario (the true
         one with the scenario's calibration error).
-    lines : 4 pairs of segments or None
+    lines : sequence of 4 pairs of segments, or None
         With the target's parallel edges (as :class:`~mpcvs.laws.vanishing.AdaptiveVanishingLaw`
         takes them), the rotation is the text's :math:`\hat R = \hat A^{-1}\bar R\hat A = \tilde AR\tilde A^{-1}`
         from four vanishing points and :math:`\alpha_i` the projective depth ratios
         (:mod:`mpcvs.vision.vanishing`), with :math:`\hat q = (q_0, \mu\tilde Aq_v)` (eq. 59); the
         first four points are then the plane. Without, both come from decomposing :math:`\widehat H`.
+    name : str or None
+        Name in tables and figures (default ``"robust-quaternion"``).
     """
 
     def __init__(self, *, point: int = 0, k_v: float = 0.5, k_omega: float = 0.5,

@@ -68,7 +68,23 @@ class AdaptiveGain:
 
 
 def gain_parameters(gain: float | AdaptiveGain) -> np.ndarray:
-    """``(lambda_0, lambda_inf, slope)`` of a constant or adaptive gain, validated."""
+    """``(lambda_0, lambda_inf, slope)`` of a constant or adaptive gain, validated.
+
+    Parameters
+    ----------
+    gain : float or AdaptiveGain
+        A constant gain :math:`\\lambda` (> 0, its slope 0) or an adaptive one.
+
+    Returns
+    -------
+    numpy.ndarray
+        (3,) :math:`(\\lambda_0, \\lambda_\\infty, \\lambda_0')`, the argument of :func:`gain_value`.
+
+    Raises
+    ------
+    ValueError
+        Naming ``gain`` when it is neither a finite number > 0 nor an :class:`AdaptiveGain`.
+    """
     if isinstance(gain, AdaptiveGain):
         return np.array([gain.at_zero, gain.at_infinity, gain.slope_at_zero])
     require(isinstance(gain, numbers.Real) and not isinstance(gain, (bool, np.bool_)), "gain", gain,
@@ -78,14 +94,51 @@ def gain_parameters(gain: float | AdaptiveGain) -> np.ndarray:
 
 
 def saturation_bound(max_linear: float, max_angular: float) -> np.ndarray:
-    """Per-component twist bound (6,) from the linear and angular limits, validated."""
+    """Per-component twist bound (6,) from the linear and angular limits, validated.
+
+    Parameters
+    ----------
+    max_linear : float
+        Bound of each linear component (m/s, > 0, ``inf`` for none).
+    max_angular : float
+        Bound of each angular component (rad/s, > 0, ``inf`` for none).
+
+    Returns
+    -------
+    numpy.ndarray
+        (6,) :math:`\\bar\\xi`: ``max_linear`` three times, then ``max_angular`` three times.
+
+    Raises
+    ------
+    ValueError
+        Naming the limit that is not a number > 0.
+    """
     check_number("max_linear", max_linear, positive=True, allow_inf=True)
     check_number("max_angular", max_angular, positive=True, allow_inf=True)
     return np.array([max_linear] * 3 + [max_angular] * 3, dtype=float)
 
 
 def gain_value(gain: Any, error_norm: Any) -> Any:
-    r""":math:`\lambda(\|e\|)` from ``gain = (lambda_0, lambda_inf, slope)`` (numbers or symbols)."""
+    r""":math:`\lambda(\|e\|)` from ``gain = (lambda_0, lambda_inf, slope)`` (numbers or symbols).
+
+    .. math:: \lambda(x) = (\lambda_0 - \lambda_\infty)\exp\!\big(-\lambda_0' x/(\lambda_0-\lambda_\infty)\big)
+              + \lambda_\infty
+
+    (ViSP's ``vpAdaptiveGain``); the constant :math:`\lambda_\infty` when
+    :math:`\lambda_0 = \lambda_\infty`.
+
+    Parameters
+    ----------
+    gain : array_like or casadi.SX
+        (3,) :math:`(\lambda_0, \lambda_\infty, \lambda_0')` (:func:`gain_parameters`).
+    error_norm : float or casadi.SX
+        :math:`x = \|e\|`.
+
+    Returns
+    -------
+    float or casadi.SX
+        The gain :math:`\lambda(x)`, of the type of the arguments.
+    """
     ops = ops_for(gain, error_norm)
     span = gain[0] - gain[1]
     positive = span > 0
@@ -94,7 +147,26 @@ def gain_value(gain: Any, error_norm: Any) -> Any:
 
 
 def proportional_twist(direction: Any, error_norm: Any, gain: Any, bound: Any) -> Any:
-    r""":math:`\xi` of the module docstring from the direction :math:`d` (numbers or symbols)."""
+    r""":math:`\xi` of the module docstring from the direction :math:`d` (numbers or symbols).
+
+    .. math:: \xi = -\lambda(\|e\|)\, d / \max\!\big(1, \max_i |\lambda d_i| / \bar\xi_i\big)
+
+    Parameters
+    ----------
+    direction : array_like or casadi.SX
+        (6,) :math:`d = \widehat{L}^{+}\tilde e`.
+    error_norm : float or casadi.SX
+        :math:`\|e\|`, the argument of the adaptive gain.
+    gain : array_like or casadi.SX
+        (3,) gain parameters (:func:`gain_parameters`).
+    bound : array_like or casadi.SX
+        (6,) :math:`\bar\xi` (:func:`saturation_bound`).
+
+    Returns
+    -------
+    numpy.ndarray or casadi.SX
+        (6,) the saturated twist :math:`\xi`, in the direction of :math:`-d`.
+    """
     ops = ops_for(direction, error_norm, gain, bound)
     twist = -gain_value(gain, error_norm) * direction
     return twist / ops.fmax(1.0, ops.mmax(ops.fabs(twist) / bound))
@@ -127,17 +199,37 @@ class LawOptions:
 
     @property
     def gain_vector(self) -> np.ndarray:
+        """(3,) :math:`(\\lambda_0, \\lambda_\\infty, \\lambda_0')` of ``gain`` (:func:`gain_parameters`)."""
         return gain_parameters(self.gain)
 
     @property
     def bound(self) -> np.ndarray:
+        """(6,) twist bound :math:`\\bar\\xi` of the saturation (:func:`saturation_bound`)."""
         return saturation_bound(self.max_linear, self.max_angular)
 
     def decay(self, time: float) -> float:
-        """:math:`e^{-\\mu t}`, the weight of :math:`e(0)` in the smoothed error (0 without)."""
+        """:math:`e^{-\\mu t}`, the weight of :math:`e(0)` in the smoothed error (0 without).
+
+        Parameters
+        ----------
+        time : float
+            :math:`t` (s) since the start of the servo.
+
+        Returns
+        -------
+        float
+            :math:`e^{-\\mu t}`, or 0 without a smooth start.
+        """
         return math.exp(-self.smooth_start * time) if self.smooth_start else 0.0
 
     def as_dict(self) -> dict[str, Any]:
+        """The options as plain data (an adaptive gain as a dict of its three fields).
+
+        Returns
+        -------
+        dict
+            ``gain``, ``max_linear``, ``max_angular`` and ``smooth_start``.
+        """
         gain = self.gain if not isinstance(self.gain, AdaptiveGain) else {
             "at_zero": self.gain.at_zero, "at_infinity": self.gain.at_infinity,
             "slope_at_zero": self.gain.slope_at_zero}

@@ -21,8 +21,35 @@ __all__ = ["IBVS", "INTERACTION_CHOICES", "INVERSION_CHOICES"]
 
 
 class IBVS(ProportionalLaw):
-    """Image-based visual servoing; parameters as :class:`~mpcvs.laws.proportional.ProportionalLaw`
-    (default name ``"ibvs-<interaction>"``)."""
+    r"""Image-based visual servoing, :math:`\xi = -\lambda\, \widehat{L}^{+} (s - s^*)` (module docstring).
+
+    Parameters
+    ----------
+    interaction : {"current", "desired", "mean"}
+        Which interaction matrix :math:`\widehat L` to use.
+    inversion : {"pinv", "inverse", "transpose"}
+        How to invert it; ``"inverse"`` needs a square :math:`\widehat L`.
+    depth : {"estimated", "desired"}
+        Depths in the current interaction matrix.
+    gain : float or AdaptiveGain
+        :math:`\lambda` (> 0).
+    max_linear, max_angular : float
+        Per-component saturation of the twist (m/s, rad/s), keeping its direction.
+    smooth_start : float or None
+        :math:`\mu` (1/s) of the smooth start, or None.
+    rcond : float
+        The rank threshold of :math:`\widehat L` (:mod:`mpcvs.laws.rank`).
+    features : Task, FeatureSet, str, list of them, or None
+        What to servo; None servoes the scenario's task (image points unless it names others).
+    backend : {"auto", "c", "casadi"}
+        Evaluation of the step Function (:class:`~mpcvs.compiled.CompiledFunction`).
+    name : str or None
+        Name in tables and figures (default ``"ibvs-<interaction>"``).
+
+    See Also
+    --------
+    mpcvs.laws.proportional.ProportionalLaw : the same law, with every parameter described.
+    """
 
     def __init__(self, *, interaction: Interaction = "current", inversion: Inversion = "pinv",
                  depth: str = "estimated", gain: float | AdaptiveGain = DEFAULT_LAW_GAIN,

@@ -87,16 +87,44 @@ def _qr_pinv_rows(j: ca.SX) -> tuple[ca.SX, ca.SX]:
 
 
 def structural_rank(k: int, n: int) -> int:
-    """The rank :math:`r = \\min(k, n, 6)` of a regular :math:`J_s` (k features, n joints)."""
+    """The rank :math:`r = \\min(k, n, 6)` of a regular :math:`J_s` (k features, n joints).
+
+    Parameters
+    ----------
+    k : int
+        The number of task rows.
+    n : int
+        The number of controls (joints).
+
+    Returns
+    -------
+    int
+        :math:`\\min(k, n, 6)`.
+    """
     return min(k, n, 6)
 
 
 def pseudo_inverse_factors(l_hat: ca.SX, camera_jacobian: ca.SX) -> tuple[ca.SX, ca.SX, ca.SX | None]:
-    r"""``(J_s^+, rank bound, row basis)`` of :math:`J_s = \widehat L\,{}^cJ` by the case of the module
-    docstring; the bound is :func:`~mpcvs.laws.rank.frobenius_ratio`, a lower bound of
-    :math:`\sigma_r/\sigma_1` (:math:`r` = :func:`structural_rank`) that is 0 or NaN when a factor
-    is rank-deficient; the row basis (n x r, orthonormal columns spanning the row space of
-    :math:`J_s`, which is that of :math:`{}^cJ`) is given in the redundant case, None otherwise."""
+    r"""``(J_s^+, rank bound, row basis)`` of :math:`J_s = \widehat L\,{}^cJ` by the case of the module docstring.
+
+    In the redundant case (:math:`n > 6`, :math:`k > 6`), :math:`J_s^+ = {}^cJ^{+}\,\widehat L^{+}`
+    (the full-rank factorization; Ben-Israel & Greville, *Generalized Inverses*, ch. 1).
+
+    Parameters
+    ----------
+    l_hat : casadi.SX
+        (k, 6) :math:`\widehat L`.
+    camera_jacobian : casadi.SX
+        (6, n) :math:`{}^cJ`, the rig's camera Jacobian.
+
+    Returns
+    -------
+    tuple
+        :math:`J_s^+` (n x k); the bound :func:`~mpcvs.laws.rank.frobenius_ratio`, a lower bound
+        of :math:`\sigma_r/\sigma_1` (:math:`r` = :func:`structural_rank`) that is 0 or NaN when a
+        factor is rank-deficient; the row basis (n x r, orthonormal columns spanning the row space
+        of :math:`J_s`, which is that of :math:`{}^cJ`) in the redundant case, None otherwise.
+    """
     k, n = l_hat.shape[0], camera_jacobian.shape[1]
     j = l_hat @ camera_jacobian
     basis = None
@@ -109,9 +137,26 @@ def pseudo_inverse_factors(l_hat: ca.SX, camera_jacobian: ca.SX) -> tuple[ca.SX,
 
 
 def stability_matrix(true_jacobian: ca.SX, pinv: ca.SX, basis: ca.SX | None) -> ca.SX:
-    r"""The symmetric matrix whose smallest eigenvalue is seed 002's stability measure (module
-    docstring): the symmetric part of :math:`J_s\widehat J_s^+` (k <= n) or of
-    :math:`\widehat J_s^+ J_s` (k > n), restricted to the row space of :math:`J_s` by ``basis``."""
+    r"""The symmetric matrix whose smallest eigenvalue is seed 002's stability measure (module docstring).
+
+    .. math:: S = \tfrac12 (M + M^T),\qquad M = J_s\widehat J_s^+ \ (k \le n)
+              \text{ or } B^T \widehat J_s^+ J_s B \ (k > n)
+
+    Parameters
+    ----------
+    true_jacobian : casadi.SX
+        (k, n) :math:`J_s`, at the current features and estimated depths.
+    pinv : casadi.SX
+        (n, k) :math:`\widehat J_s^+`, the law's.
+    basis : casadi.SX or None
+        (n, r) :math:`B`, orthonormal columns spanning the row space of :math:`J_s`, or None for
+        none (no restriction).
+
+    Returns
+    -------
+    casadi.SX
+        The symmetric matrix :math:`S`.
+    """
     k, n = true_jacobian.shape
     m = true_jacobian @ pinv if k <= n else pinv @ true_jacobian
     if basis is not None:
@@ -121,7 +166,34 @@ def stability_matrix(true_jacobian: ca.SX, pinv: ca.SX, basis: ca.SX | None) -> 
 
 def secondary_task(kind: str, q: ca.SX, primary: ca.SX, projector: ca.SX, lower: ca.SX, upper: ca.SX,
                    params: ca.SX) -> ca.SX:
-    """The secondary task :math:`g` (module docstring); ``params = (kappa, rho, mu)``."""
+    """The secondary task :math:`g` (module docstring).
+
+    ``"gradient"``: :math:`g_i = -\\kappa (q_i - \\bar q_i) / (n \\Delta_i^2)`; ``"activated"``:
+    :math:`g_i = -a_i (1 + \\mu)\\,\\dot q_{1,i} / P_{ii}` where the primary motion points to a limit
+    in the band of activation :math:`a_i` (Marey and Chaumette, ICRA 2010).
+
+    Parameters
+    ----------
+    kind : {"gradient", "activated"}
+        The joint-limit avoidance.
+    q : casadi.SX
+        (n,) the limited joint positions (:func:`limited_positions`).
+    primary : casadi.SX
+        (n,) :math:`\\dot q_1`, the primary task's command.
+    projector : casadi.SX
+        (n, n) :math:`P = I - \\widehat J_s^+ \\widehat J_s`.
+    lower : casadi.SX
+        (n,) the lower joint limits.
+    upper : casadi.SX
+        (n,) the upper joint limits.
+    params : casadi.SX
+        (3,) :math:`(\\kappa, \\rho, \\mu)`.
+
+    Returns
+    -------
+    casadi.SX
+        (n,) :math:`g`, to be projected by :math:`P`.
+    """
     n = q.shape[0]
     width = upper - lower
     if kind == "gradient":
@@ -141,16 +213,43 @@ def secondary_task(kind: str, q: ca.SX, primary: ca.SX, projector: ca.SX, lower:
 
 
 def limited_positions(rig: Rig, q: ca.SX, dof: int) -> ca.SX:
-    """The limited joint position (a component of the state ``q``) each of the ``dof`` control
-    components drives; 0 for a component that drives none (its limits are then +-1e6)."""
+    """The limited joint position (a component of the state ``q``) each control component drives.
+
+    Parameters
+    ----------
+    rig : Rig
+        The rig (:attr:`Rig.joint_range`).
+    q : casadi.SX
+        The rig's state.
+    dof : int
+        The size of its control.
+
+    Returns
+    -------
+    casadi.SX
+        (dof,) the positions; 0 for a component that drives none (its limits are then +-1e6).
+    """
     limits = rig.joint_range
     joint_of = {} if limits is None else dict(zip(limits.control, limits.state))
     return ca.vertcat(*[q[joint_of[i]] if i in joint_of else ca.SX(0.0) for i in range(dof)])
 
 
 def control_limits(rig: Rig, n_controls: int) -> tuple[np.ndarray, np.ndarray]:
-    """``(lower, upper)`` of the joint each control component drives (+-1e6 where none: the
-    secondary tasks then leave that component alone)."""
+    """``(lower, upper)`` of the joint each control component drives.
+
+    Parameters
+    ----------
+    rig : Rig
+        The rig (:attr:`Rig.joint_range`).
+    n_controls : int
+        The size of its control.
+
+    Returns
+    -------
+    tuple of numpy.ndarray
+        (n_controls,) lower and upper limits, -1e6 and 1e6 where none is finite or a component
+        drives no joint (the secondary tasks then leave that component alone).
+    """
     lower, upper = np.full(n_controls, -1e6), np.full(n_controls, 1e6)
     limits = rig.joint_range
     if limits is not None:
@@ -164,14 +263,33 @@ def joint_law_function(features: Task, n_points: int, rig: Rig, interaction: Int
                        depth: str, secondary: Secondary) -> ca.Function:
     r"""The step of the joint-space law (module docstring) as one CasADi Function.
 
-    Inputs: ``gain (3), bound (n), pixels (2N), depths (N), cMo (4x4), desired_pixels (2N),
-    desired_depths (N), cdMo (4x4), intrinsics (5), q (the rig's state), lower (n), upper (n),
-    secondary (3)``, n the size of the rig's control (the joint velocities of an arm); the
-    secondary task acts on the joint positions the controls drive (:attr:`Rig.joint_range`).
-    Outputs: ``qdot`` (n), ``error`` (k), ``jacobian`` (the law's :math:`\widehat J_s`, k x n),
-    ``stability`` (:func:`stability_matrix`, with :math:`J_s` at the current features and
-    estimated depths) and ``check = (min depth, rank bound, finite)``, the rank bound of
-    :func:`~mpcvs.laws.rank.frobenius_ratio`.
+    .. math:: \dot q = -\lambda(\|e\|)\,\widehat J_s^{+} e + P\,g, \text{ saturated}
+
+    Parameters
+    ----------
+    features : Task
+        The task servoed.
+    n_points : int
+        The number of image points N.
+    rig : Rig
+        The rig; n is the size of its control (the joint velocities of an arm).
+    interaction : {"current", "desired", "mean"}
+        The choice of :math:`\widehat L_s`.
+    depth : {"estimated", "desired"}
+        The depths of the current matrix.
+    secondary : {"none", "gradient", "activated"}
+        The secondary task :math:`g` (:func:`secondary_task`), on the joint positions the controls
+        drive (:attr:`Rig.joint_range`).
+
+    Returns
+    -------
+    casadi.Function
+        Inputs ``gain (3), bound (n), pixels (2N), depths (N), cMo (4x4), desired_pixels (2N),
+        desired_depths (N), cdMo (4x4), intrinsics (5), q (the rig's state), lower (n), upper (n),
+        secondary (3)``; outputs ``qdot`` (n), ``error`` (k), ``jacobian`` (the law's
+        :math:`\widehat J_s`, k x n), ``stability`` (:func:`stability_matrix`, with :math:`J_s` at
+        the current features and estimated depths) and ``check = (min depth, rank bound,
+        finite)``, the rank bound of :func:`~mpcvs.laws.rank.frobenius_ratio`.
     """
     dof = rig.control_space(Constraints(), 1.0).dimension
     n, k = n_points, features.dimension(n_points)
@@ -200,13 +318,34 @@ def joint_law_function(features: Task, n_points: int, rig: Rig, interaction: Int
 
 
 def rig_readings(rig: Rig) -> frozenset[str]:
-    """What a law through :math:`J(x)` reads of the rig's state (:data:`~mpcvs.controller.NEEDS`):
-    its joint readings, or the odometry ``wMc`` of a rig without joints."""
+    """What a law through :math:`J(x)` reads of the rig's state (:data:`~mpcvs.controller.NEEDS`).
+
+    Parameters
+    ----------
+    rig : Rig
+        The rig.
+
+    Returns
+    -------
+    frozenset of str
+        ``{"joints"}``, or the odometry ``{"wMc"}`` of a rig without joints.
+    """
     return frozenset({"joints"} if rig.n_joints else {"wMc"})
 
 
 def stability_measure(matrix: np.ndarray) -> float:
-    """The smallest eigenvalue of the :func:`stability_matrix` (NaN when it is not finite)."""
+    """The smallest eigenvalue of the :func:`stability_matrix`.
+
+    Parameters
+    ----------
+    matrix : numpy.ndarray
+        The symmetric matrix.
+
+    Returns
+    -------
+    float
+        Its smallest eigenvalue (> 0: the error decreases); NaN when it is empty or not finite.
+    """
     if matrix.size == 0 or not np.isfinite(matrix).all():
         return math.nan
     return float(np.linalg.eigvalsh(matrix)[0])
@@ -242,7 +381,9 @@ class JointSpaceLaw(Controller):
         :math:`\\widehat J_s` counts as rank-deficient when :math:`\\sigma_r/\\sigma_1 \\le` ``rcond``,
         :math:`r` = :func:`structural_rank` (:mod:`mpcvs.laws.rank`).
     backend : {"auto", "c", "casadi"}
+        Evaluation of the step Function (:class:`~mpcvs.compiled.CompiledFunction`).
     name : str or None
+        Name in tables and figures (default ``"joint-<interaction>[-<secondary>]"``).
     """
 
     def __init__(self, *, features: Any = None, interaction: Interaction = "current", depth: str = "estimated",

@@ -53,8 +53,23 @@ XY, Z = [0, 1, 3, 4], [2, 5]
 
 
 def partition_features(x: Any, y: Any, pair: tuple[int, int]) -> tuple[Any, Any]:
-    r""":math:`(\theta_z, \sigma)` of the module docstring: the angle of the segment ``pair`` and the
-    square root of the polygon's area (numbers or symbols)."""
+    r""":math:`(\theta_z, \sigma)` of the module docstring (numbers or symbols).
+
+    .. math:: \theta_z = \operatorname{atan2}(y_j - y_i, x_j - x_i),\qquad \sigma = \sqrt{a}
+
+    Parameters
+    ----------
+    x, y : array_like or casadi.SX
+        (N,) normalized coordinates of the points.
+    pair : tuple of int
+        The indices ``(i, j)`` of the segment's ends (:func:`farthest_pair`).
+
+    Returns
+    -------
+    tuple
+        :math:`\theta_z` (rad) and :math:`\sigma`, the square root of the area :math:`a` of the
+        points' polygon (:func:`~mpcvs.features.moments.polygon_moments`).
+    """
     i, j = pair
     theta = ops_for(x, y).atan2(y[j] - y[i], x[j] - x[i])
     m00 = polygon_moments(x, y)[0]
@@ -63,10 +78,40 @@ def partition_features(x: Any, y: Any, pair: tuple[int, int]) -> tuple[Any, Any]
 
 def partitioned_twist(x: Any, y: Any, xd: Any, yd: Any, depths: Any, pair: tuple[int, int], gain: Any,
                       z_gains: Any, bound: Any, pseudo_inverse: Any) -> tuple[Any, Any, Any, Any]:
-    r"""``(twist, error, L_xy, L_xy^+)`` of the module docstring for the points ``(x, y)`` (normalized,
-    at ``depths``) and their goal ``(xd, yd)`` (numbers or symbols); ``pseudo_inverse`` inverts
-    :math:`\widehat L_{xy}`. The whole twist is saturated as in
-    :func:`~mpcvs.laws.common.proportional_twist`."""
+    r"""``(twist, error, L_xy, L_xy^+)`` of the module docstring (numbers or symbols).
+
+    .. math:: v_z = \gamma_v \ln(\sigma^*/\sigma),\quad \omega_z = \gamma_\omega
+              \operatorname{wrap}(\theta_z - \theta_z^*),\quad
+              \xi_{xy} = -\widehat L_{xy}^{+}\big(\lambda\, e + L_z\,\xi_z\big)
+
+    (Corke and Hutchinson, 2001). The whole twist is saturated as in
+    :func:`~mpcvs.laws.common.proportional_twist`.
+
+    Parameters
+    ----------
+    x, y : array_like or casadi.SX
+        (N,) normalized coordinates of the points.
+    xd, yd : array_like or casadi.SX
+        (N,) those of their goal.
+    depths : array_like or casadi.SX
+        (N,) the depths of the points in :math:`L_{xy}` and :math:`L_z`.
+    pair : tuple of int
+        The segment of :math:`\theta_z` (:func:`farthest_pair`).
+    gain : array_like or casadi.SX
+        (3,) :math:`\lambda` (:func:`~mpcvs.laws.common.gain_parameters`).
+    z_gains : array_like or casadi.SX
+        (2,) :math:`(\gamma_v, \gamma_\omega)`.
+    bound : array_like or casadi.SX
+        (6,) the saturation :math:`\bar\xi`.
+    pseudo_inverse : callable
+        Inverts :math:`\widehat L_{xy}` (2N x 4).
+
+    Returns
+    -------
+    tuple
+        The twist (6,), the error :math:`e = s - s^*` (2N,), :math:`L_{xy}` (2N x 4) and its
+        pseudo-inverse (4 x 2N).
+    """
     ops = ops_for(x, y, depths)
     error = stack_points(x, y) - stack_points(xd, yd)
     theta, sigma = partition_features(x, y, pair)
@@ -85,10 +130,23 @@ def partitioned_twist(x: Any, y: Any, xd: Any, yd: Any, depths: Any, pair: tuple
 
 
 def partitioned_step_function(n_points: int, pair: tuple[int, int]) -> ca.Function:
-    r"""The step (module docstring) as a CasADi Function. Inputs ``gain (3), z_gains (2), bound (6),
-    pixels (2N), depths (N), desired_pixels (2N), intrinsics (5)``; outputs ``twist, error,
-    interaction`` (:math:`\widehat L_{xy}`, 2N x 4) and ``check = (min depth, rank bound, finite)`` (:func:`~mpcvs.laws.rank.frobenius_ratio`).
-    The z laws use ``z_gains`` :math:`(\gamma_v, \gamma_\omega)` (:func:`partitioned_twist`)."""
+    r"""The step (module docstring) as a CasADi Function (:func:`partitioned_twist`).
+
+    Parameters
+    ----------
+    n_points : int
+        The number of image points N.
+    pair : tuple of int
+        The segment of :math:`\theta_z` (:func:`farthest_pair`).
+
+    Returns
+    -------
+    casadi.Function
+        Inputs ``gain (3), z_gains (2), bound (6), pixels (2N), depths (N), desired_pixels (2N),
+        intrinsics (5)``, ``z_gains`` the :math:`(\gamma_v, \gamma_\omega)` of the z laws; outputs
+        ``twist, error, interaction`` (:math:`\widehat L_{xy}`, 2N x 4) and
+        ``check = (min depth, rank bound, finite)`` (:func:`~mpcvs.laws.rank.frobenius_ratio`).
+    """
     n = n_points
     gain, z_gains, bound = ca.SX.sym("gain", 3), ca.SX.sym("z_gains", 2), ca.SX.sym("bound", 6)
     pixels, depths = ca.SX.sym("pixels", 2 * n), ca.SX.sym("depths", n)
@@ -107,7 +165,18 @@ def partitioned_step_function(n_points: int, pair: tuple[int, int]) -> ca.Functi
 
 
 def farthest_pair(desired: np.ndarray) -> tuple[int, int]:
-    """The two points farthest apart in the desired image (the segment of :math:`\theta_z`)."""
+    r"""The two points farthest apart in the desired image (the segment of :math:`\theta_z`).
+
+    Parameters
+    ----------
+    desired : numpy.ndarray
+        (N, 2) the desired pixels (or normalized coordinates).
+
+    Returns
+    -------
+    tuple of int
+        ``(i, j)``, ``i < j``.
+    """
     i, j = np.triu_indices(len(desired), 1)
     k = int(np.argmax(np.linalg.norm(desired[i] - desired[j], axis=1)))
     return int(i[k]), int(j[k])
@@ -128,7 +197,9 @@ class PartitionedIBVS(TwistLaw):
         :math:`\\widehat L_{xy}` is rank-deficient when :math:`\\sigma_4/\\sigma_1 \\le` ``rcond``
         (:mod:`mpcvs.laws.rank`).
     backend : {"auto", "c", "casadi"}
+        Evaluation of the step Function (:class:`~mpcvs.compiled.CompiledFunction`).
     name : str or None
+        Name in tables and figures.
     """
 
     def __init__(self, *, gain: float | AdaptiveGain = DEFAULT_LAW_GAIN, gain_vz: float = 0.5, gain_wz: float = 0.5,

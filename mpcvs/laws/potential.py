@@ -47,7 +47,29 @@ MIN_DISTANCE_PX = 0.5
 
 
 def border_potential(u: Any, v: Any, size: Any, eta: Any, rho0: Any) -> Any:
-    """:math:`U` of the module docstring for pixel coordinates ``u``, ``v`` (CasADi)."""
+    r""":math:`U` of the module docstring for pixel coordinates ``u``, ``v`` (CasADi).
+
+    .. math:: U = \sum_i \sum_{b} \tfrac12\,\eta\,\Big(\frac{1}{\rho_{ib}} - \frac{1}{\rho_0}\Big)^2
+              \ [\rho_{ib} < \rho_0],\qquad \rho_{ib} \in \{u_i,\ W - u_i,\ v_i,\ H - v_i\}
+
+    with each distance clipped at :data:`MIN_DISTANCE_PX` so that :math:`U` stays finite.
+
+    Parameters
+    ----------
+    u, v : casadi.SX
+        (N,) pixel coordinates of the points.
+    size : casadi.SX
+        (2,) the image's :math:`(W, H)` (px).
+    eta : casadi.SX or float
+        :math:`\eta`, the strength of the repulsion.
+    rho0 : casadi.SX or float
+        :math:`\rho_0` (px), the distance where the repulsion starts.
+
+    Returns
+    -------
+    casadi.SX
+        The scalar potential :math:`U`.
+    """
     total = 0.0
     for rho in (u, size[0] - u, v, size[1] - v):
         inverse = 1.0 / ca.fmax(rho, MIN_DISTANCE_PX)
@@ -56,9 +78,25 @@ def border_potential(u: Any, v: Any, size: Any, eta: Any, rho0: Any) -> Any:
 
 
 def potential_step_function(n_points: int, interaction: Interaction = "current") -> ca.Function:
-    """The step as a CasADi Function. Inputs ``gain (3), bound (6), repulsion = (eta, rho0),
-    image_size (2), pixels (2N), depths (N), desired_pixels (2N), desired_depths (N), intrinsics (5)``; outputs ``twist,
-    error, interaction, potential`` (U), ``gradient`` (:math:`\nabla_s U`) and ``check = (min depth, rank bound, finite)`` (:func:`~mpcvs.laws.rank.frobenius_ratio`)."""
+    r"""The step (module docstring) as a CasADi Function.
+
+    .. math:: \xi = -\widehat L^{+}\big(\lambda\, e + \nabla_s U\big), \text{ saturated}
+
+    Parameters
+    ----------
+    n_points : int
+        The number of image points N.
+    interaction : {"current", "desired", "mean"}, optional
+        The choice of :math:`\widehat L`.
+
+    Returns
+    -------
+    casadi.Function
+        Inputs ``gain (3), bound (6), repulsion = (eta, rho0), image_size (2), pixels (2N),
+        depths (N), desired_pixels (2N), desired_depths (N), intrinsics (5)``; outputs ``twist,
+        error, interaction, potential`` (U), ``gradient`` (:math:`\nabla_s U`) and
+        ``check = (min depth, rank bound, finite)`` (:func:`~mpcvs.laws.rank.frobenius_ratio`).
+    """
     n = n_points
     gain, bound, params = ca.SX.sym("gain", 3), ca.SX.sym("bound", 6), ca.SX.sym("repulsion", 2)
     size, pixels, depths = ca.SX.sym("image_size", 2), ca.SX.sym("pixels", 2 * n), ca.SX.sym("depths", n)

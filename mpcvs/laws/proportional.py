@@ -61,12 +61,33 @@ def law_step_function(features: Task, n_points: int, interaction: Interaction, i
                       depth: str) -> ca.Function:
     r"""The step of the law (module docstring) for this task, as a CasADi Function.
 
-    Inputs: ``gain (3), bound (6), e0 (k), decay, pixels (2N), depths (N), cMo (4x4),
-    desired_pixels (2N), desired_depths (N), cdMo (4x4), intrinsics (5)``. Outputs: ``twist, error,
-    interaction`` and ``check = (min depth, rank bound, finite)``: the smallest depth in the current
-    :math:`\widehat L`, the lower bound :func:`~mpcvs.laws.rank.frobenius_ratio` of
-    :math:`\sigma_r/\sigma_1` (0 or NaN for a rank-deficient :math:`\widehat L`), and a sum of the error
-    and the twist (NaN or infinite when either is), so a step tests three numbers.
+    .. math:: \xi = -\lambda(\|e\|)\, \widehat L^{+}\big(e - e(0)\,e^{-\mu t}\big), \text{ saturated}
+
+    (:func:`~mpcvs.laws.common.proportional_twist`).
+
+    Parameters
+    ----------
+    features : Task
+        The task servoed.
+    n_points : int
+        The number of image points N.
+    interaction : {"current", "desired", "mean"}
+        The choice of :math:`\widehat L`.
+    inversion : {"pinv", "inverse", "transpose"}
+        How :math:`\widehat L` is inverted.
+    depth : {"estimated", "desired"}
+        The depths of the current matrix.
+
+    Returns
+    -------
+    casadi.Function
+        Inputs ``gain (3), bound (6), e0 (k), decay, pixels (2N), depths (N), cMo (4x4),
+        desired_pixels (2N), desired_depths (N), cdMo (4x4), intrinsics (5)``; outputs ``twist,
+        error, interaction`` and ``check = (min depth, rank bound, finite)``: the smallest depth
+        in the current :math:`\widehat L`, the lower bound
+        :func:`~mpcvs.laws.rank.frobenius_ratio` of :math:`\sigma_r/\sigma_1` (0 or NaN for a
+        rank-deficient :math:`\widehat L`), and a sum of the error and the twist (NaN or infinite
+        when either is), so a step tests three numbers.
     """
     n, k = n_points, features.dimension(n_points)
     gain, bound = ca.SX.sym("gain", 3), ca.SX.sym("bound", 6)
@@ -93,8 +114,24 @@ def law_step_function(features: Task, n_points: int, interaction: Interaction, i
 
 
 def declared_rank(features: Task, n_points: int, interaction: str) -> int:
-    r"""The rank of a regular :math:`\widehat L` of this task: that of its independent rows
-    (:meth:`~mpcvs.features.base.FeatureSet.independent_rows`) or :math:`\min(k, 6)`."""
+    r"""The rank of a regular :math:`\widehat L` of this task.
+
+    Parameters
+    ----------
+    features : Task
+        The task.
+    n_points : int
+        The number of image points.
+    interaction : {"current", "desired", "mean"}
+        The choice of :math:`\widehat L` (the mean of two matrices has no declared rank).
+
+    Returns
+    -------
+    int
+        The number of its independent rows
+        (:meth:`~mpcvs.features.base.FeatureSet.independent_rows`) when fewer than
+        :math:`\min(k, 6)`, else :math:`\min(k, 6)`.
+    """
     k = features.dimension(n_points)
     combine = features.independent_rows(n_points) if interaction != "mean" else None
     if combine is not None and combine.shape[0] < min(k, 6):
@@ -115,7 +152,22 @@ def known_rank_solve(l_hat: ca.SX, combine: np.ndarray, e: ca.SX) -> tuple[ca.SX
     :func:`~mpcvs.laws.rank.frobenius_ratio` of :math:`\sigma_r/\sigma_1` (small at a further rank
     loss), and 0 when
     :math:`\lVert \widehat L - F G\rVert_F > 10^{-6} \lVert \widehat L\rVert_F` (the rank is not
-    the declared one): then the law falls back to the truncated SVD and reports it."""
+    the declared one): then the law falls back to the truncated SVD and reports it.
+
+    Parameters
+    ----------
+    l_hat : casadi.SX
+        (k, 6) :math:`\widehat L`.
+    combine : numpy.ndarray
+        (r, k) :math:`C`, the combination of independent rows.
+    e : casadi.SX
+        (k,) the error :math:`e`.
+
+    Returns
+    -------
+    tuple of casadi.SX
+        :math:`\widehat L^{+} e` (6,) and the rank ratio (0 when the rank is not :math:`r`).
+    """
     qg, rg = ca.qr((ca.DM(combine) @ l_hat).T)
     f = ca.solve(rg, (l_hat @ qg).T).T
     qf, rf = ca.qr(f)

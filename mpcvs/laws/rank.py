@@ -37,13 +37,41 @@ __all__ = ["frobenius_ratio", "singular_ratio", "has_rank", "is_regular"]
 
 
 def frobenius_ratio(j: ca.SX, pinv: ca.SX) -> ca.SX:
-    r"""The lower bound :math:`\underline\rho = 1/(\lVert J\rVert_F \lVert J^+\rVert_F)` of
-    :math:`\sigma_r/\sigma_1` (module docstring); NaN or 0 when ``pinv`` is not finite."""
+    r"""The lower bound :math:`\underline\rho` of :math:`\sigma_r/\sigma_1` (module docstring).
+
+    .. math:: \underline\rho = 1/(\lVert J\rVert_F \lVert J^+\rVert_F)
+
+    Parameters
+    ----------
+    j : casadi.SX
+        The matrix :math:`J`.
+    pinv : casadi.SX
+        Its pseudo-inverse :math:`J^+`.
+
+    Returns
+    -------
+    casadi.SX
+        :math:`\underline\rho`; NaN or 0 when ``pinv`` is not finite.
+    """
     return 1.0 / (ca.norm_fro(j) * ca.norm_fro(pinv))
 
 
 def singular_ratio(j: np.ndarray, rank: int) -> float:
-    r""":math:`\sigma_r / \sigma_1` of ``j`` (0 for a zero matrix, NaN for a non-finite one)."""
+    r""":math:`\sigma_r / \sigma_1` of ``j`` (0 for a zero matrix, NaN for a non-finite one).
+
+    Parameters
+    ----------
+    j : numpy.ndarray
+        The matrix :math:`J`.
+    rank : int
+        :math:`r`, the index of the singular value compared with the largest.
+
+    Returns
+    -------
+    float
+        :math:`\sigma_r / \sigma_1`; 0 when :math:`J` has fewer than :math:`r` singular values or
+        is zero, NaN when it is not finite.
+    """
     if not np.isfinite(j).all():
         return math.nan
     sigma = np.linalg.svd(j, compute_uv=False)
@@ -53,15 +81,50 @@ def singular_ratio(j: np.ndarray, rank: int) -> float:
 
 
 def has_rank(j: np.ndarray, rank: int, rcond: float) -> bool:
-    r"""True when ``j`` has the numerical rank ``rank``: :math:`\sigma_r > \text{rcond}\,\sigma_1`
-    and, when it has more singular values, :math:`\sigma_{r+1} \le \text{rcond}\,\sigma_1`."""
+    r"""Whether ``j`` has the numerical rank ``rank``.
+
+    True when :math:`\sigma_r > \text{rcond}\,\sigma_1` and, when it has more singular values,
+    :math:`\sigma_{r+1} \le \text{rcond}\,\sigma_1`.
+
+    Parameters
+    ----------
+    j : numpy.ndarray
+        The matrix :math:`J`.
+    rank : int
+        :math:`r`.
+    rcond : float
+        The relative threshold.
+
+    Returns
+    -------
+    bool
+        True when the numerical rank of ``j`` is exactly ``rank``.
+    """
     if not singular_ratio(j, rank) > rcond:
         return False
     return rank >= min(j.shape) or not singular_ratio(j, rank + 1) > rcond
 
 
 def is_regular(bound: float, j: np.ndarray, rank: int, rcond: float) -> bool:
-    r"""True when ``j`` has its structural rank :math:`r` (:func:`has_rank`): at once when the
-    step's bound :math:`\underline\rho` exceeds ``rcond`` (the step sets it to 0 when it finds
-    the rank is not :math:`r`), else by the singular values (module docstring)."""
+    r"""Whether ``j`` has its structural rank :math:`r` (:func:`has_rank`).
+
+    At once when the step's bound :math:`\underline\rho` exceeds ``rcond`` (the step sets it to 0
+    when it finds the rank is not :math:`r`), else by the singular values (module docstring).
+
+    Parameters
+    ----------
+    bound : float
+        The step's :math:`\underline\rho` (:func:`frobenius_ratio`).
+    j : numpy.ndarray
+        The matrix :math:`J` the step inverted.
+    rank : int
+        Its structural rank :math:`r`.
+    rcond : float
+        The relative threshold.
+
+    Returns
+    -------
+    bool
+        True when :math:`\sigma_r/\sigma_1 > \text{rcond}` (and the rank is not larger).
+    """
     return bound > rcond or has_rank(j, rank, rcond)

@@ -118,7 +118,25 @@ class SwitchedLaw(TwistLaw):
         self._horizon = 10 * task.dt if self.lookahead is None else self.lookahead
 
     def predicted_border_distance(self, observation: Observation, l_s: np.ndarray, twist: np.ndarray) -> float:
-        """:math:`d_\\ell` (px) of the module docstring for the twist ``twist``."""
+        r""":math:`d_\ell` (px) of the module docstring for the twist ``twist``.
+
+        .. math:: \hat p_\ell = p + T\,J_p\hat L_s\xi_\ell, \qquad
+                  d_\ell = \min_i \min(\hat u_i,\; W - \hat u_i,\; \hat v_i,\; H - \hat v_i)
+
+        Parameters
+        ----------
+        observation : Observation
+            The step's observation (the measured pixels :math:`p` of the visible points).
+        l_s : numpy.ndarray
+            (2 N_v, 6) :math:`\hat L_s`, the rows of the visible points.
+        twist : numpy.ndarray
+            (6,) :math:`\xi_\ell`, the twist a law commands.
+
+        Returns
+        -------
+        float
+            :math:`d_\ell` (px); negative for a point predicted out of the image.
+        """
         visible = ~lost_points(observation)  # l_s: the rows of the visible points
         motion = (l_s @ twist).reshape(-1, 2) @ self._camera.pixel_jacobian.T
         predicted = np.asarray(observation.pixels, float)[visible] + self._horizon * motion

@@ -48,10 +48,28 @@ __all__ = ["TwistLaw", "RigMapping", "twist_map_function"]
 
 
 def twist_map_function(rig: Rig, dof: int, secondary: Secondary) -> ca.Function:
-    r"""The map of the module docstring as a CasADi Function. Inputs ``x`` (the rig's state),
-    ``twist (6), bound (n), lower (n), upper (n), secondary (3) = (kappa, rho, mu)``; outputs
-    ``control`` (n), ``jacobian`` (:math:`J(x)`, 6 x n) and ``check = (rank bound, finite)``, the
-    bound :func:`~mpcvs.laws.rank.frobenius_ratio` of :math:`\sigma_r/\sigma_1`."""
+    r"""The map of the module docstring as a CasADi Function.
+
+    .. math:: u = J^{+}\xi + P\,g,\quad P = I - J^{+}J, \qquad
+              u \leftarrow u / \max(1, \max_i |u_i| / \bar u_i)
+
+    Parameters
+    ----------
+    rig : Rig
+        The rig, for :math:`J(x)` (:meth:`Rig.camera_jacobian`).
+    dof : int
+        The size n of its control.
+    secondary : {"none", "gradient", "activated"}
+        The null-space term :math:`g` (used when n > 6).
+
+    Returns
+    -------
+    casadi.Function
+        Inputs ``x`` (the rig's state), ``twist (6), bound (n), lower (n), upper (n),
+        secondary (3) = (kappa, rho, mu)``; outputs ``control`` (n), ``jacobian`` (:math:`J(x)`,
+        6 x n) and ``check = (rank bound, finite)``, the bound
+        :func:`~mpcvs.laws.rank.frobenius_ratio` of :math:`\sigma_r/\sigma_1`.
+    """
     x, twist = ca.SX.sym("x", rig.state_dimension), ca.SX.sym("twist", 6)
     bound, lower, upper = ca.SX.sym("bound", dof), ca.SX.sym("lower", dof), ca.SX.sym("upper", dof)
     params = ca.SX.sym("secondary", 3)
@@ -78,9 +96,12 @@ class RigMapping:
         The task on a rig commanded by its own control.
     secondary : {"none", "gradient", "activated"}
         The null-space term on a redundant rig (:mod:`mpcvs.laws.joint_space`).
-    secondary_params : (kappa, rho, mu)
+    secondary_params : tuple of float
+        Its ``(kappa, rho, mu)`` (:func:`~mpcvs.laws.joint_space.secondary_task`).
     rcond : float
         Rank threshold of :math:`J(x)` (:mod:`mpcvs.laws.rank`).
+    backend : {"auto", "c", "casadi"}
+        Evaluation of the map's Function (:class:`~mpcvs.compiled.CompiledFunction`).
     """
 
     def __init__(self, task: ServoTask, secondary: Secondary = "activated",
@@ -105,21 +126,55 @@ class RigMapping:
         return int(self._bound.size)
 
     def read_state(self, observation: Observation) -> str:
-        """Write the rig's state from ``observation``; the reason it cannot (``""`` when it can)."""
+        """Write the rig's state from ``observation``.
+
+        Parameters
+        ----------
+        observation : Observation
+            The step's observation (camera pose, joint readings).
+
+        Returns
+        -------
+        str
+            The reason the state cannot be read, ``""`` when it can.
+        """
         if self.rig.n_joints and observation.joints is None:
             return "no joint measurement"
         self._x[:] = self.rig.measured_state(observation.wMc, observation.joints)
         return "" if np.isfinite(self._x).all() else "no finite joint or odometry measurement"
 
     def previous_twist(self, previous_control: np.ndarray) -> np.ndarray:
-        """The camera twist of the last period's control, :math:`J(x_{k-1})\\,u_{k-1}` (zero at the
-        start)."""
+        """The camera twist of the last period's control, :math:`J(x_{k-1})\\,u_{k-1}`.
+
+        Parameters
+        ----------
+        previous_control : numpy.ndarray
+            (n,) :math:`u_{k-1}`.
+
+        Returns
+        -------
+        numpy.ndarray
+            (6,) the twist, zero before the first evaluation.
+        """
         if not self._evaluated:
             return np.zeros(6)
         return self._jacobian @ np.asarray(previous_control, float)
 
     def control(self, twist: np.ndarray) -> tuple[np.ndarray, bool]:
-        """``(u, regular)`` for ``twist`` at the state last read (:meth:`read_state`)."""
+        """``(u, regular)`` for ``twist`` at the state last read (:meth:`read_state`).
+
+        Parameters
+        ----------
+        twist : numpy.ndarray
+            (6,) the camera twist :math:`\\xi`.
+
+        Returns
+        -------
+        tuple of (numpy.ndarray, bool)
+            (n,) the saturated control :math:`u`, and False when :math:`J(x)` is below its
+            structural rank (then :math:`u` is the truncated-SVD least-squares control, zero for a
+            non-finite :math:`J`).
+        """
         f = self._function
         self._twist[:] = twist
         f.evaluate()
@@ -149,20 +204,59 @@ class TwistLaw(Controller):
     _reads_previous = False
 
     def twist_needs(self, task: ServoTask) -> frozenset[str]:
-        """What the twist law reads (:meth:`Controller.needs`)."""
+        """What the twist law reads (:meth:`Controller.needs`).
+
+        Parameters
+        ----------
+        task : ServoTask
+            The task on the free camera (:meth:`twist_task`).
+
+        Returns
+        -------
+        frozenset of str
+            The observation fields it reads.
+        """
         return super().needs(task)
 
     @abstractmethod
     def reset_twist(self, task: ServoTask) -> None:
-        """Prepare the twist law for ``task`` (on the free camera)."""
+        """Prepare the twist law for ``task`` (on the free camera).
+
+        Parameters
+        ----------
+        task : ServoTask
+            The task on the free camera (:meth:`twist_task`).
+        """
 
     @abstractmethod
     def twist_step(self, observation: Observation) -> Command:
-        """The twist law's step: a fresh :class:`Command` whose control is the camera twist."""
+        """The twist law's step: a fresh :class:`Command` whose control is the camera twist.
+
+        Parameters
+        ----------
+        observation : Observation
+            The step's observation (``previous_control`` the twist of the last period on a rig).
+
+        Returns
+        -------
+        Command
+            A fresh command, its control the camera twist (6,).
+        """
 
     @staticmethod
     def twist_task(task: ServoTask) -> ServoTask:
-        """``task`` as the twist law sees it: on the free camera, with the twist's control space."""
+        """``task`` as the twist law sees it: on the free camera, with the twist's control space.
+
+        Parameters
+        ----------
+        task : ServoTask
+            The task on any rig.
+
+        Returns
+        -------
+        ServoTask
+            ``task`` itself on a twist-controlled rig, else a copy on :class:`~mpcvs.rigs.FreeCamera`.
+        """
         if task.rig.twist_control:
             return task
         from ..rigs import FreeCamera

@@ -55,9 +55,36 @@ Term = tuple[str, int, int, int]
 
 def rotation_gains(k11: float, k22: float, k33: float, bounds: Sequence[float], margin: float = 1.05
                    ) -> np.ndarray:
-    r""":math:`(k_{\omega1}, k_{\omega2}, k_{\omega3})` of eq. 106 with the damping gains of eq. 107
-    (``margin`` times their lower bounds). ``bounds = (a11_min, a22_min, |a12|_max, |a13|_max,
-    |a23|_max)`` (eq. 82-83)."""
+    r""":math:`(k_{\omega1}, k_{\omega2}, k_{\omega3})` of eq. 106 with the damping gains of eq. 107.
+
+    .. math:: k_{\omega1} = k_{\omega11} + 2,\quad k_{\omega2} = k_{\omega21} + k_{\omega22} + 1,\quad
+              k_{\omega3} = k_{\omega31} + k_{\omega32} + k_{\omega33},
+
+    :math:`k_{\omega21} = \frac{k_{\omega1}^2 a_{12}^2}{4 a_{11} a_{22}}`,
+    :math:`k_{\omega31} = \frac{k_{\omega1}^2}{4 a_{11}}\big(\frac{a_{12}a_{23}}{a_{22}} + a_{13}\big)^2`,
+    :math:`k_{\omega32} = \frac{k_{\omega2}^2 a_{23}^2}{4 a_{22}}`, each times ``margin`` (seed 003
+    VI-D, eq. 106-107).
+
+    Parameters
+    ----------
+    k11, k22, k33 : float
+        :math:`k_{\omega11}, k_{\omega22}, k_{\omega33}` (> 0).
+    bounds : sequence of float
+        ``(a11_min, a22_min, |a12|_max, |a13|_max, |a23|_max)``, the calibration bounds of
+        eq. 82-83 (the two lower bounds > 0).
+    margin : float, optional
+        The factor over the damping gains' lower bounds.
+
+    Returns
+    -------
+    numpy.ndarray
+        (3,) :math:`(k_{\omega1}, k_{\omega2}, k_{\omega3})`.
+
+    Raises
+    ------
+    ValueError
+        Naming the gain or bound out of range.
+    """
     a11, a22, a12, a13, a23 = (check_number(f"bounds[{i}]", b, minimum=0.0) for i, b in enumerate(bounds))
     require(a11 > 0 and a22 > 0, "bounds", bounds, "the lower bounds of a11 and a22 must be > 0")
     k1 = check_number("k11", k11, positive=True) + 2.0
@@ -69,7 +96,20 @@ def rotation_gains(k11: float, k22: float, k33: float, bounds: Sequence[float], 
 
 
 def translation_terms(j: int) -> list[Term]:
-    """The regressor entries of row j (0, 1, 2) of eq. 112 (module docstring), as tagged indices."""
+    """The regressor entries of row j of eq. 112 (module docstring), as tagged indices.
+
+    Parameters
+    ----------
+    j : int
+        The row, 0, 1 or 2.
+
+    Returns
+    -------
+    list of tuple
+        ``(kind, k, l, r)`` per entry, ``kind`` one of ``"v"`` (:math:`-\\alpha_i v_{ck}`),
+        ``"pv"`` (:math:`\\alpha_i p_j v_{c3}`), ``"w"`` (:math:`-[\\omega]_{\\times,kl} p_r`) and
+        ``"pw"`` (:math:`p_j [\\omega]_{\\times,3l} p_r`).
+    """
     terms: list[Term] = [("v", k, 0, 0) for k in range(j + 1, 3)]
     if j < 2:
         terms.append(("pv", 0, 0, 0))
@@ -81,7 +121,28 @@ def translation_terms(j: int) -> list[Term]:
 
 def translation_regressor(terms: list[Term], j: int, p: np.ndarray, alpha: float, v: np.ndarray,
                           omega: np.ndarray) -> np.ndarray:
-    """:math:`Y_j` for homogeneous pixel ``p`` (3,), depth ratio, linear and angular velocity."""
+    """:math:`Y_j` of eq. 112 for a homogeneous pixel, depth ratio, linear and angular velocity.
+
+    Parameters
+    ----------
+    terms : list of tuple
+        The entries of row ``j`` (:func:`translation_terms`).
+    j : int
+        The row, 0, 1 or 2.
+    p : numpy.ndarray
+        (3,) the homogeneous pixel :math:`p_i`.
+    alpha : float
+        The depth ratio :math:`\\alpha_i`.
+    v : numpy.ndarray
+        (3,) the linear velocity :math:`v_c`.
+    omega : numpy.ndarray
+        (3,) the angular velocity :math:`\\omega_c`.
+
+    Returns
+    -------
+    numpy.ndarray
+        (len(terms),) :math:`Y_j`.
+    """
     w = skew(omega)
     out = np.empty(len(terms))
     for n, (kind, k, l, r) in enumerate(terms):
@@ -97,7 +158,25 @@ def translation_regressor(terms: list[Term], j: int, p: np.ndarray, alpha: float
 
 
 def translation_parameters(terms: list[Term], j: int, a: np.ndarray, z_star: float) -> np.ndarray:
-    r""":math:`\varphi_j` for the camera matrix ``a`` and depth :math:`z_i^*` (for tests and plots)."""
+    r""":math:`\varphi_j` of eq. 112 for the camera matrix ``a`` and depth :math:`z_i^*` (for tests and plots).
+
+    Parameters
+    ----------
+    terms : list of tuple
+        The entries of row ``j`` (:func:`translation_terms`).
+    j : int
+        The row, 0, 1 or 2.
+    a : numpy.ndarray
+        (3, 3) the camera matrix :math:`A`.
+    z_star : float
+        :math:`z_i^*` (m).
+
+    Returns
+    -------
+    numpy.ndarray
+        (len(terms),) the true parameters: :math:`a_{jk}/a_{jj}`, :math:`1/a_{jj}`,
+        :math:`z_i^*a_{jk}n_{lr}/a_{jj}` and :math:`z_i^*n_{lr}/a_{jj}` (:math:`N = A^{-1}`).
+    """
     n_inv = np.linalg.inv(a)
     out = np.empty(len(terms))
     for n, (kind, k, l, r) in enumerate(terms):
@@ -111,16 +190,16 @@ class AdaptiveVanishingLaw(TwistLaw):
 
     Parameters
     ----------
-    lines : 4 pairs of segments ``((i1, i2), (i3, i4))``
+    lines : sequence of 4 pairs of segments ``((i1, i2), (i3, i4))``
         Indices of target points: segment i1-i2 parallel to segment i3-i4 in 3D, one vanishing
         point per pair; no three of the four directions coplanar.
     plane : sequence of int
         Indices of four or more coplanar target points (the homography); default the first four.
     point : int
         The point i of the translation error (one of ``plane``).
-    k_omega : (3,) floats
+    k_omega : sequence of 3 floats
         :math:`(k_{\omega11}, k_{\omega22}, k_{\omega33})`.
-    bounds : (5,) floats
+    bounds : sequence of 5 floats
         Calibration bounds of eq. 82-83 (see :func:`rotation_gains`) in units of :math:`\hat f`:
         the law measures pixels in units of the focal length :math:`\hat f` of the controller's
         camera (a known scale, not a calibration), so the unknown matrix is :math:`A/\hat f` and its
@@ -129,6 +208,8 @@ class AdaptiveVanishingLaw(TwistLaw):
         :math:`k_{v1} = k_{v2} = k_{v3}` (> 0).
     adaptation : float
         :math:`\Gamma_j = \gamma I` (> 0).
+    name : str or None
+        Name in tables and figures (default ``"adaptive-vanishing"``).
     """
 
     def __init__(self, *, lines: Sequence[Sequence[Sequence[int]]], plane: Sequence[int] = (0, 1, 2, 3),

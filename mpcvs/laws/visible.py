@@ -22,22 +22,61 @@ __all__ = ["lost_points", "point_rows", "row_dependencies", "rows_solve", "loss_
 
 
 def lost_points(observation: Observation) -> np.ndarray:
-    """(N,) bool: the points reported not visible (``Observation.visible``; by default those whose
-    measured pixels are not finite)."""
+    """The points reported not visible.
+
+    Parameters
+    ----------
+    observation : Observation
+        The step's observation (``Observation.visible``; by default the points whose measured
+        pixels are finite).
+
+    Returns
+    -------
+    numpy.ndarray
+        (N,) bool, True for a lost point.
+    """
     return ~np.asarray(observation.visible, bool)
 
 
 def point_rows(visible: np.ndarray, per_point: int = 2) -> np.ndarray:
-    """(per_point N,) bool: the rows of the visible points in a task stacked point by point."""
+    """The rows of the visible points in a task stacked point by point.
+
+    Parameters
+    ----------
+    visible : array_like
+        (N,) bool, True for a visible point.
+    per_point : int, optional
+        The rows of each point (2 for image points).
+
+    Returns
+    -------
+    numpy.ndarray
+        (per_point N,) bool, True for a row of a visible point.
+    """
     return np.repeat(np.asarray(visible, bool), per_point)
 
 
 def row_dependencies(evaluate: Callable[[np.ndarray, np.ndarray], tuple[np.ndarray, np.ndarray]],
                      desired_pixels: np.ndarray, desired_depths: np.ndarray) -> np.ndarray:
-    """(N, k) bool: the task rows that read point i's pixels or depth, found by evaluating the
-    step at the goal with that point alone made NaN (NaN propagates exactly through the compiled
-    expressions). ``evaluate(pixels (N, 2), depths (N,))`` returns the step's ``(error (k,),
-    matrix (k, m))``."""
+    """The task rows that read each point's pixels or depth.
+
+    Found by evaluating the step at the goal with that point alone made NaN (NaN propagates
+    exactly through the compiled expressions).
+
+    Parameters
+    ----------
+    evaluate : callable
+        ``evaluate(pixels (N, 2), depths (N,))`` returns the step's ``(error (k,), matrix (k, m))``.
+    desired_pixels : array_like
+        (N, 2) or (2N,) the goal's pixels.
+    desired_depths : array_like
+        (N,) the goal's depths.
+
+    Returns
+    -------
+    numpy.ndarray
+        (N, k) bool: row j of the task depends on point i.
+    """
     desired_pixels = np.asarray(desired_pixels, float).reshape(-1, 2)
     rows = []
     for i in range(len(desired_pixels)):
@@ -49,8 +88,25 @@ def row_dependencies(evaluate: Callable[[np.ndarray, np.ndarray], tuple[np.ndarr
 
 
 def rows_solve(matrix: np.ndarray, rhs: np.ndarray, rcond: float) -> tuple[np.ndarray, int]:
-    r"""``(M^+ r, numerical rank)`` by the truncated SVD of the module docstring (a zero direction
-    and rank 0 for a zero or empty matrix)."""
+    r"""``(M^+ r, numerical rank)`` by the truncated SVD of the module docstring.
+
+    .. math:: M^+ r = V_r \Sigma_r^{-1} U_r^T r, \qquad \sigma_i > \text{rcond}\,\sigma_1
+
+    Parameters
+    ----------
+    matrix : array_like
+        (k, m) :math:`M`.
+    rhs : array_like
+        (k,) :math:`r`.
+    rcond : float
+        The relative cut-off of the singular values.
+
+    Returns
+    -------
+    tuple of (numpy.ndarray, int)
+        (m,) :math:`M^+ r` and the number of singular values kept (a zero direction and rank 0
+        for a zero or empty matrix).
+    """
     matrix = np.asarray(matrix, float)
     if matrix.size == 0:
         return np.zeros(matrix.shape[1]), 0
@@ -60,11 +116,39 @@ def rows_solve(matrix: np.ndarray, rhs: np.ndarray, rcond: float) -> tuple[np.nd
 
 
 def loss_message(lost: np.ndarray, rows: int | None = None, of: int | None = None) -> str:
-    """``"l of N points not visible[, r of k rows used]"``."""
+    """The message of a step with lost points.
+
+    Parameters
+    ----------
+    lost : array_like
+        (N,) bool, True for a lost point.
+    rows : int or None, optional
+        The task rows used, or None to leave them out.
+    of : int or None, optional
+        The task's rows in all.
+
+    Returns
+    -------
+    str
+        ``"l of N points not visible[, r of k rows used]"``.
+    """
     text = f"{int(np.sum(lost))} of {np.size(lost)} points not visible"
     return text if rows is None else f"{text}, {rows} of {of} rows used"
 
 
 def insufficient(size: int, message: str) -> Command:
-    """The finite zero command of a step whose visible features do not determine the control."""
+    """The finite zero command of a step whose visible features do not determine the control.
+
+    Parameters
+    ----------
+    size : int
+        The size of the control.
+    message : str
+        Why (:func:`loss_message`); ``": zero command"`` is appended.
+
+    Returns
+    -------
+    Command
+        Zero control, status ``insufficient_features``.
+    """
     return Command(control=np.zeros(size), status=Status.INSUFFICIENT_FEATURES, message=f"{message}: zero command")
