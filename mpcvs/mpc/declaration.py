@@ -126,21 +126,63 @@ class OptimalControlProblem(SingleShooting, SparseQp):
         return int(size)
 
     def state(self, name: str, size: int) -> ca.SX:
-        """Declare a state part of ``size`` and return its symbol (one stage's value)."""
+        """Declare a state part of ``size`` and return its symbol (one stage's value).
+
+        Parameters
+        ----------
+        name : str
+            A new name (one namespace for every declaration).
+        size : int
+            The number of elements (>= 1).
+
+        Returns
+        -------
+        casadi.SX
+            The symbol of one stage's value, (size, 1).
+        """
         self._new_name(name, "state")
         self._states[name] = ca.SX.sym(name, self._size(name, size))
         return self._states[name]
 
     def control(self, name: str, size: int, lower: Any = -math.inf, upper: Any = math.inf) -> ca.SX:
-        """Declare a control part, bounded by ``lower <= u <= upper`` (see :meth:`set_bounds`)."""
+        """Declare a control part, bounded by ``lower <= u <= upper`` (see :meth:`set_bounds`).
+
+        Parameters
+        ----------
+        name : str
+            A new name.
+        size : int
+            The number of elements (>= 1).
+        lower, upper : float or array_like, optional
+            Its bounds, per element or one for all (unbounded by default).
+
+        Returns
+        -------
+        casadi.SX
+            The symbol of one stage's control, (size, 1).
+        """
         self._new_name(name, "control")
         self._controls[name] = ca.SX.sym(name, self._size(name, size))
         self.set_bounds(name, lower, upper)
         return self._controls[name]
 
     def previous(self, control: str, name: str | None = None) -> ca.SX:
-        """Declare a state holding the previous value of ``control`` (:math:`x_{k+1} = u_k`),
-        e.g. for rate limits :math:`|u_k - u_{k-1}|`; its initial value is the applied control."""
+        """Declare a state holding the previous value of ``control``, :math:`x_{k+1} = u_k`.
+
+        For rate limits :math:`|u_k - u_{k-1}|`; its initial value is the applied control.
+
+        Parameters
+        ----------
+        control : str
+            A declared control part.
+        name : str or None, optional
+            The state's name (default ``"previous_<control>"``).
+
+        Returns
+        -------
+        casadi.SX
+            The state's symbol, of the control's size.
+        """
         u = self.get(control, kinds=("control",))
         name = name or f"previous_{control}"
         x = self.state(name, u.numel())
@@ -148,8 +190,23 @@ class OptimalControlProblem(SingleShooting, SparseQp):
         return x
 
     def parameter(self, name: str, size: int | None = None, *, symbol: ca.SX | None = None) -> ca.SX:
-        """Declare a parameter shared by all stages: a new symbol of ``size``, or an existing
-        purely symbolic column ``symbol`` (e.g. one that other expressions already use)."""
+        """Declare a parameter shared by all stages.
+
+        Parameters
+        ----------
+        name : str
+            A new name.
+        size : int or None, optional
+            The size of a new symbol (or the size ``symbol`` must have).
+        symbol : casadi.SX or None, optional
+            An existing purely symbolic column (e.g. one that other expressions already use),
+            instead of a new symbol.
+
+        Returns
+        -------
+        casadi.SX
+            The parameter's symbol.
+        """
         self._new_name(name, "parameter")
         if symbol is None:
             symbol = ca.SX.sym(name, self._size(name, size))
@@ -161,7 +218,15 @@ class OptimalControlProblem(SingleShooting, SparseQp):
         return symbol
 
     def set_next(self, name: str, expr: Any) -> None:
-        """:math:`x_{k+1} = f(z_k, w_k, p)` for the state part ``name``."""
+        """Set :math:`x_{k+1} = f(z_k, w_k, p)` for the state part ``name``.
+
+        Parameters
+        ----------
+        name : str
+            A declared state part.
+        expr : casadi.SX
+            :math:`f`, a column of the state's size in one stage's states, controls and parameters.
+        """
         x = self.get(name, kinds=("state",))
         if self._cache is not None:
             raise ConfigurationError(f"state '{name}': the problem is already transcribed")
@@ -171,7 +236,20 @@ class OptimalControlProblem(SingleShooting, SparseQp):
         self._next[name] = expr
 
     def output(self, name: str, expr: Any) -> ca.SX:
-        """A named expression of one stage's states and the parameters, usable by terms."""
+        """Declare a named expression of one stage's states and the parameters, usable by terms.
+
+        Parameters
+        ----------
+        name : str
+            A new name.
+        expr : casadi.SX
+            The expression, a column.
+
+        Returns
+        -------
+        casadi.SX
+            ``expr`` as a column.
+        """
         self._new_name(name, "output")
         self._outputs[name] = self._column(f"output '{name}'", expr)
         return self._outputs[name]
@@ -179,25 +257,54 @@ class OptimalControlProblem(SingleShooting, SparseQp):
     def add_residual(self, name: str, expr: Expression, stages: Any = None) -> None:
         """A least-squares term: :math:`\\|r\\|^2` is added to the cost at each of ``stages``.
 
-        ``expr`` is an expression of one stage's states, controls and parameters, or a callable
-        ``stage -> expression``. ``stages``: one of :data:`STAGE_SETS` or stage numbers; None means
-        ``"controls"`` if the expression involves a control, else ``"states"``.
+        Parameters
+        ----------
+        name : str
+            A new name.
+        expr : casadi.SX or callable
+            :math:`r`, an expression of one stage's states, controls and parameters, or a callable
+            ``stage -> expression``.
+        stages : str, iterable of int, or None, optional
+            One of :data:`STAGE_SETS` or stage numbers; None means ``"controls"`` if the expression
+            involves a control, else ``"states"``.
         """
         self._add(_Term("residual", name, expr, ()), stages)
 
     def add_linear_cost(self, name: str, expr: Expression, stages: Any = None) -> None:
-        """A scalar cost :math:`\\ell`, linear in the stage's variables (the condensed QP keeps its
-        gradient only), added at each of ``stages`` (as in :meth:`add_residual`)."""
+        """A scalar cost :math:`\\ell`, linear in the stage's variables, added at each of ``stages``.
+
+        The condensed QP keeps its gradient only.
+
+        Parameters
+        ----------
+        name : str
+            A new name.
+        expr : casadi.SX or callable
+            :math:`\\ell`, a scalar expression or a callable ``stage -> expression``.
+        stages : str, iterable of int, or None, optional
+            As in :meth:`add_residual`.
+        """
         self._add(_Term("linear", name, expr, ()), stages)
 
     def add_constraint(self, name: str, expr: Expression, stages: Any = None, *, soft: bool = False,
                        penalty: Any = 1.0, lower: Any = None, upper: Any = None) -> None:
-        """Rows :math:`\\underline c \\le c \\le \\overline c` at each of ``stages`` (bounds per row,
-        by :meth:`set_bounds` or here; None leaves them to set later).
+        """Rows :math:`\\underline c \\le c \\le \\overline c` at each of ``stages``.
 
-        ``soft=True`` relaxes them with one slack per stage (module docstring), penalized by
-        ``penalty`` (:math:`\\rho`, a number or a parameter expression); only state constraints
-        (stages within 1..N, no control involved) can be soft.
+        Parameters
+        ----------
+        name : str
+            A new name.
+        expr : casadi.SX or callable
+            :math:`c`, a column expression or a callable ``stage -> expression``.
+        stages : str, iterable of int, or None, optional
+            As in :meth:`add_residual`.
+        soft : bool, optional
+            Relax the rows with one slack per stage (module docstring); only state constraints
+            (stages within 1..N, no control involved) can be soft.
+        penalty : float or casadi.SX, optional
+            :math:`\\rho` of a soft constraint, a number or a parameter expression.
+        lower, upper : float, array_like or None, optional
+            The bounds per row (as :meth:`set_bounds`); None leaves them to set later.
         """
         term = _Term("constraint", name, expr, (), soft=bool(soft), penalty=penalty)
         self._add(term, stages)
@@ -251,8 +358,15 @@ class OptimalControlProblem(SingleShooting, SparseQp):
         return expr
 
     def set_bounds(self, name: str, lower: Any, upper: Any) -> None:
-        """Numeric bounds of a control (per element) or a constraint (per row, before softening);
-        a number applies to every row. They can change between solves."""
+        """Set the numeric bounds of a control or a constraint; they can change between solves.
+
+        Parameters
+        ----------
+        name : str
+            A declared control (bounds per element) or constraint (per row, before softening).
+        lower, upper : float or array_like
+            The bounds; a number applies to every row.
+        """
         term = self._terms.get(name)
         if name in self._controls:
             size = self._controls[name].numel()
@@ -273,11 +387,30 @@ class OptimalControlProblem(SingleShooting, SparseQp):
 
     # ------------------------------------------------------------------ access
     def names(self) -> list[str]:
-        """Every declared name (one namespace for states, controls, parameters, outputs, terms)."""
+        """Every declared name (one namespace for states, controls, parameters, outputs, terms).
+
+        Returns
+        -------
+        list of str
+            The names, by kind and then in declaration order.
+        """
         return [*self._states, *self._controls, *self._parameters, *self._outputs, *self._terms]
 
     def get(self, name: str, kinds: tuple[str, ...] = ("state", "control", "parameter", "output")) -> ca.SX:
-        """The symbol or expression declared as ``name`` (a state, control, parameter or output)."""
+        """The symbol or expression declared as ``name``.
+
+        Parameters
+        ----------
+        name : str
+            A declared name.
+        kinds : tuple of str, optional
+            The kinds searched, among ``"state"``, ``"control"``, ``"parameter"``, ``"output"``.
+
+        Returns
+        -------
+        casadi.SX
+            The symbol, or the output's expression.
+        """
         tables = {"state": self._states, "control": self._controls, "parameter": self._parameters,
                   "output": self._outputs}
         for kind in kinds:
@@ -309,8 +442,18 @@ class OptimalControlProblem(SingleShooting, SparseQp):
         return tuple(name for name, _, _ in self._slacks)
 
     def index(self, name: str) -> slice:
-        """Where the state part ``name`` lies in :attr:`z`, the control part in :attr:`w`, or the
-        parameter in :attr:`p`."""
+        """Where a state part lies in :attr:`z`, a control part in :attr:`w`, a parameter in :attr:`p`.
+
+        Parameters
+        ----------
+        name : str
+            A declared state, control or parameter.
+
+        Returns
+        -------
+        slice
+            Its elements.
+        """
         for table in (self._states, self._controls, self._parameters):
             start = 0
             for key, sym in table.items():
@@ -393,12 +536,15 @@ class OptimalControlProblem(SingleShooting, SparseQp):
     def nlp(self) -> dict[str, Any]:
         """The multiple-shooting NLP in stage order (built once, then cached).
 
-        Returns ``x, p, f, g`` (for ``casadi.nlpsol``), the stacked ``residual`` and the sum of the
-        ``linear`` costs (``f`` is the residual's squared norm plus the linear costs), ``equality`` (a flag per row of ``g``), ``z_index[k]``
-        and ``w_index[k]`` (positions of the variables; ``z_all``, ``w_all`` all of them),
-        ``groups[k]`` (rows of stage k by name: ``"dynamics"`` and each constraint), and
-        ``shift_x``, ``shift_g``: index maps shifting a primal or dual vector by one stage (the
-        last one repeated), for warm starts.
+        Returns
+        -------
+        dict
+            ``x, p, f, g`` (for ``casadi.nlpsol``), the stacked ``residual`` and the sum of the
+            ``linear`` costs (``f`` is the residual's squared norm plus the linear costs),
+            ``equality`` (a flag per row of ``g``), ``z_index[k]`` and ``w_index[k]`` (positions
+            of the variables; ``z_all``, ``w_all`` all of them), ``groups[k]`` (rows of stage k by
+            name: ``"dynamics"`` and each constraint), and ``shift_x``, ``shift_g``: index maps
+            shifting a primal or dual vector by one stage (the last one repeated), for warm starts.
         """
         cache = self._build()
         if "nlp" in cache:
@@ -453,8 +599,21 @@ class OptimalControlProblem(SingleShooting, SparseQp):
         return cache["nlp"]
 
     def row_bounds(self, stage: int, exclude: Iterable[str] = ()) -> tuple[np.ndarray, np.ndarray]:
-        """Bounds of the constraint rows of ``stage`` (in row order), leaving out ``exclude``;
-        a soft constraint's rows are :math:`(\\underline c, -\\infty)` and :math:`(\\infty, \\overline c)`."""
+        """Bounds of the constraint rows of ``stage``, in row order.
+
+        Parameters
+        ----------
+        stage : int
+            The stage, 0..N.
+        exclude : iterable of str, optional
+            Constraints left out.
+
+        Returns
+        -------
+        tuple of numpy.ndarray
+            Lower and upper bounds; a soft constraint's rows are :math:`(\\underline c, \\infty)`
+            for :math:`c + \\sigma` and :math:`(-\\infty, \\overline c)` for :math:`c - \\sigma`.
+        """
         skip = set(exclude)
         lows, highs = [np.zeros(0)], [np.zeros(0)]
         for term in self._terms.values():
@@ -472,13 +631,30 @@ class OptimalControlProblem(SingleShooting, SparseQp):
         return np.concatenate(lows), np.concatenate(highs)
 
     def control_bounds(self) -> tuple[np.ndarray, np.ndarray]:
-        """Bounds of one stage's control :attr:`w` (slacks in :math:`[0, \\infty)`)."""
+        """Bounds of one stage's control :attr:`w` (slacks in :math:`[0, \\infty)`).
+
+        Returns
+        -------
+        tuple of numpy.ndarray
+            Lower and upper bounds, of the size of :attr:`w`.
+        """
         lows = [self._bounds[name][0] for name in self._controls] + [np.zeros(len(self._slacks))]
         highs = [self._bounds[name][1] for name in self._controls] + [np.full(len(self._slacks), math.inf)]
         return np.concatenate(lows), np.concatenate(highs)
 
     def nlp_bounds(self, z0: Any) -> dict[str, np.ndarray]:
-        """``lbx, ubx, lbg, ubg`` of :meth:`nlp` with the initial state fixed to ``z0``."""
+        """``lbx, ubx, lbg, ubg`` of :meth:`nlp` with the initial state fixed to ``z0``.
+
+        Parameters
+        ----------
+        z0 : array_like
+            The initial augmented state :math:`\\bar z_0`, of the size of :attr:`z`.
+
+        Returns
+        -------
+        dict of str to numpy.ndarray
+            ``lbx, ubx`` (variables) and ``lbg, ubg`` (rows of ``g``).
+        """
         nz = self.z.numel()
         z0 = np.asarray(z0, dtype=float).ravel()
         if z0.size != nz:

@@ -48,16 +48,50 @@ __all__ = ["LatencyCompensator", "LatencyCompensated", "latency_function", "dela
 
 
 def delay_steps(task: ServoTask) -> int:
-    """The task's latency in whole control periods, :math:`\\mathrm{round}(\\text{latency}/\\Delta t)`."""
+    """The task's latency in whole control periods, :math:`d = \\mathrm{round}(\\text{latency}/\\Delta t)`.
+
+    Parameters
+    ----------
+    task : ServoTask
+        The task (its ``latency``, s, 0 when it has none, and its period ``dt``).
+
+    Returns
+    -------
+    int
+        :math:`d`.
+    """
     return int(round(getattr(task, "latency", 0.0) / task.dt))
 
 
 def latency_function(model: PredictionModel, n_points: int, n_controls: int, n_joints: int,
                      delay: int) -> ca.Function:
-    """``(observation, task, pending (n_controls x delay)) -> advanced``: the image part of the
-    observation -- pixels (2N), depths (N), points (3N, point by point) and pose (16, column by
-    column) -- in the state the model reaches from the observed one (its robot readings those of
-    the capture time) under the pending controls, oldest first (module docstring)."""
+    r"""The rollout of the module docstring as a CasADi Function.
+
+    .. math:: x_{k} = f(\dots f(f(x_{k-d}, u_{k-d}), u_{k-d+1}) \dots, u_{k-1})
+
+    (the Smith predictor's idea: O. J. M. Smith, Chem. Eng. Prog. 53, 1957).
+
+    Parameters
+    ----------
+    model : PredictionModel
+        The prediction model :math:`f` (:mod:`mpcvs.mpc.models`).
+    n_points : int
+        The number of image points N.
+    n_controls : int
+        The size of the control.
+    n_joints : int
+        The number of joints of the rig (0 without).
+    delay : int
+        :math:`d`, the number of pending controls.
+
+    Returns
+    -------
+    casadi.Function
+        ``(observation, task, pending (n_controls x delay)) -> advanced``: the image part of the
+        observation -- pixels (2N), depths (N), points (3N, point by point) and pose (16, column by
+        column) -- in the state the model reaches from the observed one (its robot readings those
+        of the capture time) under the pending controls, oldest first.
+    """
     sym = ModelSymbols.create(n_points, n_controls, n_joints)
     pending = ca.SX.sym("pending", n_controls, delay)
     x, theta = model.initial(sym)
@@ -82,11 +116,14 @@ class LatencyCompensator:
     model : PredictionModel
         The prediction model, bound to the task's rig.
     task : ServoTask
+        The task (its points, control space and camera).
     delay : int
         Control periods between the capture and the command (>= 1).
     backend : Backend
         How the rollout Function is evaluated (:func:`~mpcvs.compiled.compiled`).
 
+    Notes
+    -----
     :meth:`advance` must be called once per control period (it records the control applied over
     the last one); ``predicted`` is the last observation it made. A controller builds a fresh one
     at each reset (the plant starts at rest: no pending control).
@@ -106,11 +143,23 @@ class LatencyCompensator:
         self.predicted: Observation | None = None
 
     def advance(self, observation: Observation) -> Observation:
-        """Record ``observation.previous_control`` as the newest pending control and the robot's
-        readings (``wMc``, ``joints``: current, not delayed), and return the observation whose
-        image part (pixels, depths, points, pose) is propagated from the capture time -- the model
-        started at the readings of ``delay`` periods ago -- over the pending controls (a new object;
-        ``visible`` and the readings unchanged)."""
+        """Record the control applied over the last period and predict the observation of now.
+
+        ``observation.previous_control`` becomes the newest pending control (zero when not
+        finite), and the robot's readings (``wMc``, ``joints``: current, not delayed) are kept.
+
+        Parameters
+        ----------
+        observation : Observation
+            The observation that arrives now (its image part captured ``delay`` periods ago).
+
+        Returns
+        -------
+        Observation
+            A new observation whose image part (pixels, depths, points, pose) is propagated from
+            the capture time -- the model started at the readings of ``delay`` periods ago -- over
+            the pending controls; ``visible`` and the readings unchanged.
+        """
         applied = np.asarray(observation.previous_control, dtype=float)
         self.pending[:, :-1] = self.pending[:, 1:]
         self.pending[:, -1] = applied if np.isfinite(applied).all() else 0.0
@@ -128,6 +177,13 @@ class LatencyCompensator:
         return self.predicted
 
     def settings(self) -> dict[str, Any]:
+        """The compensator's settings, as recorded in a run.
+
+        Returns
+        -------
+        dict
+            ``{"delay_steps": d}``.
+        """
         return {"delay_steps": self.delay}
 
 
@@ -172,8 +228,19 @@ class LatencyCompensated(Controller):
         self.compensator = compensator_for(GlobalModel(rig=task.rig), task, True)
 
     def needs(self, task: ServoTask) -> frozenset[str]:
-        """The wrapped controller's, and what the rollout reads (depths, points, the applied
-        control, the joints of a rig with joints)."""
+        """The wrapped controller's, and what the rollout reads.
+
+        Parameters
+        ----------
+        task : ServoTask
+            The task.
+
+        Returns
+        -------
+        frozenset of str
+            The wrapped controller's needs with ``depth``, ``points``, ``previous_control`` and,
+            on a rig with joints, ``joints``.
+        """
         extra = {"depth", "points", "previous_control"} | ({"joints"} if task.rig.n_joints else set())
         return frozenset(self.inner.needs(task)) | extra
 
@@ -191,9 +258,27 @@ class LatencyCompensated(Controller):
 
 
 def with_latency_option(controller: Controller, option: Any) -> Controller:
-    """The controller with the spec keyword ``latency_compensation = option``: set on a predictive
-    controller (:class:`~mpcvs.mpc.base.PredictiveController`), a :class:`LatencyCompensated`
-    wrapper around any other one when true."""
+    """The controller with the spec keyword ``latency_compensation = option``.
+
+    Parameters
+    ----------
+    controller : Controller
+        Any controller.
+    option : bool
+        Whether to compensate the task's latency.
+
+    Returns
+    -------
+    Controller
+        A predictive controller (:class:`~mpcvs.mpc.base.PredictiveController`) itself, its
+        option set; any other one wrapped in a :class:`LatencyCompensated` when ``option`` is
+        true, else itself.
+
+    Raises
+    ------
+    ValueError
+        Naming ``latency_compensation`` when ``option`` is not a bool.
+    """
     require(isinstance(option, bool), "latency_compensation", option, "must be true or false")
     if hasattr(controller, "latency_compensation"):
         controller.latency_compensation = option

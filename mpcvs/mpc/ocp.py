@@ -165,8 +165,28 @@ class ProblemStructure:
     def of(cls, model: PredictionModel, n_points: int, horizon: int, constraints: Constraints,
            features: Task | None = None, control: ControlSpace | None = None,
            extensions: Sequence[Extension] = ()) -> "ProblemStructure":
-        """The structure of a task's problem: the constraints' groups, the plant's control, the
-        servoed features (image points by default)."""
+        """The structure of a task's problem.
+
+        Parameters
+        ----------
+        model : PredictionModel
+            The prediction model.
+        n_points, horizon : int
+            The number of image points and :math:`N`.
+        constraints : Constraints
+            The task's constraints (which groups exist, which are soft).
+        features : Task or None, optional
+            The servoed features (image points by default).
+        control : ControlSpace or None, optional
+            The plant's control (the camera twist of ``constraints`` by default).
+        extensions : sequence of callable, optional
+            User terms ``(OptimalControlProblem) -> None``.
+
+        Returns
+        -------
+        ProblemStructure
+            The structure.
+        """
         control = control or ControlSpace.camera_twist(constraints)
         groups = ["fov", "depth"] + (["workspace"] if constraints.has_workspace else []) + \
             (["terminal"] if constraints.terminal else [])
@@ -289,15 +309,33 @@ class PredictiveProblem:
         self._layout: dict[str, Any] | None = None
 
     def split_state(self, z: ca.SX) -> tuple[ca.SX, ca.SX, ca.SX]:
-        """``(x, previous twist, the rest: extension states and slacks)`` of an augmented state."""
+        """Split an augmented state.
+
+        Parameters
+        ----------
+        z : casadi.SX
+            An augmented state, (nz, 1).
+
+        Returns
+        -------
+        tuple of casadi.SX
+            The model's state :math:`x`, the previous twist, and the rest (extension states and
+            slacks).
+        """
         return z[: self.nx], z[self.nx: self.nx + self.nu], z[self.nx + self.nu:]
 
     def observation_fields(self) -> frozenset[str]:
-        """The fields of the observation (:data:`~mpcvs.mpc.models.OBSERVATION_FIELDS`) the
-        problem reads: those whose NaN changes the initial state or the per-step parameters (the
-        observation enters the problem through them only), tried on a generic observation -- a
-        symbol can appear in an expression whose value does not depend on it (a product with zero,
-        a branch not taken), which a structural test would count."""
+        """The fields of the observation (:data:`~mpcvs.mpc.models.OBSERVATION_FIELDS`) the problem reads.
+
+        Tried on a generic observation -- a symbol can appear in an expression whose value does not
+        depend on it (a product with zero, a branch not taken), which a structural test would count.
+
+        Returns
+        -------
+        frozenset of str
+            The fields whose NaN changes the initial state or the per-step parameters (the
+            observation enters the problem through them only).
+        """
         function = self.initial_function()
         layout = self.sym.layout(OBSERVATION_FIELDS)
         rng = np.random.default_rng(0)
@@ -318,9 +356,14 @@ class PredictiveProblem:
         return frozenset(read)
 
     def prediction_function(self) -> ca.Function:
-        """``(observation, task, control) -> (pixels (2N), depths (N))``: the points one period
-        after the observation, the model stepped once with ``control`` (where a point not visible
-        now is taken from: the prediction of the previous step's plan)."""
+        """The points one period after the observation, the model stepped once with ``control``.
+
+        Returns
+        -------
+        casadi.Function
+            ``(observation, task, control) -> (pixels (2N), depths (N))`` (where a point not
+            visible now is taken from: the prediction of the previous step's plan).
+        """
         sym = self.sym
         x0, theta = self.model.initial(sym)
         x0 = ca.SX(x0)  # the global model starts at the identity pose: a constant
@@ -332,8 +375,13 @@ class PredictiveProblem:
                            ["observation", "task", "control"], ["pixels", "depths"])
 
     def initial_function(self) -> ca.Function:
-        """``(observation, task) -> (z0, theta)``: the augmented initial state (zero slacks and
-        extension states)."""
+        """The augmented initial state and the model's parameters, from the observation.
+
+        Returns
+        -------
+        casadi.Function
+            ``(observation, task) -> (z0, theta)``, zero slacks and extension states in ``z0``.
+        """
         sym = self.sym
         x0, theta = self._initial
         z0 = ca.vertcat(x0, sym.previous_control, ca.SX.zeros(self.nz - self.nx - self.nu))
@@ -341,12 +389,23 @@ class PredictiveProblem:
 
     @property
     def model_theta(self) -> ca.SX:
+        """The prediction model's parameters: the first ``n_model_theta`` entries of ``theta``."""
         return self.theta[: self.n_model_theta]
 
     def reference(self, stage: int) -> ca.SX:
-        """The error the prediction tracks at ``stage``: :math:`e^{ref}_k = \\alpha^k e_0`
-        (:math:`s^*_k = s^* + \\alpha^k (s_0 - s^*)` for points), :math:`\\alpha` the reference
-        decay (zero: track the goal)."""
+        """The error the prediction tracks at ``stage``, :math:`e^{ref}_k = \\alpha^k e_0`.
+
+        Parameters
+        ----------
+        stage : int
+            :math:`k`, 0..N.
+
+        Returns
+        -------
+        casadi.SX
+            :math:`e^{ref}_k` (:math:`s^*_k = s^* + \\alpha^k (s_0 - s^*)` for points),
+            :math:`\\alpha` the reference decay (zero: track the goal).
+        """
         return self.weights[WEIGHT_ORDER.index("decay")] ** stage * self.theta[self.n_model_theta:]
 
     # ------------------------------------------------------------------ bounds
@@ -373,8 +432,17 @@ class PredictiveProblem:
     def bounds(self, task: ServoTask) -> dict[str, np.ndarray]:
         """Numeric bounds of the rows and of the controls for this task.
 
-        Returns the lower/upper bounds of the state rows of a middle step (``path_*``) and of the
-        last step (``terminal_*``), of the rate rows (``rate_*``) and of one control (``w_*``).
+        Parameters
+        ----------
+        task : ServoTask
+            The task (its constraints, camera and control space).
+
+        Returns
+        -------
+        dict of str to numpy.ndarray
+            The lower/upper bounds of the state rows of a middle step (``path_lo``, ``path_hi``)
+            and of the last step (``terminal_*``), of the rate rows (``rate_*``) and of one
+            control (``w_*``).
         """
         self._set_bounds(task)
         ocp = self.ocp
@@ -389,16 +457,20 @@ class PredictiveProblem:
     def nlp_layout(self) -> dict[str, Any]:
         """The multiple-shooting NLP in stage order (:meth:`OptimalControlProblem.nlp`, cached).
 
-        Returns a dict with ``x`` (variables), ``p``, ``f``, ``g`` (for ``casadi.nlpsol``), the
-        stacked least-squares ``residual`` (``f`` is its squared norm plus the slack penalty),
-        ``equality`` (a flag per row of ``g``: the dynamics rows), the index layouts
-        ``z_index[k]``, ``w_index[k]`` of the variables (and ``z_all``, ``w_all``, all of them in
-        stage order), and ``shift_x``, ``shift_g``: functions
-        that shift a vector over the variables or the rows by one stage (last stage repeated),
-        for warm starts. Rows of stage k (Fatrop's order): the dynamics rows
-        :math:`z_{k+1} - F(z_k, w_k)`, the rate rows, then the state rows of :math:`z_k`
-        (k >= 1; extensions' rows last); ``groups[k]`` names them ``"dynamics"``, ``"rate"`` and
-        ``"path"`` (the rows by constraint are in ``self.ocp.nlp()["groups"]``).
+        Rows of stage k (Fatrop's order): the dynamics rows :math:`z_{k+1} - F(z_k, w_k)`, the
+        rate rows, then the state rows of :math:`z_k` (k >= 1; extensions' rows last).
+
+        Returns
+        -------
+        dict
+            ``x`` (variables), ``p``, ``f``, ``g`` (for ``casadi.nlpsol``), the stacked
+            least-squares ``residual`` (``f`` is its squared norm plus the slack penalty),
+            ``equality`` (a flag per row of ``g``: the dynamics rows), the index layouts
+            ``z_index[k]``, ``w_index[k]`` of the variables (and ``z_all``, ``w_all``, all of them
+            in stage order), ``shift_x``, ``shift_g``: functions that shift a vector over the
+            variables or the rows by one stage (last stage repeated), for warm starts, and
+            ``groups[k]``, the rows of stage k as ``"dynamics"``, ``"rate"`` and ``"path"`` (the
+            rows by constraint are in ``self.ocp.nlp()["groups"]``).
         """
         if self._layout is not None:
             return self._layout
@@ -417,25 +489,53 @@ class PredictiveProblem:
         return self._layout
 
     def nlp_bounds(self, task: ServoTask, z0: np.ndarray) -> dict[str, np.ndarray]:
-        """``lbx, ubx, lbg, ubg`` of :meth:`nlp_layout` for this task and initial state."""
+        """``lbx, ubx, lbg, ubg`` of :meth:`nlp_layout` for this task and initial state.
+
+        Parameters
+        ----------
+        task : ServoTask
+            The task.
+        z0 : numpy.ndarray
+            The augmented initial state (:meth:`initial_function`).
+
+        Returns
+        -------
+        dict of str to numpy.ndarray
+            The bounds of the variables and of the rows.
+        """
         self._set_bounds(task)
         return self.ocp.nlp_bounds(z0)
 
     # ------------------------------------------------------------------ single shooting
     def rollout_function(self) -> ca.Function:
-        """``(z0, plan (N controls), p) -> states (nz x (N+1))``, for warm starts."""
+        """The states a plan gives, for warm starts.
+
+        Returns
+        -------
+        casadi.Function
+            ``(z0, plan (N controls), p) -> states (nz x (N+1))``.
+        """
         return self.ocp.rollout_function("mpc_rollout")
 
     def condensed_qp(self, control_horizon: int | None = None) -> ca.Function:
         """The QP of the single-shooting problem linearized at a reference plan ``W_ref``.
 
-        ``(observation, plan_ref, task, weights) -> (P, q, A, offset, z0, theta)`` for
         :math:`\\min \\tfrac12 W^T P W + q^T W` s.t. :math:`l \\le A W \\le u` in OSQP's form:
         ``P`` is the upper triangle of :math:`2 J_r^T J_r` (Gauss-Newton), ``q`` the matching
         gradient, ``A`` stacks the linearized constraint rows and the identity (the bounds of the
         controls), and ``offset = g(W_ref) - J W_ref`` is what the caller subtracts from the row
         bounds of :meth:`qp_row_bounds` (:meth:`OptimalControlProblem.condensed_qp`, from the
         observation); it is zero on the identity rows, so the controls' bounds limit the plan.
+
+        Parameters
+        ----------
+        control_horizon : int or None, optional
+            The number of free controls, 1..N (None: N).
+
+        Returns
+        -------
+        casadi.Function
+            ``(observation, plan_ref, task, weights) -> (P, q, A, offset, z0, theta)``.
         """
         m = control_horizon or self.horizon
         require(1 <= m <= self.horizon, "control_horizon", m, f"must be in 1..{self.horizon}")
@@ -449,16 +549,35 @@ class PredictiveProblem:
                            ["observation", "plan", "task", "weights"], ["P", "q", "A", "offset", "z0", "theta"])
 
     def qp_row_bounds(self, task: ServoTask, control_horizon: int | None = None) -> tuple[np.ndarray, np.ndarray]:
-        """Lower and upper bounds of the rows of :meth:`condensed_qp` (before the offset),
-        the bounds of the controls last."""
+        """Lower and upper bounds of the rows of :meth:`condensed_qp` (before the offset).
+
+        Parameters
+        ----------
+        task : ServoTask
+            The task.
+        control_horizon : int or None, optional
+            As for :meth:`condensed_qp`.
+
+        Returns
+        -------
+        tuple of numpy.ndarray
+            Lower and upper bounds, the bounds of the controls last.
+        """
         self._set_bounds(task)
         return self.ocp.qp_row_bounds(control_horizon)
 
     def sparse_qp(self) -> ca.Function:
-        """The same QP as :meth:`condensed_qp` (full control horizon), the predicted states kept as
-        variables (:mod:`mpcvs.mpc.sparse_qp`): ``(observation, plan_ref, task, weights) ->
-        (P, q, A, offset, point)``, with ``point`` the reference in the QP's variables (the plan
-        and the states it gives) and the controls at :meth:`sparse_qp_plan_index`."""
+        """The same QP as :meth:`condensed_qp` (full control horizon), the predicted states kept as variables.
+
+        See :mod:`mpcvs.mpc.sparse_qp`.
+
+        Returns
+        -------
+        casadi.Function
+            ``(observation, plan_ref, task, weights) -> (P, q, A, offset, point)``, with ``point``
+            the reference in the QP's variables (the plan and the states it gives) and the
+            controls at :meth:`sparse_qp_plan_index`.
+        """
         sym = self.sym
         z0, theta = self.initial_function()(sym.observation, sym.task)
         plan, (p_upper, grad, a, offset, point) = self.ocp.sparse_qp_expressions(
@@ -468,18 +587,42 @@ class PredictiveProblem:
                            ["observation", "plan", "task", "weights"], ["P", "q", "A", "offset", "point"])
 
     def sparse_qp_plan_index(self) -> np.ndarray:
-        """Positions of the controls (stage order) in the variables of :meth:`sparse_qp`."""
+        """Positions of the controls (stage order) in the variables of :meth:`sparse_qp`.
+
+        Returns
+        -------
+        numpy.ndarray
+            Integer indices.
+        """
         return self.ocp.sparse_qp_plan_index()
 
     def sparse_qp_row_bounds(self, task: ServoTask) -> tuple[np.ndarray, np.ndarray]:
-        """Lower and upper bounds of the rows of :meth:`sparse_qp` (before the offset)."""
+        """Lower and upper bounds of the rows of :meth:`sparse_qp` (before the offset).
+
+        Parameters
+        ----------
+        task : ServoTask
+            The task.
+
+        Returns
+        -------
+        tuple of numpy.ndarray
+            Lower and upper bounds.
+        """
         self._set_bounds(task)
         return self.ocp.sparse_qp_row_bounds()
 
     def structured_qp(self) -> ca.Function:
-        """The same QP as :meth:`sparse_qp` with every state kept, in HPIPM's stage-structured form
-        (:mod:`mpcvs.mpc.structured_qp`): ``(observation, plan_ref, task, weights) ->
-        (P, q, A, offset, point)``, ``P`` the full symmetric Hessian."""
+        """The same QP as :meth:`sparse_qp` with every state kept, in HPIPM's stage-structured form.
+
+        See :mod:`mpcvs.mpc.structured_qp`.
+
+        Returns
+        -------
+        casadi.Function
+            ``(observation, plan_ref, task, weights) -> (P, q, A, offset, point)``, ``P`` the full
+            symmetric Hessian.
+        """
         sym = self.sym
         z0, theta = self.initial_function()(sym.observation, sym.task)
         plan, (hess, grad, a, offset, point) = structured_qp_expressions(
@@ -489,6 +632,17 @@ class PredictiveProblem:
                            ["observation", "plan", "task", "weights"], ["P", "q", "A", "offset", "point"])
 
     def structured_qp_row_bounds(self, task: ServoTask) -> tuple[np.ndarray, np.ndarray]:
-        """Lower and upper bounds of the rows of :meth:`structured_qp` (before the offset)."""
+        """Lower and upper bounds of the rows of :meth:`structured_qp` (before the offset).
+
+        Parameters
+        ----------
+        task : ServoTask
+            The task.
+
+        Returns
+        -------
+        tuple of numpy.ndarray
+            Lower and upper bounds.
+        """
         self._set_bounds(task)
         return structured_qp_row_bounds(self.ocp)

@@ -110,9 +110,30 @@ class MpcWeights:
                 self.reference_gain, "must be > 0 (or reference = false to track the goal)")
 
     def resolved(self, dt: float, gain: float) -> dict[str, float]:
-        r"""Every weight as a number for the period ``dt`` and the convergence rate ``gain``
-        (:math:`\lambda`, 1/s): the defaults filled in, and the reference's decay per step
-        (0: track the goal)."""
+        r"""Every weight as a number for the period ``dt`` and the convergence rate ``gain``.
+
+        With :math:`a = e^{-\lambda\Delta t}`: :math:`q_N = q/(1-a)` by default,
+        :math:`r_m = \text{motion}\cdot q\,a\Delta t^2/(1-a)^2`,
+        :math:`r_c = \text{component}\cdot q\,a\Delta t^2/(1-a)^2`, and the reference's decay per
+        step :math:`e^{-\lambda_{ref}\Delta t}` (0: track the goal).
+
+        Parameters
+        ----------
+        dt : float
+            The control period :math:`\Delta t` (s).
+        gain : float
+            The convergence rate :math:`\lambda` (1/s, > 0).
+
+        Returns
+        -------
+        dict of str to float
+            One number per name of :data:`WEIGHT_ORDER`.
+
+        Raises
+        ------
+        ValueError
+            Naming ``gain`` when it is not a finite number > 0.
+        """
         require(isinstance(gain, (int, float)) and not isinstance(gain, bool) and gain > 0 and math.isfinite(gain),
                 "gain", gain, "must be a finite number > 0 (1/s)")
         a = math.exp(-gain * dt)
@@ -125,10 +146,22 @@ class MpcWeights:
                 "decay": decay}
 
     def vector(self, dt: float, gain: float) -> np.ndarray:
-        """The ``weights`` parameters of the problem, in the order of :data:`WEIGHT_ORDER`: the
-        square roots of the least-squares weights (they scale the residuals; a square root taken
-        in the problem would have no derivative at a zero weight), then the slack penalty and the
-        reference decay."""
+        """The ``weights`` parameters of the problem, in the order of :data:`WEIGHT_ORDER`.
+
+        Parameters
+        ----------
+        dt : float
+            The control period :math:`\\Delta t` (s).
+        gain : float
+            The convergence rate :math:`\\lambda` (1/s, > 0).
+
+        Returns
+        -------
+        numpy.ndarray
+            (9,) the square roots of the least-squares weights (they scale the residuals; a square
+            root taken in the problem would have no derivative at a zero weight), then the slack
+            penalty and the reference decay (:meth:`resolved`).
+        """
         values = self.resolved(dt, gain)
         return np.array([math.sqrt(values[name]) if name in LEAST_SQUARES_WEIGHTS else values[name]
                          for name in WEIGHT_ORDER])
