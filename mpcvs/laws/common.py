@@ -82,7 +82,7 @@ def gain_parameters(gain: float | AdaptiveGain) -> np.ndarray:
 
     Raises
     ------
-    ValueError
+    ConfigurationError
         Naming ``gain`` when it is neither a finite number > 0 nor an :class:`AdaptiveGain`.
     """
     if isinstance(gain, AdaptiveGain):
@@ -110,7 +110,7 @@ def saturation_bound(max_linear: float, max_angular: float) -> np.ndarray:
 
     Raises
     ------
-    ValueError
+    ConfigurationError
         Naming the limit that is not a number > 0.
     """
     check_number("max_linear", max_linear, positive=True, allow_inf=True)

@@ -82,7 +82,7 @@ def rotation_gains(k11: float, k22: float, k33: float, bounds: Sequence[float], 
 
     Raises
     ------
-    ValueError
+    ConfigurationError
         Naming the gain or bound out of range.
     """
     a11, a22, a12, a13, a23 = (check_number(f"bounds[{i}]", b, minimum=0.0) for i, b in enumerate(bounds))

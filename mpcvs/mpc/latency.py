@@ -276,7 +276,7 @@ def with_latency_option(controller: Controller, option: Any) -> Controller:
 
     Raises
     ------
-    ValueError
+    ConfigurationError
         Naming ``latency_compensation`` when ``option`` is not a bool.
     """
     require(isinstance(option, bool), "latency_compensation", option, "must be true or false")

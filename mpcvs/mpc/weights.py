@@ -131,7 +131,7 @@ class MpcWeights:
 
         Raises
         ------
-        ValueError
+        ConfigurationError
             Naming ``gain`` when it is not a finite number > 0.
         """
         require(isinstance(gain, (int, float)) and not isinstance(gain, bool) and gain > 0 and math.isfinite(gain),
