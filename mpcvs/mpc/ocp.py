@@ -135,7 +135,9 @@ class ProblemStructure:
     Attributes
     ----------
     model : PredictionModel
+        The prediction model (:mod:`mpcvs.mpc.models`).
     n_points : int
+        The number of image points N.
     horizon : int
         :math:`N` (>= 1).
     features : Task
