@@ -13,7 +13,9 @@ from mpcvs.estimation import MotionDepth
 from mpcvs.estimation.interaction import BroydenEstimator, RlsEstimator, least_squares_interaction
 from mpcvs.features.points import point_interaction_matrix
 from mpcvs.geometry import transform_points
-from mpcvs.robots.dynamics import PELICAN, TorqueArm
+from mpcvs.constraints import Constraints
+from mpcvs.rigs import TorqueArmRig
+from mpcvs.world.plant import Plant
 from timing import median_us  # noqa: E402  (benchmarks/timing.py)
 
 
@@ -48,9 +50,10 @@ def main() -> None:
     us = median_us(lambda: least_squares_interaction(motions, changes), repeats=15, inner=500)
     print(f"least-squares L from 7 motions (batch)         median {us:8.2f} us")
 
-    arm = TorqueArm(PELICAN, q0=(0.8, -0.5), dt=0.005)
+    rig = TorqueArmRig(np.eye(4))
+    arm = Plant(rig, [0.8, -0.5, 0.0, 0.0], rig.control_space(Constraints(), 0.005))
     zero = np.zeros(2)
-    us = median_us(lambda: arm.advance(zero), repeats=15, inner=2000)
+    us = median_us(lambda: arm.apply(zero, zero, 0.005), repeats=15, inner=2000)
     print(f"torque arm period (dt = 5 ms, RK4 x 4)         median {us:8.2f} us  "
           f"= {0.005 / (us * 1e-6):6.0f} x real time")
 

@@ -287,6 +287,10 @@ class Controller(ABC):
     name: str = "controller"
     #: The controller's own feature task (None: it servoes the scenario's).
     features: Any = None
+    #: True when the controller commands the camera twist, or the rig's control through the rig's
+    #: camera Jacobian (its pseudo-inverse or its model); False for laws commanding a rig's control
+    #: of their own (joint torques, joint positions).
+    commands_twist: bool = True
 
     @abstractmethod
     def reset(self, task: ServoTask) -> None:
@@ -297,7 +301,17 @@ class Controller(ABC):
         """Compute the control to apply during the next control period."""
 
     def serves(self, rig: Any) -> str:
-        """Why this controller cannot serve ``rig`` (``""`` when it can). By default a controller
+        """Why this controller cannot serve ``rig`` (``""`` when it can): the one place. A controller
+        that :attr:`commands_twist` serves no rig without a camera Jacobian of its control
+        (:attr:`~mpcvs.rigs.base.Rig.no_camera_jacobian`, e.g. a torque-driven arm); otherwise
+        :meth:`serves_rig` says."""
+        if self.commands_twist and rig.no_camera_jacobian:
+            return (f"it commands the camera twist (mapped through the rig's camera Jacobian), and the "
+                    f"{rig.kind} rig has none: {rig.no_camera_jacobian}")
+        return self.serves_rig(rig)
+
+    def serves_rig(self, rig: Any) -> str:
+        """The controller's own reason not to serve ``rig`` (:meth:`serves`). By default a controller
         commands the camera twist, so it serves the rigs whose control is the twist; the
         proportional laws map their twist through :math:`J(x)^+` (:mod:`mpcvs.laws.joint_space`)
         and the predictive controllers predict with the rig (:mod:`mpcvs.mpc.models`)."""

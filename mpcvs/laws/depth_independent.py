@@ -34,10 +34,27 @@ from typing import Any
 
 import numpy as np
 
+from ..compiled import compiled
+from ..controller import Command, Controller, Observation, ServoTask, Status
 from ..errors import ConfigurationError
+from ..rigs.torque_arm import TorqueArmRig
+from ..robots.dynamics import arm_terms_function
 from ..validation import check_number
 
-__all__ = ["DepthIndependentAdaptiveLaw", "projection_parameters", "projection_matrix", "projection_regressor"]
+__all__ = ["DepthIndependentAdaptiveLaw", "projection_of", "project_with", "projection_parameters",
+           "projection_matrix", "projection_regressor"]
+
+
+def projection_of(camera: Any, cMb: np.ndarray) -> np.ndarray:
+    r""":math:`M = A\,[{}^cR_b \mid {}^ct_b]` (3 x 4), the projection of base-frame points by a
+    pinhole ``camera`` (its matrix :math:`A`) at ``cMb`` (eq. 73)."""
+    return camera.matrix @ np.asarray(cMb, float)[:3, :]
+
+
+def project_with(m: np.ndarray, x: np.ndarray) -> np.ndarray:
+    r"""Pixel :math:`(u, v)` of the homogeneous point ``x`` (4,): :math:`M\bar x / m_3^T\bar x` (eq. 73)."""
+    h = m @ x
+    return h[:2] / h[2]
 
 
 def projection_parameters(m: np.ndarray) -> np.ndarray:
@@ -64,8 +81,13 @@ def projection_regressor(x: np.ndarray, p: np.ndarray) -> np.ndarray:
     return w
 
 
-class DepthIndependentAdaptiveLaw:
-    r"""The law and adaptation of the module docstring, for one feature point and an n-joint arm.
+class DepthIndependentAdaptiveLaw(Controller):
+    r"""The law and adaptation of the module docstring, for one feature point (the target's first
+    point, on the tip) of the torque-driven arm (:class:`~mpcvs.rigs.torque_arm.TorqueArmRig`,
+    whose :math:`g(q)` and :math:`J(q)` the law knows). It reads the pixel, and :math:`q, \dot q`
+    from the rig's readings (``observation.joints``), and returns the torques; its estimate
+    :math:`\hat\varphi` (:attr:`phi`) is its state, advanced by one Euler step of the period per
+    step and set back to :math:`\varphi(0)` by :meth:`reset`.
 
     Parameters
     ----------
@@ -79,6 +101,9 @@ class DepthIndependentAdaptiveLaw:
     adaptation : float or (11,) array
         :math:`\Gamma^{-1}` (diagonal, > 0).
     """
+
+    name = "depth-independent-adaptive"
+    commands_twist = False
 
     def __init__(self, initial: np.ndarray, samples: tuple[np.ndarray, np.ndarray], *, k1: float = 1.0,
                  b: float = 1.0, k3: float = 1.0, adaptation: float | np.ndarray = 1.0):
@@ -98,20 +123,38 @@ class DepthIndependentAdaptiveLaw:
         # sum_j W_j^T K3 e_j = k3 (W^T c - W^T W phi_hat) with the stacked W (3*5 x 11)
         stacked = np.vstack([projection_regressor(x, p) for x, p in zip(points, pixels)])
         offsets = np.column_stack([pixels, np.zeros(len(pixels))]).reshape(-1)
-        self._stacked, self._offsets = stacked, offsets
         self._wc, self._ww = stacked.T @ offsets, stacked.T @ stacked
-        self.reset()
-
-    def reset(self) -> None:
         self.phi = self.initial.copy()
+        self._terms: Any = None
 
-    def sample_errors(self) -> np.ndarray:
-        """:math:`e_j` (5, 3) with the current :math:`\\hat\\varphi` (eq. 79)."""
-        return (self._offsets - self._stacked @ self.phi).reshape(-1, 3)
+    def serves_rig(self, rig: Any) -> str:
+        return "" if isinstance(rig, TorqueArmRig) else "it commands the joint torques of a torque-arm rig"
 
-    def step(self, q: np.ndarray, dq: np.ndarray, pixel: np.ndarray, desired: np.ndarray, gravity: np.ndarray,
-             jacobian: np.ndarray, dt: float) -> np.ndarray:
-        """The torque now (eq. 80), then :math:`\\hat\\varphi` advanced by one Euler step of ``dt``."""
+    def needs(self, task: ServoTask) -> frozenset[str]:
+        return frozenset({"joints"})
+
+    def reset(self, task: ServoTask) -> None:
+        self.check_rig(task)
+        self.phi = self.initial.copy()
+        self.dt = task.dt
+        self.desired = np.asarray(task.desired_pixels, float)[0].copy()
+        self._terms = compiled(arm_terms_function, task.rig.parameters)
+
+    def step(self, observation: Observation) -> Command:
+        r"""The torque now (eq. 80), then :math:`\hat\varphi` advanced by one Euler step of the
+        period; a tip not visible gets the gravity compensation with damping,
+        :math:`g(q) - K_1\dot q`, with status ``invalid_input`` (the estimate is held)."""
+        f = self._terms
+        joints = observation.joints
+        dq = joints[2:4]
+        f.input("q")[:] = joints[:2]
+        f.input("dq")[:] = dq
+        f.evaluate()
+        gravity, jacobian = f.output("g").copy(), f.output_matrix("J")
+        pixel, desired = observation.pixels[0], self.desired
+        hold = gravity - self.k1 * dq
+        if not (observation.visible[0] and np.isfinite(pixel).all()):
+            return Command(control=hold, status=Status.INVALID_INPUT, message="the tip is not visible")
         m = projection_matrix(self.phi)
         p = np.array([pixel[0], pixel[1], 1.0])
         e = np.array([pixel[0] - desired[0], pixel[1] - desired[1], 0.0])
@@ -125,10 +168,12 @@ class DepthIndependentAdaptiveLaw:
         y[:, 4:8] = be[1] * jacobian.T
         y[:, 8:11] = c3 * jacobian.T[:, :3]
         rate = y.T @ dq + self.k3 * (self._wc - self._ww @ self.phi)
-        new = self.phi + dt * self.adaptation * rate
+        new = self.phi + self.dt * self.adaptation * rate
         if np.isfinite(new).all():
             self.phi = new
-        return tau if np.isfinite(tau).all() else gravity - self.k1 * dq
+        if not np.isfinite(tau).all():
+            return Command(control=hold, status=Status.INVALID_INPUT, message="non-finite torque")
+        return Command(control=tau)
 
     def settings(self) -> dict[str, Any]:
         return {"law": type(self).__name__, "k1": self.k1, "b": self.b, "k3": self.k3,

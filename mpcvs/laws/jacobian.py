@@ -32,13 +32,14 @@ is reported as ``singular_interaction`` with the truncated-SVD twist; a point no
 from __future__ import annotations
 
 import math
-from typing import Any
+from typing import Any, Callable
 
 import numpy as np
 
 from ..controller import Command, Controller, Observation, ServoTask, Status, require
 from ..estimation.interaction import BroydenEstimator, RlsEstimator
 from ..features.points import pixel_interaction_matrix
+from ..rigs.arm import ArmRig
 from ..validation import check_number
 from .common import LawOptions, proportional_twist
 
@@ -160,13 +161,17 @@ def _truncated_solve(jac: np.ndarray, rhs: np.ndarray, rcond: float) -> tuple[np
     return vt[keep].T @ ((u[:, keep].T @ rhs) / sv[keep]), bool(keep.all())
 
 
-class JointGaussNewton:
-    r"""The dynamic Gauss-Newton law of seed 003 eq. 48 in joint space (module docstring).
+class JointGaussNewton(Controller):
+    r"""The dynamic Gauss-Newton law of seed 003 eq. 48 in joint space (module docstring), on an arm
+    rig commanded by its joint velocities (:class:`~mpcvs.rigs.arm.ArmRig`): the features are the
+    pixel of the target's first point, :math:`\theta = q` (``observation.joints``), and the next
+    joint position :math:`\theta_{k+1}` is commanded as the joint velocity
+    :math:`(\theta_{k+1} - \theta_k)/h_t` held over the period, which the plant integrates exactly.
 
     Parameters
     ----------
-    initial : (m, n) array
-        :math:`\widehat J(0)` (features x joints), e.g. from small probing motions.
+    initial : (2, n) array
+        :math:`\widehat J(0)` (pixel x joints), e.g. from small probing motions.
     gain : float
         :math:`\gamma \in (0, 1]`, the fraction of the Newton step.
     dynamic : bool
@@ -175,24 +180,45 @@ class JointGaussNewton:
         Broyden's update speed.
     rcond : float
         Rank threshold of :math:`\widehat J`.
+    goal : callable, optional
+        :math:`y^*(t)`: the moving target image (pixels, (2,)) at the time since the servo's first
+        measurement; None: the task's desired pixel, fixed.
     """
 
+    name = "joint-gauss-newton"
+    commands_twist = False
+
     def __init__(self, initial: np.ndarray, *, gain: float = 1.0, dynamic: bool = True, alpha: float = 1.0,
-                 rcond: float = 1e-6):
+                 rcond: float = 1e-6, goal: Callable[[float], np.ndarray] | None = None):
         self.estimator = BroydenEstimator(initial, alpha=alpha)
         self.gain = check_number("gain", gain, positive=True, maximum=1.0)
         self.dynamic = bool(dynamic)
         self.rcond = check_number("rcond", rcond, positive=True, maximum=1.0)
-        self.reset()
-
-    def reset(self) -> None:
-        self.estimator.reset()
+        require(goal is None or callable(goal), "goal", goal, "must be None or a function of the time (s)")
+        self.goal = goal
         self._previous: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None
         self.singular = 0
 
-    def step(self, q: np.ndarray, y: np.ndarray, y_star: np.ndarray, dt: float) -> np.ndarray:
-        """The next joint position from the measured features ``y`` and target ``y_star`` now."""
-        q, y, y_star = (np.asarray(a, float) for a in (q, y, y_star))
+    def serves_rig(self, rig: Any) -> str:
+        return "" if isinstance(rig, ArmRig) else "it commands the joint velocities of an arm rig"
+
+    def needs(self, task: ServoTask) -> frozenset[str]:
+        return frozenset({"joints"})
+
+    def reset(self, task: ServoTask) -> None:
+        self.check_rig(task)
+        self.estimator.reset()
+        self._previous = None
+        self.singular = 0
+        self.dt = task.dt
+        self.desired = np.asarray(task.desired_pixels, float)[0].copy()
+
+    def step(self, observation: Observation) -> Command:
+        """The joint velocity to the next joint position, from the measured pixel and the target
+        image now; a pixel not visible keeps the joints still (status ``invalid_input``)."""
+        dt = self.dt
+        q, y = np.asarray(observation.joints, float), np.asarray(observation.pixels[0], float)
+        y_star = self.desired if self.goal is None else np.asarray(self.goal(observation.time), float)
         rate = np.zeros_like(y)
         if self._previous is not None:
             q_prev, y_prev, star_prev = self._previous
@@ -202,7 +228,11 @@ class JointGaussNewton:
         self._previous = (q.copy(), y.copy(), y_star.copy())
         f = y - y_star
         if not (np.isfinite(f).all() and np.isfinite(rate).all()):
-            return q
+            return Command(control=np.zeros_like(q), status=Status.INVALID_INPUT, message="no pixel of the tip")
         step, full = _truncated_solve(self.estimator.estimate, f + rate * dt, self.rcond)
         self.singular += not full
-        return q - self.gain * step
+        return Command(control=-self.gain * step / dt, status=Status.OK if full else Status.SINGULAR)
+
+    def settings(self) -> dict[str, Any]:
+        return {"law": type(self).__name__, "gain": self.gain, "dynamic": self.dynamic, "rcond": self.rcond,
+                "moving_goal": self.goal is not None}

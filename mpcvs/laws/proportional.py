@@ -179,7 +179,7 @@ class ProportionalLaw(Controller):
 
         return JointSpaceLaw(features=self.features).needs(task)
 
-    def serves(self, rig: Any) -> str:
+    def serves_rig(self, rig: Any) -> str:
         r"""Every rig: on a rig whose control is not the twist, the law is seed 002's joint-space
         law on the same task, :math:`u = -\lambda (\widehat L\,J(x))^+ e`
         (:class:`~mpcvs.laws.joint_space.JointSpaceLaw`), with the pseudo-inverse only."""

@@ -141,7 +141,7 @@ class PredictiveController(Controller):
         self.latency_compensation: bool | None = None
 
     # -- set-up ---------------------------------------------------------------------------
-    def serves(self, rig: Any) -> str:
+    def serves_rig(self, rig: Any) -> str:
         """What the prediction model says (:meth:`PredictionModel.serves` of the model bound to
         the rig)."""
         return self.model.for_rig(rig).serves(rig)

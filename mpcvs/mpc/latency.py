@@ -163,7 +163,7 @@ class LatencyCompensated(Controller):
         self.name = name or f"{controller.name}+latency"
         self.compensator: LatencyCompensator | None = None
 
-    def serves(self, rig: Any) -> str:
+    def serves_rig(self, rig: Any) -> str:
         return self.inner.serves(rig)
 
     def reset(self, task: ServoTask) -> None:

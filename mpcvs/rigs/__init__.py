@@ -12,9 +12,10 @@ from .arm import MOUNTINGS, ArmRig, EyeInHand, EyeToHand, MountedArm
 from .base import JointRange, Rig
 from .free import FreeCamera
 from .mobile import MobileBasePan
+from .torque_arm import TorqueArmRig
 
 __all__ = ["Rig", "JointRange", "FreeCamera", "ArmRig", "EyeInHand", "EyeToHand", "MountedArm", "MOUNTINGS",
-           "MobileBasePan", "RIGS", "rig_class"]
+           "MobileBasePan", "TorqueArmRig", "RIGS", "rig_class"]
 
 #: The rigs of mpcvs by the kind a scenario names (:class:`~mpcvs.names.Registry`).
 RIGS: Registry = Registry("rig", Rig)
@@ -22,6 +23,7 @@ RIGS.register("free", FreeCamera, "the camera moved directly by its twist (no st
 RIGS.register("eye-in-hand", EyeInHand, "an arm carrying the camera on its flange (state: joints)")
 RIGS.register("eye-to-hand", EyeToHand, "a fixed camera watching the target an arm carries (state: joints)")
 RIGS.register("mobile-base", MobileBasePan, "a unicycle base with a pan camera (state: x, y, heading, pan)")
+RIGS.register("torque-arm", TorqueArmRig, "a fixed camera watching a torque-driven two-link arm (state: q, dq)")
 
 
 def rig_class(kind: str) -> type[Rig]:

@@ -86,6 +86,10 @@ class Rig(ABC):
     kind: str = "rig"
     #: True when the control is the camera twist itself (:math:`J = I`).
     twist_control: bool = False
+    #: Why the control does not move the camera by a twist :math:`\xi = J(x)u` (``""`` when it
+    #: does); a rig that says so is served by no controller commanding the camera twist
+    #: (:meth:`mpcvs.controller.Controller.serves`), e.g. a torque-driven arm (:mod:`mpcvs.rigs.torque_arm`).
+    no_camera_jacobian: str = ""
 
     @property
     @abstractmethod
@@ -118,6 +122,12 @@ class Rig(ABC):
     @abstractmethod
     def camera_jacobian(self, x: Any) -> Any:
         r""":math:`J(x)` (6 x n): the camera twist per unit of control, :math:`\xi = J(x)u`."""
+
+    def jacobian_input(self, x: Any, u: Any) -> Any:
+        """What :meth:`camera_jacobian` multiplies to give the camera twist: the control ``u``; a rig
+        without a camera Jacobian of the control (:attr:`no_camera_jacobian`) returns the rates of
+        its state it does multiply."""
+        return u
 
     def camera_target(self, x: Any) -> Any:
         """:math:`{}^cM_o(x) = {}^wM_c(x)^{-1}\\,{}^wM_o(x)`."""
