@@ -242,16 +242,22 @@ def test_least_squares_estimate_of_pixel_l_matches_the_analytic_pixel_l(scenario
 
 
 def test_joint_space_dynamic_gauss_newton_removes_the_tracking_lag():
-    """Seed 003 eq. 48 on the planar 2R arm seen by a fixed camera, tracking a circle in the image:
-    the static step lags by the target's image motion over one period (|dy*/dt| h_t), the dynamic
-    term (de/dt from the target's image) removes the lag; the Jacobian starts 30 % wrong."""
+    """Seed 003 eq. 48 on the planar 2R arm seen by a fixed camera (an eye-to-hand rig of the
+    ordinary loop, without speed limits), tracking a circle in the image: the static step lags by
+    the target's image motion over one period (|dy*/dt| h_t), the dynamic term (de/dt from the
+    target's image) removes the lag; the Jacobian starts 30 % wrong. The numbers are those of the
+    hand-written loop this run replaced (sim/eye_to_hand.py, before issue 23): the same joints to
+    1e-12 over the first 100 periods; later the loop amplifies rounding (the sensor's projection and
+    the joint step as a velocity differ from the old loop's by 1e-16, doubling every few periods),
+    so the lags agree to 0.1 % and the final joints to 1e-5 rad."""
     from mpcvs.camera import PinholeCamera
     from mpcvs.geometry import homogeneous, rotation_from_rpy
+    from mpcvs.laws.depth_independent import project_with, projection_of
     from mpcvs.laws.jacobian import JointGaussNewton
+    from mpcvs.rigs import EyeToHand
     from mpcvs.robots.models import planar_2r
-    from mpcvs.sim.eye_to_hand import project_with, projection_of, simulate_joint_gauss_newton
 
-    arm = planar_2r()
+    arm = planar_2r(velocity=np.inf, acceleration=np.inf)
     cam = PinholeCamera(fx=800, fy=800, u0=320, v0=240, width=640, height=480)
     bMc = homogeneous(np.diag([1.0, -1.0, -1.0]) @ rotation_from_rpy(*np.radians([5, -4, 2])),
                       np.array([0.4, 0.4, 2.5]))
@@ -265,14 +271,30 @@ def test_joint_space_dynamic_gauss_newton_removes_the_tracking_lag():
     probe = np.column_stack([(project_with(m, arm.forward_kinematics(q0 + 1e-3 * e)[:, 3]) - y0) / 1e-3
                              for e in np.eye(2)])
     wrong = probe @ np.array([[1.3, 0.2], [-0.3, 0.8]])
-    lag = {}
+    rig = EyeToHand(arm, bMc, np.eye(4))       # the target on the flange: the tip and two points 1 mm off
+    scenario = mpcvs.Scenario(name="tracking", camera=cam, target_points=[[0, 0, 0], [1e-3, 0, 0], [0, 1e-3, 0]],
+                              initial_pose=rig.camera_target(q0), desired_pose=rig.camera_target(np.array([0.5, 1.0])),
+                              simulation=mpcvs.SimulationSettings(dt=dt, duration=20.0, tolerance_px=1e-9),
+                              rig=rig, initial_state=q0)
+    lag, expected = {}, {True: (0.06086061973182018, [0.283560717293364, 1.5718195708978677],
+                                [-0.16476321714130382, 2.0641317910363712]),
+                         False: (1.6077053161842974, [0.28927963128296336, 1.5578888024848923],
+                                 [-0.1537171938883787, 2.0603320534110345])}
     for dynamic in (True, False):
-        out = simulate_joint_gauss_newton(arm, m, JointGaussNewton(wrong, dynamic=dynamic), q0, target, 20.0, dt)
-        assert out["error"][0] > 50
-        lag[dynamic] = out["error"][-100:].mean()
+        run = mpcvs.simulate(scenario, JointGaussNewton(wrong, dynamic=dynamic, goal=target), stall_detection=False)
+        assert run.meta["outcome"] == "time_limit" and len(run) == 401
+        error = np.linalg.norm(run.pixels[:, 0] - np.array([target(t) for t in run.time]), axis=1)
+        assert error[0] == pytest.approx(77.06553258542402, rel=1e-12) and error[0] > 50
+        lag[dynamic] = error[-100:].mean()
+        assert lag[dynamic] == pytest.approx(expected[dynamic][0], rel=1e-3)
+        assert np.allclose(run.joints[100], expected[dynamic][1], atol=1e-12)
+        assert np.allclose(run.joints[-1], expected[dynamic][2], atol=1e-5)
     speed = np.mean([np.linalg.norm(target(t + 1e-4) - target(t)) / 1e-4 for t in np.linspace(15, 20, 50)])
     assert lag[False] == pytest.approx(speed * dt, rel=0.1)
     assert lag[True] < 0.1 * lag[False]
+    with pytest.raises(mpcvs.errors.ConfigurationError, match="cannot serve the free rig: it commands the joint"):
+        JointGaussNewton(wrong).reset(mpcvs.ServoTask.from_goal(cam, mpcvs.square_target(0.2), dt=dt,
+                                                                desired_pose=mpcvs.pose([0, 0, 1.0])))
 
 
 def test_depth_filter_scenario_file_and_its_errors(problems_dir, tmp_path):
