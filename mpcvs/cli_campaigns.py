@@ -24,7 +24,7 @@ from pathlib import Path
 from typing import Any
 
 from .errors import ConfigurationError
-from .registry import COMPARISON_GAIN
+from .registry import COMPARISON_GAIN, make_comparison
 
 __all__ = ["add_campaign_commands"]
 
@@ -39,11 +39,21 @@ def _three(text: str) -> tuple[float, float, float]:
     return values  # type: ignore[return-value]
 
 
+def _check_scenario_controllers(scenarios: Any, gain: float) -> None:
+    """Build the controllers each scenario file lists, so that a bad one is an error naming the
+    file's ``controllers`` field and the spec, as ``mpcvs run`` reports it
+    (:func:`mpcvs.registry.make_comparison`), before anything is run or written."""
+    for scenario in scenarios:
+        make_comparison(scenario.controllers, gain, field="controllers", source=scenario.source)
+
+
 def _compare_command(args: argparse.Namespace) -> int:
     from .analysis.campaign import MARKDOWN_COLUMNS, compare, markdown_table, write_comparison
     from .cli_common import _check_output_folder, _load, _rate_line, find_scenario
 
     scenarios = [_load(find_scenario(spec)) for spec in args.scenario]
+    if not args.controller:
+        _check_scenario_controllers(scenarios, args.gain)
     specs = args.controller or list(dict.fromkeys(c for s in scenarios for c in s.controllers))
     out = Path(args.out)
     _check_output_folder(out)
@@ -72,6 +82,8 @@ def _sweep_command(args: argparse.Namespace) -> int:
     from .cli_common import _load, find_scenario
 
     scenario = _load(find_scenario(args.scenario))
+    if not args.controller:
+        _check_scenario_controllers([scenario], COMPARISON_GAIN)
     sweep = Sweep(scenario, tuple(args.controller or scenario.controllers), _distribution(args),
                   samples=args.samples, seed=args.seed, duration=args.duration)
     out = Path(args.out) if args.out else Path("sweeps") / f"{scenario.name}.csv"

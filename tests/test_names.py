@@ -72,6 +72,22 @@ def test_the_command_line_names_the_scenario_field_of_a_bad_controller(tmp_path,
     assert not (tmp_path / "out").exists()
 
 
+@pytest.mark.parametrize("command", [["compare", "--out", "{out}"], ["sweep", "--samples", "2", "--out", "{out}.csv"]])
+def test_compare_and_sweep_name_the_scenario_field_of_a_bad_controller(tmp_path, capsys, command):
+    bad = tmp_path / "bad.toml"
+    bad.write_text(SQUARE.read_text().replace('controllers = ["ibvs-current"', 'controllers = ["ibvs-current:gian=2"'))
+    out = tmp_path / "out"
+    args = [command[0], str(bad), *(a.format(out=out) for a in command[1:])]
+    assert main(args) == 2
+    err = capsys.readouterr().err
+    assert f"{bad}: field 'controllers' = 'ibvs-current:gian=2': " in err and "gian" in err.split("gian=2': ")[1]
+    assert not out.exists() and not Path(f"{out}.csv").exists()
+    # a controller given on the command line is the command line's: no scenario field is named
+    assert main([*args, "-c", "ibvs-nope"]) == 2
+    err = capsys.readouterr().err
+    assert "unknown controller 'ibvs-nope'" in err and "field 'controllers'" not in err
+
+
 # --------------------------------------------------------------------------- one mechanism, four kinds
 
 @pytest.mark.parametrize("lookup, words", [
