@@ -197,7 +197,6 @@ class JointGaussNewton(Controller):
         require(goal is None or callable(goal), "goal", goal, "must be None or a function of the time (s)")
         self.goal = goal
         self._previous: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None
-        self.singular = 0
 
     def serves_rig(self, rig: Any) -> str:
         return "" if isinstance(rig, ArmRig) else "it commands the joint velocities of an arm rig"
@@ -209,7 +208,6 @@ class JointGaussNewton(Controller):
         self.check_rig(task)
         self.estimator.reset()
         self._previous = None
-        self.singular = 0
         self.dt = task.dt
         self.desired = np.asarray(task.desired_pixels, float)[0].copy()
 
@@ -230,7 +228,6 @@ class JointGaussNewton(Controller):
         if not (np.isfinite(f).all() and np.isfinite(rate).all()):
             return Command(control=np.zeros_like(q), status=Status.INVALID_INPUT, message="no pixel of the tip")
         step, full = _truncated_solve(self.estimator.estimate, f + rate * dt, self.rcond)
-        self.singular += not full
         return Command(control=-self.gain * step / dt, status=Status.OK if full else Status.SINGULAR)
 
     def settings(self) -> dict[str, Any]:

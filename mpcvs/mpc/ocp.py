@@ -288,10 +288,6 @@ class PredictiveProblem:
         self.nsig = len(self.soft)
         self._layout: dict[str, Any] | None = None
 
-    def split_state(self, z: ca.SX) -> tuple[ca.SX, ca.SX, ca.SX]:
-        """``(x, previous twist, the rest: extension states and slacks)`` of an augmented state."""
-        return z[: self.nx], z[self.nx: self.nx + self.nu], z[self.nx + self.nu:]
-
     def observation_fields(self) -> frozenset[str]:
         """The fields of the observation (:data:`~mpcvs.mpc.models.OBSERVATION_FIELDS`) the
         problem reads: those whose NaN changes the initial state or the per-step parameters (the

@@ -176,7 +176,7 @@ class RunProgress:
 
         rig = task.rig if isinstance(task.rig, ArmRig) else None
         self.lower = self.upper = None
-        reachable = None
+        reachable: Callable[[], tuple[bool, float]] | None = None
         if rig is not None:
             from ..robots.reach import reach
 
@@ -184,12 +184,14 @@ class RunProgress:
             desired = scenario.notes.get("desired_joints")
             initial = np.array(plant.joints(), dtype=float)
 
-            def reachable() -> tuple[bool, float]:
+            def reach_goal() -> tuple[bool, float]:
                 starts = [np.array(plant.joints(), dtype=float), initial]
                 if desired is not None:
                     starts.insert(0, np.asarray(desired, dtype=float))
                 found = reach(rig, np.asarray(task.cdMo, dtype=float), starts)
                 return found.reachable, found.residual
+
+            reachable = reach_goal
 
         self.monitor = ProgressMonitor(sim.dt, sim.tolerance_px, reachable)
 
