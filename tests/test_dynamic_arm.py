@@ -215,6 +215,36 @@ def test_adaptive_law_drives_the_image_error_to_zero(setup):
     assert np.all(np.sum(tilde ** 2 / gain, axis=1) <= 2 * v[0])   # bounded estimates
 
 
+def test_a_scenario_file_expresses_the_torque_driven_arm(setup):
+    """The ``[rig]`` table of a scenario file with ``kind = "torque-arm"``: the camera placed where
+    it sees the tip at ``[initial]`` in ``initial_state`` (TorqueArmRig.placed), the goal of
+    ``desired_state``; the run is the one of the scenario built in Python."""
+    from mpcvs.geometry import thetau_from_rotation
+    from mpcvs.sim.loader import scenario_from_dict
+
+    _, m_guess, samples, desired, scenario = setup
+    cMo = scenario.initial_pose
+    data = {"name": "torque-arm",
+            "camera": {"fx": 800, "fy": 800, "u0": 320, "v0": 240, "width": 1280, "height": 960},
+            "target": {"points": TIP_POINTS.tolist()},
+            "initial": {"translation": cMo[:3, 3].tolist(),
+                        "thetau_deg": np.degrees(thetau_from_rotation(cMo[:3, :3])).tolist()},
+            "rig": {"kind": "torque-arm", "initial_state": [0.3, 0.4, 0, 0], "desired_state": [0.9, 0.6, 0, 0],
+                    "substeps": 4},
+            "simulation": {"dt": DT, "duration": 1.0, "tolerance_px": 1e-9}}
+    loaded = scenario_from_dict(data, source="torque-arm.toml")
+    assert isinstance(loaded.rig, TorqueArmRig) and np.allclose(loaded.rig.bMc, scenario.rig.bMc, atol=1e-12)
+    assert np.allclose(loaded.desired_pixels()[0], desired, atol=1e-9)
+    law = {"k1": 2.0, "b": 1e-3, "k3": 1e-5, "adaptation": 10.0}
+    runs = [mpcvs.simulate(s, DepthIndependentAdaptiveLaw(m_guess, samples, **law), duration=1.0,
+                           stall_detection=False) for s in (loaded, scenario)]
+    assert np.allclose(runs[0].pixels, runs[1].pixels, atol=1e-8) and np.allclose(runs[0].joints, runs[1].joints,
+                                                                                   atol=1e-10)
+    data["rig"]["initial_state"], data["rig"]["desired_state"] = [0.3, 0.4], [0.9, 0.6]
+    with pytest.raises(mpcvs.errors.ScenarioError, match="initial_state.*4 finite numbers"):
+        scenario_from_dict(data, source="torque-arm.toml")
+
+
 def test_adaptive_law_holds_the_arm_on_a_lost_tip_and_refuses_other_rigs(setup):
     _, m_guess, samples, _, scenario = setup
     servo = scenario_servo(scenario, DepthIndependentAdaptiveLaw(m_guess, samples, k1=2.0))

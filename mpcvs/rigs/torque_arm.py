@@ -29,6 +29,7 @@ import numpy as np
 
 from ..constraints import Constraints, ControlSpace
 from ..errors import ConfigurationError
+from ..geometry import pose_inverse
 from ..robots.dynamics import PELICAN, TwoLinkParameters, two_link_terms
 from ..validation import check_integer, check_number
 from .base import Rig, checked_pose, constant
@@ -145,6 +146,18 @@ class TorqueArmRig(Rig):
     def workspace_point(self, x: Any) -> Any:
         """The tip's position (the camera does not move)."""
         return self.tip(x)
+
+    @classmethod
+    def placed(cls, x0: Any, cMo: Any, **parameters: Any) -> "TorqueArmRig":
+        r"""The rig whose camera sees the target at ``cMo`` in the state ``x0``: the camera is
+        placed, :math:`{}^bM_c = {}^bM_o(x_0)\,{}^cM_o^{-1}` (the target is the tip's); what a
+        scenario's ``[rig]`` table with ``kind = "torque-arm"`` builds."""
+        probe = cls(np.eye(4), **parameters)
+        x0 = np.asarray(x0, dtype=float).reshape(-1)
+        if not probe.is_state(x0):
+            raise ConfigurationError(f"rig.initial_state = {x0.tolist()!r}: must be 4 finite numbers (q, dq) "
+                                     f"for {cls.__name__}")
+        return cls(probe.target_pose(x0) @ pose_inverse(checked_pose("initial", cMo)), **parameters)
 
     def settings(self) -> dict[str, Any]:
         p = self.parameters
