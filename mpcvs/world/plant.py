@@ -19,7 +19,8 @@ r"""The simulated plant: a rig (:mod:`mpcvs.rigs`) integrated exactly, behind a 
 It says where the camera and the target are (:math:`{}^wM_c(x)`, :math:`{}^wM_o(x)`, the target
 moving by itself with a constant body twist if the scenario says so,
 :math:`{}^wM_o(t) = {}^wM_o(x)\exp(\xi_o t)`, integrated by the free camera's step) and the camera
-twist the applied control gave, :math:`\xi = J(x)u` (:meth:`~mpcvs.rigs.base.Rig.jacobian_input`); :math:`{}^wM_c(x)` and :math:`J(x)` come from one
+twist the applied control gave, :math:`\xi = J(x)u` (what :math:`J` multiplies:
+:meth:`~mpcvs.rigs.base.Rig.jacobian_input`); :math:`{}^wM_c(x)` and :math:`J(x)` come from one
 compiled Function per step (:func:`rig_view_function`), evaluated after each move. A rig with joints records, per step, its
 state, the rate it had, which joints their position limit slowed or stopped and which clip acted
 (:meth:`Plant.record`).
@@ -167,7 +168,8 @@ class Plant:
             self._target_offset = state_pose(self._target_step(pose_state(self._target_offset), self._target_twist, dt))
         self._moved_to(moved)
         slowed = braked is not None and bool(braked.any())
-        twist = applied if self.rig.twist_control else twist_of @ self.rig.jacobian_input(x, applied)  # J = I exactly
+        # J = I exactly for the twist control
+        twist = applied if self.rig.twist_control else twist_of @ self.rig.jacobian_input(x, applied)
         return applied, twist, bool(self._velocity_clipped or self._acceleration_clipped or slowed)
 
     def _brake(self, x: np.ndarray, applied: np.ndarray, dt: float) -> np.ndarray | None:
