@@ -160,6 +160,7 @@ class LatencyCompensated(Controller):
         require(isinstance(controller, Controller), "controller", controller, "must be a mpcvs Controller")
         self.inner = controller
         self.features = controller.features
+        self.commands_twist = controller.commands_twist
         self.name = name or f"{controller.name}+latency"
         self.compensator: LatencyCompensator | None = None
 
