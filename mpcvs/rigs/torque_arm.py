@@ -104,16 +104,12 @@ class TorqueArmRig(Rig):
         if not _symbolic(x):
             return _evaluated(self.step, x, u, dt)
         f = self.dynamics()
-
-        def rate(s: Any) -> Any:
-            return f(s, u)
-
         h = dt / self.substeps
         for _ in range(self.substeps):
-            k1 = rate(x)
-            k2 = rate(x + 0.5 * h * k1)
-            k3 = rate(x + 0.5 * h * k2)
-            k4 = rate(x + h * k3)
+            k1 = f(x, u)
+            k2 = f(x + 0.5 * h * k1, u)
+            k3 = f(x + 0.5 * h * k2, u)
+            k4 = f(x + h * k3, u)
             x = x + h / 6.0 * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
         return x
 
