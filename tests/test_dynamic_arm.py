@@ -182,6 +182,7 @@ def test_adaptive_law_drives_the_image_error_to_zero(setup):
 
     run = mpcvs.simulate(scenario, law(), stall_detection=False)
     assert run.meta["outcome"] == "time_limit" and len(run) == 1201 and run.meta["needs"] == ["joints"]
+    assert run.meta["robot"]["kind"] == "torque-arm" and run.meta["robot"]["integrator"] == "rk4"
     error = np.linalg.norm(run.pixels[:, 0] - desired, axis=1)
     # the numbers of the hand-written loop this run replaced (sim/eye_to_hand.py, before issue 23)
     assert error[0] == pytest.approx(292.94772835332884, rel=1e-12)

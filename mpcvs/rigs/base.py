@@ -5,7 +5,7 @@ the free camera, the joints of an arm, the base pose and the pan angle of a mobi
 :math:`u` (:meth:`Rig.control_space`: its components, bounds and rate limits), and says
 
 * how the state moves over a control period with the control held, :math:`x^+ = f(x, u, \Delta t)`
-  (:meth:`Rig.step`, integrated exactly);
+  (:meth:`Rig.step`, integrated exactly, or by the rig's declared :attr:`Rig.integrator`);
 * where the camera and the target are, :math:`{}^wM_c(x)` and :math:`{}^wM_o(x)`
   (:meth:`Rig.camera_pose`, :meth:`Rig.target_pose`);
 * how the control moves the camera, the camera twist (camera frame) :math:`\xi = J(x)\,u`
@@ -90,6 +90,9 @@ class Rig(ABC):
     #: does); a rig that says so is served by no controller commanding the camera twist
     #: (:meth:`mpcvs.controller.Controller.serves`), e.g. a torque-driven arm (:mod:`mpcvs.rigs.torque_arm`).
     no_camera_jacobian: str = ""
+    #: How :meth:`step` integrates the motion over a period: ``"exact"``, or the scheme of a rig
+    #: whose motion has no closed form (the torque-driven arm's ``"rk4"``).
+    integrator: str = "exact"
 
     @property
     @abstractmethod
@@ -109,7 +112,8 @@ class Rig(ABC):
 
     @abstractmethod
     def step(self, x: Any, u: Any, dt: Any) -> Any:
-        """The state after ``dt`` seconds with the control ``u`` held (exact)."""
+        """The state after ``dt`` seconds with the control ``u`` held (exact, or by the rig's
+        :attr:`integrator`)."""
 
     @abstractmethod
     def camera_pose(self, x: Any) -> Any:

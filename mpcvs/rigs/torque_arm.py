@@ -73,6 +73,7 @@ class TorqueArmRig(Rig):
     max_torque: float = np.inf
 
     kind = "torque-arm"
+    integrator = "rk4"
     no_camera_jacobian = ("its control is the joint torque; the camera twist follows the joint speeds of the "
                           "state, not the control (no xi = J(x) u)")
 
@@ -157,7 +158,7 @@ class TorqueArmRig(Rig):
 
     def settings(self) -> dict[str, Any]:
         p = self.parameters
-        return {"kind": self.kind, "bMc": self.bMc.tolist(), "substeps": self.substeps,
+        return {"kind": self.kind, "bMc": self.bMc.tolist(), "integrator": self.integrator, "substeps": self.substeps,
                 "max_torque": float(self.max_torque),
                 "parameters": {name: getattr(p, name) for name in ("l1", "l2", "lc1", "lc2", "m1", "m2", "i1",
                                                                     "i2", "gravity", "source")}}
