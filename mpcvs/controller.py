@@ -337,6 +337,10 @@ class Controller(ABC):
     name: str = "controller"
     #: The controller's own feature task (None: it servoes the scenario's).
     features: Any = None
+    #: True when the controller commands the camera twist, or the rig's control through the rig's
+    #: camera Jacobian (its pseudo-inverse or its model); False for laws commanding a rig's control
+    #: of their own (joint torques, joint positions).
+    commands_twist: bool = True
 
     @abstractmethod
     def reset(self, task: ServoTask) -> None:
@@ -368,12 +372,34 @@ class Controller(ABC):
     through_rig: bool = False
 
     def serves(self, rig: Any) -> str:
-        """Why this controller cannot serve ``rig``.
+        """Why this controller cannot serve ``rig``: the one place a controller refuses a rig.
 
-        A controller that commands the camera twist serves the rigs whose control is the twist,
-        and every rig when it maps the twist through :math:`J(x)^+` (:attr:`through_rig`: every
-        classical law, :mod:`mpcvs.laws.through_rig`); the predictive controllers predict with the
-        rig (:mod:`mpcvs.mpc.models`).
+        A controller that :attr:`commands_twist` serves no rig without a camera Jacobian of its
+        control (:attr:`~mpcvs.rigs.base.Rig.no_camera_jacobian`, e.g. a torque-driven arm);
+        otherwise :meth:`serves_rig` says.
+
+        Parameters
+        ----------
+        rig : Rig
+            What carries the camera.
+
+        Returns
+        -------
+        str
+            The reason; ``""`` when it can.
+        """
+        if self.commands_twist and rig.no_camera_jacobian:
+            return (f"it commands the camera twist (mapped through the rig's camera Jacobian), and the "
+                    f"{rig.kind} rig has none: {rig.no_camera_jacobian}")
+        return self.serves_rig(rig)
+
+    def serves_rig(self, rig: Any) -> str:
+        """The controller's own reason not to serve ``rig`` (see :meth:`serves`).
+
+        By default a controller that commands the camera twist serves the rigs whose control is the
+        twist, and every rig when it maps the twist through :math:`J(x)^+` (:attr:`through_rig`:
+        every classical law, :mod:`mpcvs.laws.through_rig`); the predictive controllers predict with
+        the rig (:mod:`mpcvs.mpc.models`).
 
         Parameters
         ----------

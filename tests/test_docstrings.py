@@ -36,7 +36,6 @@ PROPERTY_CODES = frozenset({"GL08", "SS01"})
 PENDING_MODULES = (
     "mpcvs.laws.*",
     "mpcvs.mpc.*",
-    "mpcvs.sim.eye_to_hand",
     "mpcvs.sim.harness",
     "mpcvs.sim.metrics",
     "mpcvs.sim.settings",

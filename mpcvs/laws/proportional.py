@@ -197,6 +197,7 @@ class ProportionalLaw(TwistLaw):
         return JointSpaceLaw(features=self.features).needs(task)
 
     def reset(self, task: ServoTask) -> None:
+        self.check_rig(task)
         self._through = None
         self.control_size = task.control.dimension
         if not self._joint_space(task.rig):

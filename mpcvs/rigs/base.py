@@ -5,7 +5,7 @@ the free camera, the joints of an arm, the base pose and the pan angle of a mobi
 :math:`u` (:meth:`Rig.control_space`: its components, bounds and rate limits), and says
 
 * how the state moves over a control period with the control held, :math:`x^+ = f(x, u, \Delta t)`
-  (:meth:`Rig.step`, integrated exactly);
+  (:meth:`Rig.step`, integrated exactly, or by the rig's declared :attr:`Rig.integrator`);
 * where the camera and the target are, :math:`{}^wM_c(x)` and :math:`{}^wM_o(x)`
   (:meth:`Rig.camera_pose`, :meth:`Rig.target_pose`);
 * how the control moves the camera, the camera twist (camera frame) :math:`\xi = J(x)\,u`
@@ -116,6 +116,13 @@ class Rig(ABC):
     kind: str = "rig"
     #: True when the control is the camera twist itself (:math:`J = I`).
     twist_control: bool = False
+    #: Why the control does not move the camera by a twist :math:`\xi = J(x)u` (``""`` when it
+    #: does); a rig that says so is served by no controller commanding the camera twist
+    #: (:meth:`mpcvs.controller.Controller.serves`), e.g. a torque-driven arm (:mod:`mpcvs.rigs.torque_arm`).
+    no_camera_jacobian: str = ""
+    #: How :meth:`step` integrates the motion over a period: ``"exact"``, or the scheme of a rig
+    #: whose motion has no closed form (the torque-driven arm's ``"rk4"``).
+    integrator: str = "exact"
 
     @property
     @abstractmethod
@@ -148,7 +155,9 @@ class Rig(ABC):
 
     @abstractmethod
     def step(self, x: Any, u: Any, dt: Any) -> Any:
-        r"""The state after ``dt`` seconds with the control ``u`` held, :math:`x^+ = f(x, u, \Delta t)` (exact).
+        r"""The state after ``dt`` seconds with the control ``u`` held, :math:`x^+ = f(x, u, \Delta t)`.
+
+        Exact, or by the rig's :attr:`integrator`.
 
         Parameters
         ----------
@@ -209,6 +218,26 @@ class Rig(ABC):
         numpy.ndarray or casadi.SX or casadi.MX
             The (6, n) Jacobian (camera frame; relative to the target when the target moves).
         """
+
+    def jacobian_input(self, x: Any, u: Any) -> Any:
+        """What :meth:`camera_jacobian` multiplies to give the camera twist.
+
+        The control ``u``; a rig without a camera Jacobian of the control
+        (:attr:`no_camera_jacobian`) returns the rates of its state it does multiply.
+
+        Parameters
+        ----------
+        x : array_like or casadi.SX or casadi.MX
+            The state.
+        u : array_like or casadi.SX or casadi.MX
+            The control.
+
+        Returns
+        -------
+        numpy.ndarray or casadi.SX or casadi.MX
+            The vector the camera Jacobian multiplies.
+        """
+        return u
 
     def camera_target(self, x: Any) -> Any:
         """The target's pose in the camera frame, :math:`{}^cM_o(x) = {}^wM_c(x)^{-1}\\,{}^wM_o(x)`.
