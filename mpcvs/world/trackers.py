@@ -1,10 +1,13 @@
 r"""Trackers: features followed from frame to frame (the interface of :mod:`mpcvs.world.detectors`).
 
 :class:`DotTracker` follows dark dots on a bright surface, ViSP's ``vpDot2`` idea: each dot is
-searched in a window around where it was in the previous frame (``cv2.threshold`` with Otsu's level
-over the union of the windows, then ``cv2.connectedComponentsWithStats``; each dot takes the nearest
-blob of a consistent area in its own window, a blob goes to one dot only), the window grows
-(doubling, up to the whole image) while the dot is lost, and the whole image is searched again when
+searched in its own window around where it is predicted (its last position plus its last image
+motion), with no pass over the whole frame: the window is thresholded at the level midway between
+the dot and its surround in the previous frame, its blobs are the outer boundaries of
+``cv2.findContours`` (two levels, so that a dot inside a hole of a dark region counts), and the dot
+takes the nearest blob of a consistent area that neither the window nor the image cuts and no other
+dot took this frame. The window grows (doubling, up to the whole image) while the dot is lost, and
+the whole image is searched again (Otsu's threshold and ``cv2.connectedComponentsWithStats``) when
 every dot is lost. The centre is the centroid of the dot's *coverage* :math:`w = \mathrm{clip}((b -
 I)/(b - d), 0, 1)` (``b``, ``d`` the bright and dark levels around and inside the dot) over the
 dilated blob, the first moments of the grey levels: with a box-filtered (anti-aliased) image and a
@@ -73,6 +76,8 @@ class DotTracker(FeatureDetector):
         self._extent = np.zeros(self.n)
         self._grow = np.ones(self.n)
         self._last = np.full((self.n, 2), np.nan)  # where each dot was last seen
+        self._velocity = np.zeros((self.n, 2))  # its image motion over the last frame (px)
+        self._level = np.zeros(self.n)  # its threshold (grey level)
         self._started = False
 
     def reset(self) -> None:
@@ -90,27 +95,23 @@ class DotTracker(FeatureDetector):
         count, labels, stats, centroids = cv2.connectedComponentsWithStats(binary, connectivity=8)
         return count, labels, stats, centroids, level
 
-    def _measure(self, image: np.ndarray, labels: np.ndarray, label: int, stats: np.ndarray,
-                 origin: tuple[int, int]) -> tuple[np.ndarray, np.ndarray, float, float] | None:
-        """Coverage centroid (mpcvs pixels), moments, area and contrast of blob ``label``."""
-        x, y, w, h, _ = stats[label]
-        pad = 2 + max(w, h) // 8
-        lh, lw = labels.shape
-        x0, y0, x1, y1 = max(x - pad, 0), max(y - pad, 0), min(x + w + pad, lw), min(y + h + pad, lh)
-        near = labels[y0:y1, x0:x1]
-        blob = (near == label).view(np.uint8)
-        free = (near == 0).view(np.uint8)  # the bright surround, not another dot
+    @staticmethod
+    def _coverage(grey: np.ndarray, blob: np.ndarray, free: np.ndarray, pad: int,
+                  origin: tuple[int, int]) -> tuple[np.ndarray, np.ndarray, float, float, float] | None:
+        """Coverage centroid (mpcvs pixels), moments, area, contrast and dark level of the dot
+        ``blob`` (uint8 0/1 mask of the region ``grey`` whose top-left pixel is ``origin``; ``free``
+        marks the bright surround, not another dot), over the blob dilated by ``pad``."""
         grown = cv2.dilate(blob, np.ones((2 * pad + 1, 2 * pad + 1), np.uint8))
         ring = grown & free & ~cv2.dilate(blob, np.ones((3, 3), np.uint8))
-        ox, oy = origin
-        grey = image[oy + y0:oy + y1, ox + x0:ox + x1]
         if not ring.any():
             return None
         dark, bright = cv2.mean(grey, blob)[0], cv2.mean(grey, ring)[0]
         contrast = bright - dark
         if contrast <= 0:
             return None
-        weight = np.clip((bright - grey.astype(np.float32)) / np.float32(contrast), 0.0, 1.0)
+        weight = np.float32(bright) - grey.astype(np.float32)
+        weight *= np.float32(1.0 / contrast)
+        np.clip(weight, 0.0, 1.0, out=weight)
         weight *= grown & (free | blob)
         m = cv2.moments(weight)
         area = m["m00"]
@@ -118,10 +119,22 @@ class DotTracker(FeatureDetector):
             return None
         u, v = m["m10"] / area, m["m01"] / area
         moments = np.array([m["mu20"], m["mu11"], m["mu02"]]) / area
-        return from_opencv(np.array([u + ox + x0, v + oy + y0])), moments, area, contrast
+        return from_opencv(np.array([u + origin[0], v + origin[1]])), moments, area, contrast, dark
 
-    def _accept(self, i: int, result: tuple[np.ndarray, np.ndarray, float, float]) -> None:
-        centre, moments, area, contrast = result
+    def _measure(self, image: np.ndarray, labels: np.ndarray, label: int,
+                 stats: np.ndarray) -> tuple[np.ndarray, np.ndarray, float, float, float] | None:
+        """:meth:`_coverage` of the connected component ``label`` of the whole frame."""
+        x, y, w, h, _ = stats[label]
+        pad = 2 + max(w, h) // 8
+        lh, lw = labels.shape
+        x0, y0, x1, y1 = max(x - pad, 0), max(y - pad, 0), min(x + w + pad, lw), min(y + h + pad, lh)
+        near = labels[y0:y1, x0:x1]
+        return self._coverage(image[y0:y1, x0:x1], (near == label).view(np.uint8), (near == 0).view(np.uint8),
+                              pad, (x0, y0))
+
+    def _accept(self, i: int, result: tuple[np.ndarray, np.ndarray, float, float, float]) -> None:
+        centre, moments, area, contrast, dark = result
+        self._velocity[i] = centre - self._last[i] if self._grow[i] == 1.0 and self._area[i] > 0 else 0.0
         self.pixels[i] = centre
         self.moments[i] = moments
         self.visible[i] = True
@@ -129,6 +142,7 @@ class DotTracker(FeatureDetector):
         self.confidence[i] = min(1.0, contrast / self.min_contrast) * math.exp(-change)
         self._area[i] = area
         self._extent[i] = 2.0 * math.sqrt(max(moments[0], moments[2]) * 4.0)  # the ellipse's larger axis
+        self._level[i] = dark + contrast / 2  # the next frame's threshold: midway between dot and surround
         self._grow[i] = 1.0
         self._last[i] = centre
 
@@ -139,7 +153,7 @@ class DotTracker(FeatureDetector):
         for label in range(1, count):
             x, y, bw, bh, area = stats[label]
             if area >= self.min_area and x > 0 and y > 0 and x + bw < w and y + bh < h:
-                result = self._measure(image, labels, label, stats, (0, 0))
+                result = self._measure(image, labels, label, stats)
                 if result is not None:
                     found.append(result)
         if len(found) < self.n:
@@ -155,46 +169,84 @@ class DotTracker(FeatureDetector):
         relative = area / np.sqrt(np.roll(area, 1) * np.roll(area, -1)) if self.n >= 3 else area
         order = np.roll(order, -int(np.argmax(relative)))
         self._area.fill(0.0)
+        self._grow.fill(1.0)
         for i, j in enumerate(order):
             self._accept(i, found[j])
         self._started = True
 
-    def _track(self, image: np.ndarray) -> None:
-        """Every dot searched in its window: one threshold and one labelling of the union of the
-        windows, then each dot takes the nearest blob of a consistent area inside its own window."""
+    def _find(self, image: np.ndarray, i: int, taken: list[np.ndarray]
+              ) -> tuple[np.ndarray, np.ndarray, float, float, float] | None:
+        """Dot ``i`` in its window around its predicted position: the blobs below its threshold
+        (``cv2.findContours`` of the window's binary image), the nearest of a consistent area that
+        neither the window nor the image cuts and no dot of this frame took, then its coverage."""
         h, w = image.shape
-        half = self._grow * (self.window_scale * self._extent + 4.0) + self._extent / 2
-        c = to_opencv(self._last)
-        lo = np.clip(np.floor(c - half[:, None]), 0, [w, h]).astype(int)
-        hi = np.clip(np.ceil(c + half[:, None]) + 1, 0, [w, h]).astype(int)
-        x0, y0 = lo.min(axis=0)
-        x1, y1 = hi.max(axis=0)
+        c = to_opencv(self._last[i] + self._velocity[i])
+        half = self._grow[i] * (self.window_scale * self._extent[i] + 4.0) + self._extent[i] / 2
+        x0, y0 = (int(max(math.floor(c[j] - half), 0)) for j in range(2))
+        x1, y1 = int(min(math.ceil(c[0] + half) + 1, w)), int(min(math.ceil(c[1] + half) + 1, h))
         if x1 - x0 < 3 or y1 - y0 < 3:
-            return
-        count, labels, stats, centroids, _ = self._blobs(np.ascontiguousarray(image[y0:y1, x0:x1]))
-        x, y, bw, bh, area = (stats[1:, j] for j in range(5))
-        gx, gy = x + x0, y + y0
-        whole = ((x > 0) | (x0 == 0)) & ((y > 0) | (y0 == 0)) & ((x + bw < x1 - x0) | (x1 == w)) & \
-            ((y + bh < y1 - y0) | (y1 == h))  # not cut by the search region ...
-        whole &= (gx > 0) & (gy > 0) & (gx + bw < w) & (gy + bh < h)  # ... nor by the image
-        centres = centroids[1:] + (x0, y0)
-        taken = np.zeros(count - 1, dtype=bool)
-        for i in np.argsort(self._grow, kind="stable"):  # the dots seen last frame choose first
-            inside = (centres[:, 0] >= lo[i, 0]) & (centres[:, 0] < hi[i, 0]) & \
-                (centres[:, 1] >= lo[i, 1]) & (centres[:, 1] < hi[i, 1])
-            ok = whole & inside & ~taken & (area >= self.min_area) & \
-                (area >= self._area[i] / self.area_change) & (area <= self._area[i] * self.area_change)
-            if not ok.any():
-                self._grow[i] = min(2.0 * self._grow[i], 1e4)  # lost: search wider next frame
+            return None
+        level = self._level[i]
+        _, binary = cv2.threshold(image[y0:y1, x0:x1], level, 1, cv2.THRESH_BINARY_INV)
+        # two levels: a dot inside a hole of a dark region (the background around a texture) is an
+        # outer boundary too
+        contours, hierarchy = cv2.findContours(binary, cv2.RETR_CCOMP, cv2.CHAIN_APPROX_SIMPLE)
+        best, best_distance, rects = None, math.inf, []
+        previous = [to_opencv(t) for t in taken]
+        for contour, links in zip(contours, hierarchy[0] if hierarchy is not None else ()):
+            if links[3] >= 0:
+                continue  # a hole's boundary
+            bx, by, bw, bh = cv2.boundingRect(contour)
+            rects.append((bx, by, bx + bw, by + bh))
+            if (bx == 0 and x0 > 0) or (by == 0 and y0 > 0) or (bx + bw == x1 - x0 and x1 < w) or \
+                    (by + bh == y1 - y0 and y1 < h):
+                continue  # cut by the window
+            gx, gy = bx + x0, by + y0
+            if gx == 0 or gy == 0 or gx + bw == w or gy + bh == h:
+                continue  # cut by the image
+            m = cv2.moments(contour)
+            area = m["m00"] + cv2.arcLength(contour, True) / 2 + 1  # the pixels inside the boundary pixels' polygon
+            if area < self.min_area or not self._area[i] / self.area_change <= area <= self._area[i] * self.area_change:
                 continue
-            candidates = np.flatnonzero(ok)
-            best = candidates[np.argmin(np.hypot(*(centres[candidates] - c[i]).T))]
-            result = self._measure(image, labels, best + 1, stats, (x0, y0))
+            centre = (m["m10"] / m["m00"] + x0, m["m01"] / m["m00"] + y0) if m["m00"] > 0 else \
+                (gx + (bw - 1) / 2, gy + (bh - 1) / 2)
+            if any(math.hypot(centre[0] - t[0], centre[1] - t[1]) < max(bw, bh) / 2 for t in previous):
+                continue  # a blob goes to one dot only
+            distance = math.hypot(centre[0] - c[0], centre[1] - c[1])
+            if distance < best_distance:
+                best, best_distance = (bx, by, bw, bh, contour), distance
+        if best is None:
+            return None
+        bx, by, bw, bh, contour = best
+        pad = 2 + max(bw, bh) // 8
+        # the region around the blob, in window coordinates
+        rx0, ry0 = max(bx - pad, -x0), max(by - pad, -y0)
+        rx1, ry1 = min(bx + bw + pad, w - x0), min(by + bh + pad, h - y0)
+        grey = image[y0 + ry0:y0 + ry1, x0 + rx0:x0 + rx1]
+        inside = rx0 >= 0 and ry0 >= 0 and rx1 <= x1 - x0 and ry1 <= y1 - y0
+        if inside:
+            dark = binary[ry0:ry1, rx0:rx1]  # every dot of the region
+        else:
+            _, dark = cv2.threshold(grey, level, 1, cv2.THRESH_BINARY_INV)
+        crowded = not inside or sum(r[0] < rx1 and rx0 < r[2] and r[1] < ry1 and ry0 < r[3] for r in rects) > 1
+        if crowded:  # another blob in the region: the dot's own pixels from its contour
+            blob = np.zeros_like(dark)
+            cv2.drawContours(blob, [contour], -1, 1, thickness=cv2.FILLED, offset=(-rx0, -ry0))
+        else:
+            blob = dark
+        return self._coverage(grey, blob, 1 - dark, pad, (x0 + rx0, y0 + ry0))
+
+    def _track(self, image: np.ndarray) -> None:
+        """Every dot searched in its own window (:meth:`_find`); the dots seen last frame first."""
+        taken: list[np.ndarray] = []
+        for i in np.argsort(self._grow, kind="stable"):
+            result = self._find(image, int(i), taken) if self._area[i] > 0 else None
             if result is None:
-                self._grow[i] = min(2.0 * self._grow[i], 1e4)
+                self._grow[i] = min(2.0 * self._grow[i], 1e4)  # lost: search wider next frame
+                self._velocity[i] = 0.0
                 continue
-            taken[best] = True
-            self._accept(i, result)
+            self._accept(int(i), result)
+            taken.append(result[0])
 
     def detect(self, image: np.ndarray) -> None:
         """Track (or first find) the dots in ``image`` (H, W) uint8."""
