@@ -157,8 +157,9 @@ def test_the_loader_reads_the_renderer(scenario):
 
 
 @pytest.mark.parametrize("change, field", [
-    ({"imaging": Imaging(read_noise=5.0)}, "sensor.read_noise"),
-    ({"imaging": Imaging(blur_sigma=0.5)}, "sensor.blur_sigma"),
+    ({"imaging": Imaging(supersample=3)}, "sensor.supersample"),
+    ({"imaging": Imaging(background=0.2)}, "sensor.background"),
+    ({"imaging": Imaging(read_noise=5.0)}, "streams"),  # noise needs its generators
     ({"tag_id": 3}, "sensor.tag_id"),
     ({"detector": "dots"}, "robot.mujoco.texture"),  # the physics plant's square target wears a tag
 ])
@@ -166,6 +167,32 @@ def test_what_mujoco_frames_cannot_honour_is_refused_by_name(change, field, scen
     settings = dataclasses.replace(MUJOCO_FRAMES, **change)
     with pytest.raises(ConfigurationError, match=field.replace(".", r"\.")):
         mujoco_image_source(settings, scenario.plant(), scenario.camera, scenario.target_points)
+
+
+def test_mujoco_frames_take_the_planar_photometry(scenario):
+    """Blur, exposure and read noise on MuJoCo's frames are :func:`mpcvs.world.render.expose` of
+    the luma: the noise-free blurred frame is the Gaussian blur of gain * exposure * Y / 255 (to a
+    grey level), two noisy frames of one state differ by sqrt(2) gain * read_noise (plus the
+    rounding), and the tag is still found to 0.3 px through them."""
+    import cv2
+
+    plant = scenario.plant()
+    plain = mujoco_image_source(dataclasses.replace(MUJOCO_FRAMES, imaging=Imaging(gain=255 / 1000)), plant,
+                                scenario.camera, scenario.target_points)
+    luma = plain.renderer.render(np.eye(4)).astype(np.float32)  # gain * exposure = 255: MuJoCo's luma
+    blurred = MujocoFrames(plant, scenario.camera, scenario.target_points, None,
+                           Imaging(exposure=500.0, gain=0.3, blur_sigma=1.2)).render(np.eye(4))
+    expected = cv2.GaussianBlur(luma * np.float32(150 / 255), (0, 0), 1.2, borderType=cv2.BORDER_REPLICATE)
+    assert np.abs(blurred - expected).max() <= 1.0
+    streams = {"shot": np.random.default_rng(0), "read": np.random.default_rng(1)}
+    noisy = mujoco_image_source(dataclasses.replace(MUJOCO_FRAMES, imaging=Imaging(read_noise=20.0)), plant,
+                                scenario.camera, scenario.target_points, streams=streams)
+    a, b = (noisy.renderer.render(np.eye(4)).astype(float) for _ in range(2))
+    lit = (luma > 20) & (luma < 235)  # away from the clipping at 0 and 255
+    spread = np.std((a - b)[lit])
+    assert abs(spread - np.sqrt(2 * (0.2 * 20.0) ** 2 + 2 / 12)) < 0.15, spread
+    errors = _corner_errors(scenario, plant, noisy, np.random.default_rng(2), frames=4)
+    assert np.linalg.norm(errors, axis=-1).max() < 0.3
 
 
 def test_a_kinematic_plant_of_another_arm_is_refused():

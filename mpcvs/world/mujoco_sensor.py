@@ -15,8 +15,12 @@ state): the frame is drawn from the state, not from ``cMo``.
 The detector reads the texture the scene puts on the target (:func:`~mpcvs.world.mujoco_scene.
 target_texture`): an AprilTag 36h11 id 0 (``detector = "apriltag"`` or ``"klt"``) or dots
 (``"dots"``); a target body the MJCF names itself is read as it is. MuJoCo's frames are lit by
-MuJoCo's lights and carry no sensor noise: the optics and noise fields of
-:class:`~mpcvs.world.render.Imaging` belong to the planar renderer and are refused here.
+MuJoCo's lights; the sensor's photometry is the planar renderer's (:func:`~mpcvs.world.render.
+expose`: exposure, optical blur, shot and read noise, gain) applied to the luma read as the
+reflectance :math:`\rho = Y / 255` of the lit scene, so a default :class:`~mpcvs.world.render.
+Imaging` gives :math:`\mathrm{DN} = \text{gain} \cdot \text{exposure} \cdot Y / 255` (200/255 of
+MuJoCo's grey levels). The renderer's geometry fields (``background``, ``supersample``, ``near``)
+are the planar renderer's and are refused here.
 """
 
 from __future__ import annotations
@@ -31,7 +35,7 @@ from ..errors import ConfigurationError
 from .plant import Plant
 from .image_sensor import ImageSource, SensorSettings, make_detector, target_texture
 from .mujoco_plant import MujocoPlant, MujocoSettings
-from .render import Imaging
+from .render import Imaging, check_streams, expose
 
 __all__ = ["MujocoFrames", "mujoco_image_source"]
 
@@ -50,10 +54,17 @@ class MujocoFrames:
         The target points (the texture of the target the scene adds).
     physics : MujocoSettings or None
         The arm's MJCF and names for a kinematic plant (None: the shipped Panda).
+    imaging : Imaging
+        The sensor's photometry (its geometry fields are not used).
+    streams : dict of numpy Generator
+        The noise generators of :data:`~mpcvs.world.render.RENDER_STREAMS` (needed only with noise).
     """
 
     def __init__(self, plant: Plant, camera: PinholeCamera, target_points: np.ndarray,
-                 physics: MujocoSettings | None = None):
+                 physics: MujocoSettings | None = None, imaging: Imaging | None = None,
+                 streams: dict[str, np.random.Generator] | None = None):
+        self.imaging = imaging or Imaging()
+        self.streams = check_streams(self.imaging, streams)
         if plant.joints() is None:
             raise ConfigurationError(f"sensor.renderer = 'mujoco': needs an arm rig, not a {plant.rig.kind} rig")
         self.follow: Plant | None = None
@@ -71,19 +82,25 @@ class MujocoFrames:
         """The frame (H, W) uint8 of the plant's state now (``cMo`` is that state's pose)."""
         if self.follow is not None:
             self.world.place(self.follow.joints())
-        return cv2.cvtColor(self.world.frame(), cv2.COLOR_RGB2GRAY)
+        luma = cv2.cvtColor(self.world.frame(), cv2.COLOR_RGB2GRAY)
+        return expose(luma.astype(np.float32) * np.float32(1.0 / 255.0), self.imaging, self.streams)
+
+
+#: The fields of :class:`~mpcvs.world.render.Imaging` that only the planar renderer's geometry uses.
+GEOMETRY_FIELDS = ("background", "supersample", "near")
 
 
 def mujoco_image_source(settings: SensorSettings, plant: Plant, camera: PinholeCamera, target_points: np.ndarray,
-                        physics: MujocoSettings | None = None) -> ImageSource:
+                        physics: MujocoSettings | None = None,
+                        streams: dict[str, np.random.Generator] | None = None) -> ImageSource:
     """The :class:`~mpcvs.world.image_sensor.ImageSource` of ``settings`` (``renderer =
     "mujoco"``) over :class:`MujocoFrames` of ``plant``; a ConfigurationError naming the field
     when the settings ask for what MuJoCo's frames do not have (module docstring)."""
-    if settings.imaging != Imaging():
-        changed = {name: value for name, value in vars(settings.imaging).items() if value != getattr(Imaging(), name)}
-        name, value = next(iter(changed.items()))
-        raise ConfigurationError(f"sensor.{name} = {value!r}: the MuJoCo renderer's frames are MuJoCo's, lit and "
-                                 "noise-free (the optics and noise fields are the planar renderer's)")
+    for name in GEOMETRY_FIELDS:
+        value = getattr(settings.imaging, name)
+        if value != getattr(Imaging(), name):
+            raise ConfigurationError(f"sensor.{name} = {value!r}: the MuJoCo renderer draws its own scene (this "
+                                     "field is the planar renderer's)")
     if settings.tag_id != 0:
         raise ConfigurationError(f"sensor.tag_id = {settings.tag_id!r}: the MuJoCo scene's tag is 36h11 id 0")
     wanted = "dots" if settings.detector == "dots" else "apriltag"
@@ -91,7 +108,7 @@ def mujoco_image_source(settings: SensorSettings, plant: Plant, camera: PinholeC
         physics = physics or MujocoSettings()
         if physics.arm.texture is None:
             physics = replace(physics, arm=replace(physics.arm, texture=wanted))
-    frames = MujocoFrames(plant, camera, target_points, physics)
+    frames = MujocoFrames(plant, camera, target_points, physics, settings.imaging, streams)
     texture = frames.world.scene.texture
     if texture is not None and texture != wanted:
         raise ConfigurationError(f"robot.mujoco.texture = {texture!r}: sensor.detector = "

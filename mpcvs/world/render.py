@@ -54,7 +54,7 @@ from ..errors import ConfigurationError
 from ..validation import check_bool, check_integer, check_number
 
 __all__ = ["Texture", "Imaging", "Renderer", "apriltag_texture", "dots_texture", "checkerboard_texture",
-           "image_texture", "texture_homography", "polygon_coverage", "RENDER_STREAMS"]
+           "image_texture", "texture_homography", "polygon_coverage", "expose", "check_streams", "RENDER_STREAMS"]
 
 #: The renderer's noise sources, each with its own generator.
 RENDER_STREAMS = ("shot", "read")
@@ -398,10 +398,7 @@ class Renderer:
         if not self.textures or not all(isinstance(t, Texture) for t in self.textures):
             raise ConfigurationError(f"textures = {textures!r}: must be a non-empty sequence of Texture")
         self.imaging = imaging or Imaging()
-        noisy = self.imaging.shot_noise or self.imaging.read_noise > 0
-        if noisy and (streams is None or any(name not in streams for name in RENDER_STREAMS)):
-            raise ConfigurationError(f"streams = {streams!r}: noise needs one generator for each of {RENDER_STREAMS}")
-        self.streams = streams or {}
+        self.streams = check_streams(self.imaging, streams)
         #: the background in grey levels (the 8-bit warps' border) and as the reflectance it stands for
         self._background_level = int(round(255 * self.imaging.background))
         self._radiance = np.full((camera.height, camera.width), self._background_level / 255.0, np.float32)
@@ -525,19 +522,35 @@ class Renderer:
         return out
 
     def render(self, cMo: np.ndarray) -> np.ndarray:
-        """The camera frame (H, W) uint8 at the pose ``cMo`` (module docstring)."""
-        im = self.imaging
-        if not (im.blur_sigma > 0 or im.shot_noise or im.read_noise > 0):  # one pass: DN = gain * exposure * rho
-            return cv2.convertScaleAbs(self.radiance(cMo), alpha=im.gain * im.exposure)
-        electrons = self.radiance(cMo) * np.float32(im.exposure)
-        if im.blur_sigma > 0:
-            electrons = cv2.GaussianBlur(electrons, (0, 0), im.blur_sigma, borderType=cv2.BORDER_REPLICATE)
-        if im.shot_noise:
-            electrons = shot_noise(electrons, self.streams["shot"])
-        if im.read_noise > 0:
-            noise = self.streams["read"].standard_normal(electrons.shape, dtype=np.float32)
-            electrons = electrons + noise * np.float32(im.read_noise)
-        # saturating round to uint8 (absolute value: zero after clipping read-noise negatives)
-        if im.read_noise > 0:
-            np.maximum(electrons, 0.0, out=electrons)
-        return cv2.convertScaleAbs(electrons, alpha=im.gain)
+        """The camera frame (H, W) uint8 at the pose ``cMo``: :func:`expose` of :meth:`radiance`."""
+        return expose(self.radiance(cMo), self.imaging, self.streams)
+
+
+def check_streams(imaging: Imaging, streams: dict[str, np.random.Generator] | None) -> dict[str, np.random.Generator]:
+    """``streams`` (or ``{}``), a ConfigurationError when ``imaging`` has noise and a generator of
+    :data:`RENDER_STREAMS` is missing."""
+    noisy = imaging.shot_noise or imaging.read_noise > 0
+    if noisy and (streams is None or any(name not in streams for name in RENDER_STREAMS)):
+        raise ConfigurationError(f"streams = {streams!r}: noise needs one generator for each of {RENDER_STREAMS}")
+    return streams or {}
+
+
+def expose(radiance: np.ndarray, imaging: Imaging, streams: dict[str, np.random.Generator]) -> np.ndarray:
+    """The frame (H, W) uint8 of the reflectance image ``radiance`` (float32 in [0, 1]; not
+    modified): electrons, optical blur, shot and read noise, gain (the photometry of the module
+    docstring), the one photometry of the planar and the MuJoCo frames."""
+    im = imaging
+    if not (im.blur_sigma > 0 or im.shot_noise or im.read_noise > 0):  # one pass: DN = gain * exposure * rho
+        return cv2.convertScaleAbs(radiance, alpha=im.gain * im.exposure)
+    electrons = radiance * np.float32(im.exposure)
+    if im.blur_sigma > 0:
+        electrons = cv2.GaussianBlur(electrons, (0, 0), im.blur_sigma, borderType=cv2.BORDER_REPLICATE)
+    if im.shot_noise:
+        electrons = shot_noise(electrons, streams["shot"])
+    if im.read_noise > 0:
+        noise = streams["read"].standard_normal(electrons.shape, dtype=np.float32)
+        electrons = electrons + noise * np.float32(im.read_noise)
+    # saturating round to uint8 (absolute value: zero after clipping read-noise negatives)
+    if im.read_noise > 0:
+        np.maximum(electrons, 0.0, out=electrons)
+    return cv2.convertScaleAbs(electrons, alpha=im.gain)

@@ -149,7 +149,8 @@ def build_sensor(sensor: SensorSettings, camera: PinholeCamera, target_points: n
     if image and sensor.renderer == "mujoco":
         from .mujoco_sensor import mujoco_image_source  # imports MuJoCo
 
-        source: ImageSource | None = mujoco_image_source(sensor, plant, camera, target_points, physics)
+        source: ImageSource | None = mujoco_image_source(sensor, plant, camera, target_points, physics,
+                                                                 streams)
     else:
         source = ImageSource.from_settings(sensor, camera, target_points, streams) if image else None
     return MeasuredSensor(truth, dt, sensor.timing, streams["timing"], source)
