@@ -505,7 +505,8 @@ class Renderer:
         fill = int(texture.sparse[0])
         cv2.fillPoly(out, [np.round((local - 0.5) * 16).astype(np.int32)], fill, cv2.LINE_8, 4)
         band = np.zeros_like(out)
-        cv2.polylines(band, [np.round((local - 0.5) * 16).astype(np.int32)], True, 1, 3, cv2.LINE_8, 4)
+        # every pixel whose centre is within 1 px of the outline (a pixel an edge cuts: within 0.71 px)
+        cv2.polylines(band, [np.round((local - 0.5) * 16).astype(np.int32)], True, 1, 2, cv2.LINE_8, 4)
         where = cv2.findNonZero(band)
         if where is not None:
             where = where.reshape(-1, 2)
