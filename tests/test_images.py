@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import cv2
 import numpy as np
 import pytest
 from hypothesis import given, settings
@@ -14,7 +13,7 @@ from mpcvs.features.ellipse import Circle
 from mpcvs.geometry import transform_points
 from mpcvs.world.detectors import AprilTagDetector
 from mpcvs.world.render import (Imaging, Renderer, apriltag_texture, checkerboard_texture, dots_texture, image_texture,
-                                polygon_coverage, texture_homography)
+                                texture_homography)
 from mpcvs.world.trackers import DotTracker, KltTracker
 
 CAMERA = PinholeCamera(800.0, 800.0, 320.0, 240.0, 640, 480)
@@ -122,57 +121,6 @@ def test_occluded_tag_is_not_visible() -> None:
     frame[200:280, 280:360] = 128  # a patch over the tag's centre
     detector.detect(frame)
     assert not detector.visible.any() and (detector.confidence == 0).all()
-
-
-def test_polygon_coverage_closed_forms() -> None:
-    """An axis-aligned rectangle: each pixel's coverage is the product of its overlaps (exact,
-    corners too); a tilted square: the coverages sum to its area, and a pixel cut through its centre
-    by a 45-degree edge is half covered."""
-    rect = np.array([[10.3, 5.0], [20.6, 5.0], [20.6, 8.25], [10.3, 8.25]])
-    cols, rows = np.meshgrid(np.arange(8, 24), np.arange(3, 11))
-    centres = np.column_stack([cols.ravel() + 0.5, rows.ravel() + 0.5])
-    overlap_x = np.clip(np.minimum(cols.ravel() + 1, 20.6) - np.maximum(cols.ravel(), 10.3), 0, 1)
-    overlap_y = np.clip(np.minimum(rows.ravel() + 1, 8.25) - np.maximum(rows.ravel(), 5.0), 0, 1)
-    np.testing.assert_allclose(polygon_coverage(rect, centres), overlap_x * overlap_y, atol=1e-12)
-    angle = np.deg2rad(30.0)
-    square = 50.0 + 20.0 * np.array([[np.cos(angle + k * np.pi / 2), np.sin(angle + k * np.pi / 2)] for k in range(4)])
-    cols, rows = np.meshgrid(np.arange(20, 81), np.arange(20, 81))
-    cover = polygon_coverage(square, np.column_stack([cols.ravel() + 0.5, rows.ravel() + 0.5]))
-    assert abs(cover.sum() - 800.0) < 0.15, cover.sum()  # side 20 sqrt(2): 800 px^2 (the corners: products)
-    triangle = np.array([[-10.0, -10.0], [10.5, -10.0], [-10.0, 10.5]])  # its long edge on x + y = 1/2
-    np.testing.assert_allclose(polygon_coverage(triangle, np.array([[0.5, 0.5], [0.5, -0.5], [1.5, 0.5]])),
-                               [0.125, 0.875, 0.0], atol=1e-12)  # the pixels [0, 1]^2, [0, 1] x [-1, 0], [1, 2] x [0, 1]
-
-
-def test_sparse_texture_is_drawn_as_the_whole_warp() -> None:
-    """Dots on white drawn sparsely (only where the dots land, the outline by its pixel coverage)
-    give the pixels of the whole warp off the outline, and on the outline are on average as close as
-    it (or closer) to the exact coverage (the polygon filled at 16 x 16 samples a pixel), within 10
-    grey levels of a 100-level step."""
-    centres = np.array([[-0.05, -0.05, 0], [0.05, -0.05, 0], [0.05, 0.05, 0], [-0.05, 0.05, 0]])
-    sparse, whole = dots_texture(centres, 0.012), dots_texture(centres, 0.012)
-    assert sparse.sparse is not None and len(sparse.sparse[1]) == 4
-    object.__setattr__(whole, "_sparse", None)  # the same texture, always warped whole
-    rng = np.random.default_rng(3)
-    for supersample in (1, 2):
-        a, b = Renderer(CAMERA, [sparse], Imaging(supersample=supersample)), \
-            Renderer(CAMERA, [whole], Imaging(supersample=supersample))
-        for _ in range(4):
-            cMo = pose([rng.uniform(-0.03, 0.03), rng.uniform(-0.03, 0.03), rng.uniform(0.35, 1.2)],
-                       rpy_deg=rng.uniform([-30, -30, -90], [30, 30, 90]))
-            fast, slow = a.render(cMo).astype(float), b.render(cMo).astype(float)
-            outline = CAMERA.project(transform_points(cMo @ sparse.oMt, sparse.outline()))
-            fine = np.zeros((480 * 16, 640 * 16), np.uint8)
-            cv2.fillPoly(fine, [np.round((outline * 16 - 0.5) * 16).astype(np.int32)], 255, cv2.LINE_8, 4)
-            cover = cv2.resize(fine, (640, 480), interpolation=cv2.INTER_AREA) / 255.0
-            edge = (cover > 0) & (cover < 1)
-            near_edge = cv2.dilate(edge.view(np.uint8), np.ones((3, 3), np.uint8)).astype(bool)
-            assert np.abs(fast - slow)[~near_edge].max() <= 1.0  # the dots: the whole warp's pixels
-            assert (fast != slow).any()  # (the outline is drawn another way)
-            exact = 100.0 + 100.0 * cover  # background 0.5 and white at 200 grey levels
-            err_fast, err_slow = np.abs(fast - exact)[edge], np.abs(slow - exact)[edge]
-            # (where a dot's box reaches the outline, the warp draws it there)
-            assert err_fast.mean() < min(3.0, err_slow.mean()) + 0.25 and err_fast.max() < 10.0
 
 
 def test_dot_centroids_are_the_ellipse_centres() -> None:

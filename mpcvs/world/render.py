@@ -21,12 +21,6 @@ and several targets composite in order. Parts of a texture behind the plane :mat
 ``near`` are clipped away in 3-D before projection (the homography would fold them back into the
 image); parts outside the image are cut off by the warp.
 
-**Sparse textures** (most of the texture one grey level, e.g. dots on white:
-:attr:`Texture.sparse`) alone on the background are drawn without warping the whole box: the
-texture's outline filled with its level, the edge pixels by their exact area coverage
-(:func:`polygon_coverage`), then the warp above only in the boxes where the texture's other parts
-land (aligned to frame pixels before the box filter, so their pixels are those of the whole warp).
-
 **Photometry.** A scene point of reflectance :math:`\rho \in [0, 1]` (texture grey level / 255,
 or ``background``) collects :math:`\bar e = \text{exposure}\cdot\rho` electrons; the optics blur the
 electron image with a Gaussian of ``blur_sigma`` pixels; the sensor counts :math:`e \sim
@@ -54,20 +48,13 @@ from ..errors import ConfigurationError
 from ..validation import check_bool, check_integer, check_number
 
 __all__ = ["Texture", "Imaging", "Renderer", "apriltag_texture", "dots_texture", "checkerboard_texture",
-           "image_texture", "texture_homography", "polygon_coverage", "expose", "check_streams", "RENDER_STREAMS"]
+           "image_texture", "texture_homography", "expose", "check_streams", "RENDER_STREAMS"]
 
 #: The renderer's noise sources, each with its own generator.
 RENDER_STREAMS = ("shot", "read")
 #: Shot noise is drawn from the Poisson law below this many electrons, from its normal
 #: approximation above (module docstring).
 SHOT_GAUSSIAN_FROM = 50.0
-#: A texture is drawn sparsely (:meth:`Renderer.radiance`) when at most this part of it differs
-#: from its fill level, in at most :data:`SPARSE_BOXES` connected parts.
-SPARSE_AT_MOST = 0.25
-SPARSE_BOXES = 32
-#: Frame pixels around a sparse part's image that are warped with it (the bilinear kernel and the
-#: pyramid's prefilter reach less: 4 pixels of the level, each at most one frame pixel).
-SPARSE_MARGIN = 6
 #: The 36h11 family's marker is 8 x 8 cells (6 x 6 data bits and a one-cell black border).
 APRILTAG_CELLS = 8
 
@@ -127,25 +114,6 @@ class Texture:
                 cached.append(cv2.pyrDown(cached[-1]))
             object.__setattr__(self, "_levels", cached)
         return cached
-
-    @property
-    def sparse(self) -> tuple[int, np.ndarray] | None:
-        """``(fill, boxes)`` when all but at most :data:`SPARSE_AT_MOST` of the texture is one grey
-        level ``fill`` (its most common one): ``boxes`` (P, 4) are the texture pixel boxes ``[c0, r0,
-        c1, r1)`` (level 0) of the connected parts that differ from it; None otherwise (or for more
-        than :data:`SPARSE_BOXES` parts). Computed once."""
-        if "_sparse" not in self.__dict__:
-            fill = int(np.argmax(np.bincount(self.image.ravel(), minlength=256)))
-            differs = (self.image != fill).view(np.uint8)
-            sparse = None
-            if differs.mean() <= SPARSE_AT_MOST:
-                count, _, stats, _ = cv2.connectedComponentsWithStats(differs, connectivity=8)
-                if count - 1 <= SPARSE_BOXES:
-                    boxes = stats[1:, :4].astype(float)
-                    boxes[:, 2:] += boxes[:, :2]
-                    sparse = (fill, boxes)
-            object.__setattr__(self, "_sparse", sparse)
-        return self.__dict__["_sparse"]
 
     @property
     def scale(self) -> np.ndarray:
@@ -349,31 +317,6 @@ def shot_noise(electrons: np.ndarray, rng: np.random.Generator) -> np.ndarray:
     return out
 
 
-def polygon_coverage(polygon: np.ndarray, centres: np.ndarray) -> np.ndarray:
-    r"""The part of each unit pixel (centres ``centres`` (P, 2)) inside the convex ``polygon``
-    (M, 2), as the product over its edges of the box filter of the edge's half-plane: with the
-    signed distance :math:`t` of the centre (positive inside) and the unit normal's components
-    :math:`a \ge b \ge 0`, the pixel's projection on the normal has a trapezoidal density and
-    :math:`F(t) = (t + \tfrac{a+b}{2})^2 / (2ab)` for :math:`t < -\tfrac{a-b}{2}`,
-    :math:`(t + a/2)/a` for :math:`|t| \le \tfrac{a-b}{2}`, :math:`1 - F(-t)` above, clipped
-    to [0, 1] (the box filter of a step). Exact for a pixel crossed by one edge; at a corner the product."""
-    edges = np.roll(polygon, -1, axis=0) - polygon
-    normals = np.column_stack([-edges[:, 1], edges[:, 0]]) / np.maximum(np.hypot(*edges.T), 1e-12)[:, None]
-    normals *= np.sign(np.einsum("ij,ij->i", normals, polygon.mean(axis=0) - polygon))[:, None]  # inward
-    # (M, P) signed distances, one row per edge (long rows: numpy's fast path)
-    t = normals[:, :1] * centres[:, 0] + normals[:, 1:] * centres[:, 1]
-    t -= np.einsum("ij,ij->i", polygon, normals)[:, None]
-    a = np.abs(normals).max(axis=1, keepdims=True)
-    b = np.abs(normals).min(axis=1, keepdims=True)
-    half, flat, ab2 = (a + b) / 2, (a - b) / 2, np.maximum(2 * a * b, 1e-12)
-    cdf = (t + a / 2) / a
-    low, high = t < -flat, t > flat
-    cdf[low] = (np.maximum(t + half, 0.0) ** 2 / ab2)[low]
-    cdf[high] = (1.0 - np.maximum(half - t, 0.0) ** 2 / ab2)[high]
-    np.clip(cdf, 0.0, 1.0, out=cdf)
-    return cdf.prod(axis=0)
-
-
 def _overlap(a: tuple[int, int, int, int], b: tuple[int, int, int, int]) -> bool:
     return a[0] < b[2] and b[0] < a[2] and a[1] < b[3] and b[1] < a[3]
 
@@ -436,13 +379,6 @@ class Renderer:
             alone = not any(_overlap(box, other) for other in drawn_boxes)  # only background there
             # alone: the texture over the background level, in 8 bits; else the texture and its
             # coverage, composited over what is there
-            if alone and clipped is outline and texture.sparse is not None:
-                parts = self._sparse_parts(texture, shift @ texture_homography(cam, cMt, texture, k), box)
-                if parts is not None:
-                    drawn = self._draw_sparse(texture, source, warp, corners, box, parts)
-                    np.multiply(drawn, np.float32(1.0 / 255.0), out=roi, casting="unsafe")
-                    drawn_boxes.append(box)
-                    continue
             drawn = cv2.warpPerspective(source, warp, size, flags=cv2.INTER_LINEAR, borderMode=cv2.BORDER_CONSTANT,
                                         borderValue=self._background_level if alone else 0)
             coverage = None if alone else cv2.warpPerspective(
@@ -468,59 +404,6 @@ class Renderer:
                 roi += drawn * np.float32(1.0 / 255.0)
             drawn_boxes.append(box)
         return frame
-
-    def _sparse_parts(self, texture: Texture, warp: np.ndarray, box: tuple[int, int, int, int]) -> list | None:
-        """The boxes (supersampled, relative to ``box``, aligned to frame pixels) where a sparse
-        texture's parts land, grown by :data:`SPARSE_MARGIN`; None when they would cover more than
-        half of ``box`` (the whole warp is then as cheap)."""
-        k = self.imaging.supersample
-        _, boxes = texture.sparse
-        c0, r0, c1, r1 = boxes.T - 0.5  # pixel edges
-        corners = np.stack([np.stack([c0, r0]), np.stack([c1, r0]), np.stack([c1, r1]), np.stack([c0, r1])])
-        ones = np.ones((1,) + c0.shape)
-        p = np.einsum("ij,cjp->cip", warp, np.concatenate([corners, np.broadcast_to(ones, (4, 1, c0.size))], axis=1))
-        if (p[:, 2] <= 0).any():
-            return None
-        xy = p[:, :2] / p[:, 2:]  # (4, 2, P) supersampled OpenCV pixels of the box
-        bw, bh = box[2] - box[0], box[3] - box[1]
-        lo = np.floor((xy.min(axis=0) + 0.5) / k) - SPARSE_MARGIN
-        hi = np.ceil((xy.max(axis=0) + 0.5) / k) + SPARSE_MARGIN
-        lo = np.clip(lo, 0, [[bw], [bh]]).astype(int)
-        hi = np.clip(hi, 0, [[bw], [bh]]).astype(int)
-        area = np.prod(np.maximum(hi - lo, 0), axis=0)
-        if area.sum() > bw * bh / 2:
-            return None
-        return [(lo[0, j], lo[1, j], hi[0, j], hi[1, j]) for j in range(c0.size) if area[j] > 0]
-
-    def _draw_sparse(self, texture: Texture, source: np.ndarray, warp: np.ndarray, corners: np.ndarray,
-                     box: tuple[int, int, int, int], parts: list) -> np.ndarray:
-        """A sparse texture alone on the background (uint8, the frame's ``box``): its outline
-        filled with its fill level (:func:`polygon_coverage` on the edge pixels), then the warp only
-        inside ``parts``, whose pixels are those of the whole warp (the same homography, every part
-        aligned to frame pixels before the box filter)."""
-        k = self.imaging.supersample
-        x0, y0, x1, y1 = box
-        out = np.full((y1 - y0, x1 - x0), self._background_level, np.uint8)
-        local = corners - [x0, y0]
-        fill = int(texture.sparse[0])
-        cv2.fillPoly(out, [np.round((local - 0.5) * 16).astype(np.int32)], fill, cv2.LINE_8, 4)
-        band = np.zeros_like(out)
-        # every pixel whose centre is within 1 px of the outline (a pixel an edge cuts: within 0.71 px)
-        cv2.polylines(band, [np.round((local - 0.5) * 16).astype(np.int32)], True, 1, 2, cv2.LINE_8, 4)
-        where = cv2.findNonZero(band)
-        if where is not None:
-            where = where.reshape(-1, 2)
-            cols, rows = where[:, 0], where[:, 1]
-            cover = polygon_coverage(local, where + 0.5)
-            out[rows, cols] = np.rint(self._background_level + (fill - self._background_level) * cover)
-        for px0, py0, px1, py1 in parts:
-            move = np.array([[1.0, 0.0, -k * px0], [0.0, 1.0, -k * py0], [0.0, 0.0, 1.0]])
-            drawn = cv2.warpPerspective(source, move @ warp, (k * (px1 - px0), k * (py1 - py0)), flags=cv2.INTER_LINEAR,
-                                        borderMode=cv2.BORDER_CONSTANT, borderValue=self._background_level)
-            if k > 1:
-                drawn = cv2.resize(drawn, (px1 - px0, py1 - py0), interpolation=cv2.INTER_AREA)
-            out[py0:py1, px0:px1] = drawn
-        return out
 
     def render(self, cMo: np.ndarray) -> np.ndarray:
         """The camera frame (H, W) uint8 at the pose ``cMo``: :func:`expose` of :meth:`radiance`."""
