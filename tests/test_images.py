@@ -171,6 +171,22 @@ def test_dot_tracker_follows_loses_and_finds_again() -> None:
         assert np.abs(tracker.pixels[seen] - true[seen]).max() < 0.3  # the order (identity) is kept
 
 
+def test_dot_tracker_windows_follow_a_fast_motion() -> None:
+    """Dots accelerating across the image to 70 px per frame (twice the windows' reach around the
+    last position) stay tracked with their identities: each window is centred on the
+    constant-velocity prediction, 8 px off at this acceleration (a window around the last position
+    loses them all and the tracker starts again at every frame, with zero velocity)."""
+    centres = np.array([[-0.04, -0.04, 0], [0.04, -0.04, 0], [0.04, 0.04, 0], [-0.04, 0.04, 0]])
+    renderer = Renderer(CAMERA, [dots_texture(centres, 0.008)])
+    tracker = DotTracker(4)
+    for k in range(10):
+        cMo = pose([-0.15 + 0.003 * k ** 2, 0.0, 0.6], rpy_deg=[0, 0, 10])  # 8 px / frame^2 in the image
+        tracker.detect(renderer.render(cMo))
+        assert tracker.visible.all(), k
+        assert np.abs(tracker.pixels - CAMERA.project(transform_points(cMo, centres))).max() < 0.3
+    assert np.linalg.norm(tracker._velocity, axis=1).min() > 60  # tracked, not found again
+
+
 def test_klt_follows_a_moving_tag() -> None:
     renderer = Renderer(CAMERA, [TAG])
     detector = AprilTagDetector(4, {0: (0, 1, 2, 3)})
