@@ -44,7 +44,6 @@ PENDING_MODULES = (
     "mpcvs.mpc.qp_solvers",
     "mpcvs.mpc.sparse_qp",
     "mpcvs.mpc.structured_qp",
-    "mpcvs.sim.eye_to_hand",
     "mpcvs.sim.harness",
     "mpcvs.sim.metrics",
     "mpcvs.sim.settings",

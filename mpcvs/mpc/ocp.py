@@ -310,22 +310,6 @@ class PredictiveProblem:
         self.nsig = len(self.soft)
         self._layout: dict[str, Any] | None = None
 
-    def split_state(self, z: ca.SX) -> tuple[ca.SX, ca.SX, ca.SX]:
-        """Split an augmented state.
-
-        Parameters
-        ----------
-        z : casadi.SX
-            An augmented state, (nz, 1).
-
-        Returns
-        -------
-        tuple of casadi.SX
-            The model's state :math:`x`, the previous twist, and the rest (extension states and
-            slacks).
-        """
-        return z[: self.nx], z[self.nx: self.nx + self.nu], z[self.nx + self.nu:]
-
     def observation_fields(self) -> frozenset[str]:
         """The fields of the observation (:data:`~mpcvs.mpc.models.OBSERVATION_FIELDS`) the problem reads.
 
