@@ -38,9 +38,32 @@ __all__ = ["detected_lines", "dot_ellipse"]
 
 def detected_lines(pixels: np.ndarray, camera: PinholeCamera,
                    pairs: Sequence[tuple[int, int]] | None = None) -> np.ndarray:
-    """The :class:`~mpcvs.features.lines.Lines` features (2M,) of the detected points ``pixels``
-    (N, 2) through the controller's ``camera`` (module docstring); ``pairs`` as for
-    :class:`Lines` (default the polygon's edges: a tag's four edges)."""
+    r"""The :class:`~mpcvs.features.lines.Lines` features of detected points (module docstring).
+
+    The line through detected points :math:`i, j` in normalized coordinates :math:`m = A^{-1}
+    (u, v, 1)` (:meth:`~mpcvs.camera.PinholeCamera.to_normalized`), as :math:`(\rho, \theta)` by
+    the feature's own :meth:`~mpcvs.features.lines.Lines.value`.
+
+    Parameters
+    ----------
+    pixels : (N, 2) array
+        The detected points (mpcvs pixels), every one detected (finite).
+    camera : PinholeCamera
+        The controller's camera model (its intrinsics map the pixels to normalized coordinates).
+    pairs : sequence of (int, int), optional
+        The point pairs of the lines, as for :class:`~mpcvs.features.lines.Lines` (default the
+        polygon's edges: a tag's four edges).
+
+    Returns
+    -------
+    numpy.ndarray
+        The (2M,) features :math:`(\rho_1, \theta_1, \ldots, \rho_M, \theta_M)`.
+
+    Raises
+    ------
+    ConfigurationError
+        When ``pixels`` is not a finite (N, 2) array (a point was not detected).
+    """
     pixels = np.asarray(pixels, dtype=float)
     if pixels.ndim != 2 or pixels.shape[1] != 2 or not np.isfinite(pixels).all():
         raise ConfigurationError(f"pixels = {pixels.tolist()}: must be finite (N, 2) pixels (every point detected)")
@@ -50,8 +73,36 @@ def detected_lines(pixels: np.ndarray, camera: PinholeCamera,
 
 
 def dot_ellipse(centre: np.ndarray, moments: np.ndarray, camera: PinholeCamera, blur_sigma: float = 0.0) -> np.ndarray:
-    """The ellipse features ``(x_g, y_g, n20, n11, n02)`` of a dot from its detected centroid
-    ``centre`` (px) and moments ``(mu20, mu11, mu02) / a`` (px²) (module docstring)."""
+    r"""The ellipse features of a dot from its detected centroid and moments (module docstring).
+
+    :math:`(x_g, y_g) = A^{-1}(u_g, v_g, 1)`, :math:`n_{20} = (\mu_{20}/a - \sigma^2)/f_x^2`,
+    :math:`n_{11} = (\mu_{11}/a)/(f_x f_y)`, :math:`n_{02} = (\mu_{02}/a - \sigma^2)/f_y^2`
+    (Chaumette 2004, the features of :mod:`mpcvs.features.ellipse`).
+
+    Parameters
+    ----------
+    centre : (2,) array
+        The dot's centroid :math:`(u_g, v_g)` (mpcvs pixels).
+    moments : (3,) array
+        Its second centred moments over the area, :math:`(\mu_{20}, \mu_{11}, \mu_{02})/a` (px²),
+        as :class:`~mpcvs.world.trackers.DotTracker` keeps them in ``moments``.
+    camera : PinholeCamera
+        The controller's camera model, without skew.
+    blur_sigma : float, optional
+        The optical blur's standard deviation :math:`\sigma` (px) removed from the second
+        moments (default 0: no blur).
+
+    Returns
+    -------
+    numpy.ndarray
+        The (5,) features :math:`(x_g, y_g, n_{20}, n_{11}, n_{02})`.
+
+    Raises
+    ------
+    ConfigurationError
+        When the camera has skew or the dot was not detected (non-finite ``centre`` or
+        ``moments``).
+    """
     centre, moments = np.asarray(centre, dtype=float).reshape(2), np.asarray(moments, dtype=float).reshape(3)
     if camera.skew != 0:
         raise ConfigurationError(f"camera.skew = {camera.skew}: the dot ellipse needs a camera without skew")

@@ -38,19 +38,56 @@ HALF_PIXEL = 0.5
 
 
 def to_opencv(pixels: np.ndarray) -> np.ndarray:
-    """mpcvs pixels -> OpenCV pixel coordinates (float32, for OpenCV's trackers)."""
+    """Convert mpcvs pixels to OpenCV pixel coordinates, :math:`p_{cv} = p - 1/2`.
+
+    Parameters
+    ----------
+    pixels : array_like
+        Points in mpcvs pixels (pixel :math:`i` covers :math:`[i, i + 1]`), any shape ending in 2.
+
+    Returns
+    -------
+    numpy.ndarray
+        The same points in OpenCV's convention (pixel :math:`i` centred at :math:`i`), float32 for
+        OpenCV's trackers.
+    """
     return (np.asarray(pixels, dtype=float) - HALF_PIXEL).astype(np.float32)
 
 
 def from_opencv(points: np.ndarray) -> np.ndarray:
-    """OpenCV pixel coordinates -> mpcvs pixels."""
+    """Convert OpenCV pixel coordinates to mpcvs pixels, :math:`p = p_{cv} + 1/2`.
+
+    Parameters
+    ----------
+    points : array_like
+        Points in OpenCV's convention (pixel :math:`i` centred at :math:`i`).
+
+    Returns
+    -------
+    numpy.ndarray
+        The same points in mpcvs pixels (float).
+    """
     return np.asarray(points, dtype=float) + HALF_PIXEL
 
 
 class FeatureDetector:
     """The interface of the detectors and trackers (module docstring).
 
-    Attributes after :meth:`detect`: ``pixels`` (N, 2), ``visible`` (N,), ``confidence`` (N,).
+    Parameters
+    ----------
+    n_points : int
+        Number N of target points (at least 1).
+
+    Attributes
+    ----------
+    n : int
+        Number of target points.
+    pixels : (N, 2) array
+        After :meth:`detect`: each target point's feature (mpcvs pixels), NaN where not found.
+    visible : (N,) bool array
+        After :meth:`detect`: which target points were found.
+    confidence : (N,) array
+        After :meth:`detect`: each feature's confidence in [0, 1] (0 where not found).
     """
 
     name = "detector"
@@ -71,9 +108,23 @@ class FeatureDetector:
         self.confidence.fill(0.0)
 
     def detect(self, image: np.ndarray) -> None:  # pragma: no cover - interface
+        """Find the features in one frame and fill ``pixels``, ``visible`` and ``confidence``.
+
+        Parameters
+        ----------
+        image : (H, W) uint8 array
+            The grey camera frame.
+        """
         raise NotImplementedError
 
     def settings(self) -> dict[str, object]:
+        """The detector's settings, for a run's metadata.
+
+        Returns
+        -------
+        dict
+            ``{"detector": name}`` and the detector's own options.
+        """
         return {"detector": self.name}
 
 
@@ -99,8 +150,10 @@ EDGE_SAMPLES = np.linspace(0.15, 0.85, 16)
 
 
 def refine_quad(image: np.ndarray, quad: np.ndarray, *, samples: int = 16, reach: float | None = None) -> np.ndarray:
-    r"""The corners of a dark convex quadrilateral on a bright surround, as the intersections of its
-    four edges fitted to sub-pixel edge points (OpenCV pixel coordinates in and out).
+    r"""Refine the corners of a dark convex quadrilateral on a bright surround by fitting its edges.
+
+    The corners are the intersections of the four edges fitted to sub-pixel edge points (OpenCV
+    pixel coordinates in and out).
 
     Along each side, ``samples`` normals (away from the corners) are sampled by bilinear
     interpolation (``cv2.remap``) over :math:`\pm` ``reach`` px (by default 0.7 of a cell of an
@@ -110,7 +163,25 @@ def refine_quad(image: np.ndarray, quad: np.ndarray, *, samples: int = 16, reach
     least squares) and adjacent lines are intersected (homogeneous cross products). Projective
     images of straight edges are straight, so this is exact for a pinhole camera up to the noise and
     the sampling; it is the edge-fit refinement of the AprilTag detectors (Olson 2011, sec. 2.2).
-    Returns ``quad`` unchanged when a side has too few edge points.
+
+    Parameters
+    ----------
+    image : (H, W) array
+        The grey frame.
+    quad : (4, 2) array
+        The corners to refine (OpenCV pixel coordinates), in order around the quadrilateral.
+    samples : int, optional
+        Number of normals sampled along each side (default 16).
+    reach : float or None, optional
+        Half length (px) of each normal's profile (default None: 0.7 of a cell of an 8-cell tag
+        on the shortest side, at most 6 px).
+
+    Returns
+    -------
+    numpy.ndarray
+        The (4, 2) refined corners (OpenCV pixel coordinates); ``quad`` unchanged when a side is
+        shorter than 4 px, a side has fewer than 4 edge points, two adjacent edges are parallel or
+        a corner would move by more than ``reach``.
     """
     quad = np.asarray(quad, dtype=float).reshape(4, 2)
     sides = quad[NEXT] - quad
@@ -191,6 +262,8 @@ class AprilTagDetector(FeatureDetector):
     n_points : int
         Number of target points.
     layout : mapping tag id -> 4 target point indices
+        The target points of each tag's corners, top-left, top-right, bottom-right, bottom-left of
+        the marker image; distinct indices in ``[0, n_points)``, at least one tag.
     search_margin : float
         The search window is the previous frame's bounding box of the tags grown by this fraction of
         its size on every side (plus 8 px); 0 turns the window off (whole frame every time).
@@ -215,10 +288,18 @@ class AprilTagDetector(FeatureDetector):
         self._window = None
 
     def edge_lines(self) -> dict[int, np.ndarray]:
-        r"""The four edges of every tag found in the last frame: ``{id: (4, 3)}`` homogeneous lines
-        :math:`l_i = p_i \times p_{i+1}` through consecutive corners (mpcvs pixels, normalized so
-        that :math:`l \cdot (u, v, 1)` is the signed distance in pixels): the lines that
-        :func:`refine_quad` fitted, whose intersections are the corners."""
+        r"""The four edge lines of every tag found in the last frame.
+
+        ``{id: (4, 3)}`` homogeneous lines :math:`l_i = p_i \times p_{i+1}` through consecutive
+        corners (mpcvs pixels, normalized so that :math:`l \cdot (u, v, 1)` is the signed distance
+        in pixels): the lines that :func:`refine_quad` fitted, whose intersections are the corners.
+
+        Returns
+        -------
+        dict of int to numpy.ndarray
+            For each tag whose four corners are visible, its (4, 3) lines; edge :math:`i` joins
+            corners :math:`i` and :math:`i + 1` (mod 4).
+        """
         lines = {}
         for tag, idx in self.layout.items():
             if self.visible[idx].all():
@@ -228,6 +309,14 @@ class AprilTagDetector(FeatureDetector):
         return lines
 
     def settings(self) -> dict[str, object]:
+        """The detector's settings, for a run's metadata.
+
+        Returns
+        -------
+        dict
+            ``detector`` (``"apriltag"``), ``tags`` (the sorted ids), ``search_margin`` and
+            ``confident_side``.
+        """
         return {"detector": self.name, "tags": sorted(self.layout), "search_margin": self.search_margin,
                 "confident_side": self.confident_side}
 
@@ -243,7 +332,17 @@ class AprilTagDetector(FeatureDetector):
         return found
 
     def detect(self, image: np.ndarray) -> None:
-        """Find the tags in ``image`` (H, W) uint8 and fill ``pixels``, ``visible``, ``confidence``."""
+        """Find the tags in a frame and fill ``pixels``, ``visible``, ``confidence``.
+
+        The window around the previous frame's tags first (a fast pass), then the whole frame (a
+        fast pass, then OpenCV's thorough default) while a tag of the layout is missing; the
+        result with the most tags is kept (module docstring).
+
+        Parameters
+        ----------
+        image : (H, W) uint8 array
+            The grey camera frame.
+        """
         passes = [(self._window, self._fast)] if self._window is not None else []
         found: dict[int, np.ndarray] = {}
         for window, detector in passes + [(None, self._fast), (None, self._thorough)]:

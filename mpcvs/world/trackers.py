@@ -46,7 +46,7 @@ __all__ = ["DotTracker", "KltTracker"]
 
 
 class DotTracker(FeatureDetector):
-    """Dark dots tracked in windows (module docstring).
+    r"""Dark dots tracked in windows (module docstring).
 
     Parameters
     ----------
@@ -60,6 +60,12 @@ class DotTracker(FeatureDetector):
         A blob is the same dot when its area is within this factor of the last one.
     min_contrast : float
         Grey levels between the dot and its surround from which the confidence is 1.
+
+    Attributes
+    ----------
+    moments : (N, 3) array
+        After :meth:`detect`: each dot's second centred moments over its area,
+        :math:`(\mu_{20}, \mu_{11}, \mu_{02})/a` (px²), NaN before the first detection.
     """
 
     name = "dots"
@@ -86,6 +92,13 @@ class DotTracker(FeatureDetector):
         self._started = False
 
     def settings(self) -> dict[str, object]:
+        """The tracker's settings, for a run's metadata.
+
+        Returns
+        -------
+        dict
+            ``detector`` (``"dots"``), ``window_scale``, ``min_area`` and ``area_change``.
+        """
         return {"detector": self.name, "window_scale": self.window_scale, "min_area": self.min_area,
                 "area_change": self.area_change}
 
@@ -249,7 +262,16 @@ class DotTracker(FeatureDetector):
             taken.append(result[0])
 
     def detect(self, image: np.ndarray) -> None:
-        """Track (or first find) the dots in ``image`` (H, W) uint8."""
+        """Track (or first find) the dots in a frame and fill ``pixels``, ``visible``, ``confidence``, ``moments``.
+
+        Each dot in its window around its predicted position; the whole frame again, with the
+        dots' order told anew, when every dot is lost (module docstring).
+
+        Parameters
+        ----------
+        image : (H, W) uint8 array
+            The grey camera frame.
+        """
         if self._started:
             self._clear()
             self._track(image)
@@ -298,6 +320,14 @@ class KltTracker(FeatureDetector):
         self._previous = None
 
     def settings(self) -> dict[str, object]:
+        """The tracker's settings, for a run's metadata.
+
+        Returns
+        -------
+        dict
+            ``detector`` (``"klt"``), ``initialised_by`` (the detector's settings), ``window``,
+            ``levels`` and ``fb_threshold``.
+        """
         return {"detector": self.name, "initialised_by": self.detector.settings(), "window": self.window,
                 "levels": self.levels, "fb_threshold": self.fb_threshold}
 
@@ -307,7 +337,17 @@ class KltTracker(FeatureDetector):
         return moved, status.ravel().astype(bool)
 
     def detect(self, image: np.ndarray) -> None:
-        """Track the features from the previous frame into ``image``; re-detect the lost ones."""
+        r"""Track the features from the previous frame into a frame; re-detect the lost ones.
+
+        A track is kept when the forward and backward flows succeed, its forward-backward error
+        :math:`e_{fb}` is below ``fb_threshold`` and it stays in the image; its confidence is
+        :math:`\exp(-e_{fb}/\text{fb\_threshold})` (module docstring).
+
+        Parameters
+        ----------
+        image : (H, W) uint8 array
+            The grey camera frame.
+        """
         tracked = np.flatnonzero(self.visible) if self._previous is not None else np.zeros(0, int)
         if tracked.size:
             start = to_opencv(self.pixels[tracked]).reshape(-1, 1, 2)
