@@ -79,7 +79,19 @@ class MujocoFrames:
                                      f"{self.world.camera.width} x {self.world.camera.height} frames")
 
     def render(self, cMo: np.ndarray) -> np.ndarray:
-        """The frame (H, W) uint8 of the plant's state now (``cMo`` is that state's pose)."""
+        """The frame of the plant's state now: :func:`~mpcvs.world.render.expose` of the luma / 255.
+
+        Parameters
+        ----------
+        cMo : (4, 4) array
+            The target's pose in the camera frame at the plant's state (not used: the frame is
+            drawn from the state).
+
+        Returns
+        -------
+        numpy.ndarray
+            The (H, W) uint8 grey frame.
+        """
         if self.follow is not None:
             self.world.place(self.follow.joints())
         luma = cv2.cvtColor(self.world.frame(), cv2.COLOR_RGB2GRAY)
@@ -93,9 +105,39 @@ GEOMETRY_FIELDS = ("background", "supersample", "near")
 def mujoco_image_source(settings: SensorSettings, plant: Plant, camera: PinholeCamera, target_points: np.ndarray,
                         physics: MujocoSettings | None = None,
                         streams: dict[str, np.random.Generator] | None = None) -> ImageSource:
-    """The :class:`~mpcvs.world.image_sensor.ImageSource` of ``settings`` (``renderer =
-    "mujoco"``) over :class:`MujocoFrames` of ``plant``; a ConfigurationError naming the field
-    when the settings ask for what MuJoCo's frames do not have (module docstring)."""
+    """The image source of the settings over :class:`MujocoFrames` of the plant (module docstring).
+
+    Parameters
+    ----------
+    settings : SensorSettings
+        The sensor (``kind = "image"``, ``renderer = "mujoco"``): its detector, tag id (0) and
+        photometry; its geometry fields (``background``, ``supersample``, ``near``) at their
+        defaults.
+    plant : Plant
+        A :class:`~mpcvs.world.mujoco_plant.MujocoPlant` or the kinematic plant of an arm rig.
+    camera : PinholeCamera
+        The true camera (its size must be that of the MuJoCo frames).
+    target_points : (N, 3) array
+        The target points in the target frame.
+    physics : MujocoSettings or None, optional
+        The arm's MJCF and names for a kinematic plant (None: the shipped Panda, with the texture
+        the detector reads).
+    streams : dict of str to numpy.random.Generator or None, optional
+        The noise generators of :data:`~mpcvs.world.render.RENDER_STREAMS` (needed only with
+        noise).
+
+    Returns
+    -------
+    ImageSource
+        The MuJoCo frames and the detector the settings name.
+
+    Raises
+    ------
+    ConfigurationError
+        Naming the field when the settings ask for what MuJoCo's frames do not have (a geometry
+        field, a tag id other than 0, a scene texture the detector does not read, a rig without
+        joints, another frame size).
+    """
     for name in GEOMETRY_FIELDS:
         value = getattr(settings.imaging, name)
         if value != getattr(Imaging(), name):

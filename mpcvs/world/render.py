@@ -104,9 +104,10 @@ class Texture:
 
     @property
     def levels(self) -> list[np.ndarray]:
-        """The grey levels (uint8, warped as such: 8-bit warps are about twice as fast as float
-        ones) and their pyramid (``cv2.pyrDown``: Gaussian 5-tap prefilter, half the resolution
-        each level, pixel i of a level at 2i of the one below), down to 16 pixels; computed once."""
+        """The grey levels and their pyramid, down to 16 pixels; computed once.
+
+        uint8, warped as such (8-bit warps are about twice as fast as float ones); the pyramid by ``cv2.pyrDown``
+        (Gaussian 5-tap prefilter, half the resolution each level, pixel i of a level at 2i of the one below)."""
         cached = self.__dict__.get("_levels")
         if cached is None:
             cached = [self.image]
@@ -124,7 +125,13 @@ class Texture:
                          [0.0, 0.0, 1.0]])
 
     def outline(self) -> np.ndarray:
-        """(4, 3) the corners of the texture's outer edge, in the texture's frame."""
+        r"""The corners of the texture's outer edge, :math:`(\pm w/2, \pm h/2, 0)`.
+
+        Returns
+        -------
+        numpy.ndarray
+            The (4, 3) corners in the texture's frame, in the order (-, -), (+, -), (+, +), (-, +).
+        """
         a, b = self.size[0] / 2, self.size[1] / 2
         return np.array([[-a, -b, 0.0], [a, -b, 0.0], [a, b, 0.0], [-a, b, 0.0]])
 
@@ -140,12 +147,31 @@ def _placement(oMt: np.ndarray | None, offset: Sequence[float] | None) -> np.nda
 
 def apriltag_texture(side: float, tag_id: int = 0, *, cell_pixels: int = 12, margin_cells: float = 1.0,
                      oMt: np.ndarray | None = None, offset: Sequence[float] | None = None) -> Texture:
-    """An AprilTag of family 36h11 (``cv2.aruco.generateImageMarker``) whose black square has the
-    given ``side`` (m), on a white quiet zone of ``margin_cells`` cells.
+    """An AprilTag of family 36h11 (``cv2.aruco.generateImageMarker``) on a white quiet zone.
 
     Its points are the four outer corners of the black square in the order of
     :func:`mpcvs.square_target` (``(-a, -a), (a, -a), (a, a), (-a, a)``), which is also the
     detector's corner order (top-left, top-right, bottom-right, bottom-left of the marker image).
+
+    Parameters
+    ----------
+    side : float
+        Side (m) of the black square (the 8 x 8 cells of the marker).
+    tag_id : int, optional
+        The tag's id, 0 to 586.
+    cell_pixels : int, optional
+        Texture pixels per cell (2 to 64).
+    margin_cells : float, optional
+        Width of the white quiet zone, in cells (0.5 to 10).
+    oMt : (4, 4) array or None, optional
+        Pose of the texture's frame in the target frame (None: ``offset``).
+    offset : (2,) sequence or None, optional
+        Without ``oMt``: the texture's centre in the target's plane z = 0 (None: the origin).
+
+    Returns
+    -------
+    Texture
+        Kind ``"apriltag"``, ``ids = (tag_id,)``.
     """
     check_number("texture.side", side, positive=True)
     check_integer("texture.tag_id", tag_id, minimum=0, maximum=586)
@@ -165,9 +191,31 @@ def apriltag_texture(side: float, tag_id: int = 0, *, cell_pixels: int = 12, mar
 
 def dots_texture(centres: np.ndarray, radius: float, *, first_scale: float = 1.5, pixels_per_metre: float = 2000.0,
                  margin: float | None = None, oMt: np.ndarray | None = None) -> Texture:
-    """Black discs of ``radius`` (m) centred on the target points ``centres`` (M, 3; plane z = 0 of
-    the texture frame) on white; the first is ``first_scale`` times larger, so that a tracker can
-    tell which dot is which without the simulator's truth (:mod:`mpcvs.world.trackers`)."""
+    r"""Black discs centred on the target points, on white; the first one larger.
+
+    The larger first disc tells a tracker which dot is which (:mod:`mpcvs.world.trackers`). A pixel is darkened
+    by the part a disc covers, :math:`\mathrm{clip}(r - d + 1/2, 0, 1)` (radius r, centre distance d, in px).
+
+    Parameters
+    ----------
+    centres : (M, 3) array
+        The dots' centres, in the plane z = 0 of the texture frame.
+    radius : float
+        The discs' radius (m).
+    first_scale : float, optional
+        The first disc's radius is this times ``radius`` (1 to 3).
+    pixels_per_metre : float, optional
+        The texture's resolution (at most 4096 x 4096 pixels in all).
+    margin : float or None, optional
+        White border (m) beyond the outermost discs (None: twice the largest radius).
+    oMt : (4, 4) array or None, optional
+        Pose of the texture's frame in the target frame (None: the identity).
+
+    Returns
+    -------
+    Texture
+        Kind ``"dots"``, its ``radii`` in the order of the points.
+    """
     centres = np.asarray(centres, dtype=float).reshape(-1, 3)
     check_number("texture.radius", radius, positive=True)
     check_number("texture.first_scale", first_scale, minimum=1.0, maximum=3.0)
@@ -182,8 +230,6 @@ def dots_texture(centres: np.ndarray, radius: float, *, first_scale: float = 1.5
     if w * h > 4096 * 4096:
         raise ConfigurationError(f"texture.pixels_per_metre = {pixels_per_metre}: makes a {w} x {h} texture")
     size = (w / pixels_per_metre, h / pixels_per_metre)
-    # each pixel darkened by the part of it a disc covers: clip(r - d + 1/2, 0, 1) for the distance d
-    # of its centre to the disc's centre (exact radius, anti-aliased edge)
     cols = (np.arange(w) + 0.5) / pixels_per_metre - size[0] / 2
     rows = (np.arange(h) + 0.5) / pixels_per_metre - size[1] / 2
     covered = np.zeros((h, w))
@@ -198,8 +244,26 @@ def dots_texture(centres: np.ndarray, radius: float, *, first_scale: float = 1.5
 
 def checkerboard_texture(rows: int, cols: int, square: float, *, square_pixels: int = 16,
                          oMt: np.ndarray | None = None) -> Texture:
-    """A checkerboard of ``rows`` x ``cols`` squares of side ``square`` (m), with a one-square white
-    border; its points are the (rows - 1) x (cols - 1) inner corners, row by row."""
+    """A checkerboard with a one-square white border; its points are the inner corners, row by row.
+
+    Parameters
+    ----------
+    rows : int
+        Number of rows of squares (2 to 64).
+    cols : int
+        Number of columns of squares (2 to 64).
+    square : float
+        Side (m) of a square.
+    square_pixels : int, optional
+        Texture pixels per square side (2 to 128).
+    oMt : (4, 4) array or None, optional
+        Pose of the texture's frame in the target frame (None: the identity).
+
+    Returns
+    -------
+    Texture
+        Kind ``"checkerboard"``, with the (rows - 1) x (cols - 1) inner corners as points.
+    """
     check_integer("texture.rows", rows, minimum=2, maximum=64)
     check_integer("texture.cols", cols, minimum=2, maximum=64)
     check_number("texture.square", square, positive=True)
@@ -215,7 +279,27 @@ def checkerboard_texture(rows: int, cols: int, square: float, *, square_pixels: 
 
 
 def image_texture(path: str | Path, width: float, *, oMt: np.ndarray | None = None) -> Texture:
-    """A user's image file (read as grey levels) ``width`` metres wide, its height by the aspect."""
+    """A user's image file, read as grey levels, its height by the image's aspect ratio.
+
+    Parameters
+    ----------
+    path : str or Path
+        The image file (any format ``cv2.imread`` reads).
+    width : float
+        The texture's width (m).
+    oMt : (4, 4) array or None, optional
+        Pose of the texture's frame in the target frame (None: the identity).
+
+    Returns
+    -------
+    Texture
+        Kind ``"image"``, without points.
+
+    Raises
+    ------
+    ConfigurationError
+        Naming ``texture.path`` when the file cannot be read as an image.
+    """
     check_number("texture.width", width, positive=True)
     image = cv2.imread(str(path), cv2.IMREAD_GRAYSCALE)
     if image is None:
@@ -224,8 +308,27 @@ def image_texture(path: str | Path, width: float, *, oMt: np.ndarray | None = No
 
 
 def texture_homography(camera: PinholeCamera, cMt: np.ndarray, texture: Texture, supersample: int = 1) -> np.ndarray:
-    """:math:`H = T A [r_1\\ r_2\\ t] S` (module docstring): texture pixels -> OpenCV pixels of a
-    frame ``supersample`` times the camera's resolution."""
+    """The homography :math:`H = T A [r_1\\ r_2\\ t] S` from texture pixels to a frame's OpenCV pixels.
+
+    Hartley and Zisserman, sec. 8.1.1 (module docstring); :math:`T` maps mpcvs pixels to the OpenCV
+    pixels of a frame ``supersample`` times finer, :math:`u_{cv} = k u - 1/2`.
+
+    Parameters
+    ----------
+    camera : PinholeCamera
+        The camera (its matrix :math:`A`).
+    cMt : (4, 4) array
+        The texture frame's pose in the camera frame, :math:`(R, t)`, :math:`R = [r_1\\ r_2\\ r_3]`.
+    texture : Texture
+        The texture (its :attr:`Texture.scale` :math:`S`).
+    supersample : int, optional
+        The supersampling factor :math:`k`.
+
+    Returns
+    -------
+    numpy.ndarray
+        The (3, 3) homography :math:`H`.
+    """
     k = float(supersample)
     to_cv = np.array([[k, 0.0, -0.5], [0.0, k, -0.5], [0.0, 0.0, 1.0]])
     plane = np.column_stack([cMt[:3, 0], cMt[:3, 1], cMt[:3, 3]])
@@ -327,9 +430,11 @@ class Renderer:
     Parameters
     ----------
     camera : PinholeCamera
+        The true camera (intrinsics and frame size).
     textures : sequence of Texture
         Drawn in order (a later one covers an earlier one).
     imaging : Imaging
+        Optics and sensor (default :class:`Imaging`).
     streams : dict of numpy Generator
         One generator per name of :data:`RENDER_STREAMS` (needed only with noise).
     """
@@ -348,8 +453,19 @@ class Renderer:
         self._drawn: list[tuple[int, int, int, int]] = []  # the boxes the last frame drew into
 
     def radiance(self, cMo: np.ndarray) -> np.ndarray:
-        """The noise-free, unblurred reflectance image (H, W) float32 in [0, 1] (the renderer's own
-        buffer, reused: the next call resets only where this one drew, so do not write into it)."""
+        """The noise-free, unblurred reflectance image of the targets at a pose (module docstring).
+
+        Parameters
+        ----------
+        cMo : (4, 4) array
+            The target's pose in the camera frame.
+
+        Returns
+        -------
+        numpy.ndarray
+            The (H, W) float32 reflectance in [0, 1]: the renderer's own buffer, reused (the next
+            call resets only where this one drew: do not write into it).
+        """
         cam, k = self.camera, self.imaging.supersample
         frame = self._radiance
         for x0, y0, x1, y1 in self._drawn:  # back to the background where the last frame drew
@@ -406,13 +522,41 @@ class Renderer:
         return frame
 
     def render(self, cMo: np.ndarray) -> np.ndarray:
-        """The camera frame (H, W) uint8 at the pose ``cMo``: :func:`expose` of :meth:`radiance`."""
+        """The camera frame at a pose: :func:`expose` of :meth:`radiance`.
+
+        Parameters
+        ----------
+        cMo : (4, 4) array
+            The target's pose in the camera frame.
+
+        Returns
+        -------
+        numpy.ndarray
+            The (H, W) uint8 grey frame.
+        """
         return expose(self.radiance(cMo), self.imaging, self.streams)
 
 
 def check_streams(imaging: Imaging, streams: dict[str, np.random.Generator] | None) -> dict[str, np.random.Generator]:
-    """``streams`` (or ``{}``), a ConfigurationError when ``imaging`` has noise and a generator of
-    :data:`RENDER_STREAMS` is missing."""
+    """Check that the noise the imaging draws has its generators.
+
+    Parameters
+    ----------
+    imaging : Imaging
+        Optics and sensor (noisy with ``shot_noise`` or ``read_noise > 0``).
+    streams : dict of str to numpy.random.Generator or None
+        The generators by name.
+
+    Returns
+    -------
+    dict of str to numpy.random.Generator
+        ``streams``, or ``{}`` for None.
+
+    Raises
+    ------
+    ConfigurationError
+        Naming ``streams`` when ``imaging`` has noise and a :data:`RENDER_STREAMS` generator is missing.
+    """
     noisy = imaging.shot_noise or imaging.read_noise > 0
     if noisy and (streams is None or any(name not in streams for name in RENDER_STREAMS)):
         raise ConfigurationError(f"streams = {streams!r}: noise needs one generator for each of {RENDER_STREAMS}")
@@ -420,9 +564,25 @@ def check_streams(imaging: Imaging, streams: dict[str, np.random.Generator] | No
 
 
 def expose(radiance: np.ndarray, imaging: Imaging, streams: dict[str, np.random.Generator]) -> np.ndarray:
-    """The frame (H, W) uint8 of the reflectance image ``radiance`` (float32 in [0, 1]; not
-    modified): electrons, optical blur, shot and read noise, gain (the photometry of the module
-    docstring), the one photometry of the planar and the MuJoCo frames."""
+    r"""The frame of a reflectance image: electrons, optical blur, shot and read noise, gain.
+
+    :math:`\mathrm{DN} = \mathrm{clip}(\mathrm{round}(\text{gain}\cdot e), 0, 255)`, :math:`e` the blurred
+    electrons :math:`\text{exposure}\cdot\rho` plus noise: the planar and the MuJoCo frames' photometry.
+
+    Parameters
+    ----------
+    radiance : (H, W) float32 array
+        The reflectance :math:`\rho` in [0, 1] (not modified).
+    imaging : Imaging
+        Exposure, gain, blur and noise.
+    streams : dict of str to numpy.random.Generator
+        The generators of :data:`RENDER_STREAMS` (read only with noise; :func:`check_streams`).
+
+    Returns
+    -------
+    numpy.ndarray
+        The (H, W) uint8 frame.
+    """
     im = imaging
     if not (im.blur_sigma > 0 or im.shot_noise or im.read_noise > 0):  # one pass: DN = gain * exposure * rho
         return cv2.convertScaleAbs(radiance, alpha=im.gain * im.exposure)
