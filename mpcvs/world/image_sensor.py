@@ -50,6 +50,8 @@ class SensorSettings:
     Attributes
     ----------
     kind : {"ideal", "image"}
+        ``"ideal"``: the true projection plus the scenario's pixel noise; ``"image"``: a rendered
+        frame read by a detector or tracker.
     detector : {"apriltag", "dots", "klt"}
         With ``kind = "image"``: AprilTag corners, tracked dots, or KLT-tracked tag corners.
     tag_id : int
@@ -90,6 +92,14 @@ class SensorSettings:
         return self.kind == "ideal" and self.timing.ideal
 
     def settings(self) -> dict[str, Any]:
+        """The sensor's settings, for a run's metadata.
+
+        Returns
+        -------
+        dict
+            ``kind`` and the timing's settings; with ``kind = "image"`` also the renderer, the
+            detector, the tag id, the dot radius and the imaging parameters.
+        """
         out: dict[str, Any] = {"kind": self.kind, **self.timing.settings()}
         if self.kind == "image":
             im = self.imaging
@@ -100,8 +110,31 @@ class SensorSettings:
 
 
 def target_texture(settings: SensorSettings, target_points: np.ndarray) -> Texture:
-    """The texture whose features are the target points (module docstring); a ConfigurationError
-    naming ``target.points`` when they cannot carry it (a tag needs a square of 4 points in z = 0)."""
+    """The texture whose features are the target points (module docstring).
+
+    Black dots centred on the points (``detector = "dots"``; radius ``dot_radius`` or a sixth of
+    the smallest distance between points), else an AprilTag whose black square's corners are the
+    four points.
+
+    Parameters
+    ----------
+    settings : SensorSettings
+        The sensor (its ``detector``, ``tag_id`` and ``dot_radius``).
+    target_points : (N, 3) array
+        The target model in the target frame, in its plane z = 0; for a tag, the square's corners
+        in the order (-a, -a), (a, -a), (a, a), (-a, a) (:func:`mpcvs.square_target`).
+
+    Returns
+    -------
+    Texture
+        The target's texture, placed in the target frame.
+
+    Raises
+    ------
+    ConfigurationError
+        Naming ``target.points`` when the points cannot carry the texture (not in z = 0, not the
+        4 corners of a square for a tag), or ``sensor.dot_radius`` when the dots would touch.
+    """
     points = np.asarray(target_points, dtype=float)
     if np.abs(points[:, 2]).max() > 1e-9:
         raise ConfigurationError(f"target.points = {points.tolist()}: a rendered texture needs the points in the "
@@ -135,12 +168,39 @@ def make_detector(settings: SensorSettings, n_points: int, texture: Texture) -> 
     return KltTracker(tags) if settings.detector == "klt" else tags
 
 
-class Frames(Protocol):  # what draws an ImageSource's frames (Renderer, mujoco_sensor.MujocoFrames)
-    def render(self, cMo: np.ndarray) -> np.ndarray: ...
+class Frames(Protocol):
+    """What draws an :class:`ImageSource`'s frames.
+
+    :class:`~mpcvs.world.render.Renderer` and :class:`~mpcvs.world.mujoco_sensor.MujocoFrames` do.
+    """
+
+    def render(self, cMo: np.ndarray) -> np.ndarray:
+        """The camera frame with the target at a pose.
+
+        Parameters
+        ----------
+        cMo : (4, 4) array
+            The target's pose in the camera frame.
+
+        Returns
+        -------
+        numpy.ndarray
+            The (H, W) uint8 grey frame.
+        """
+        ...
 
 
 class ImageSource:
-    """Renders the frame at the true pose and lets the detector read it; keeps the last ``frame``."""
+    """Renders the frame at the true pose and lets the detector read it; keeps the last ``frame``.
+
+    Parameters
+    ----------
+    renderer : Frames
+        Draws the frames (:class:`~mpcvs.world.render.Renderer` or
+        :class:`~mpcvs.world.mujoco_sensor.MujocoFrames`).
+    detector : FeatureDetector
+        Reads them (:mod:`mpcvs.world.detectors`, :mod:`mpcvs.world.trackers`).
+    """
 
     def __init__(self, renderer: Frames, detector: FeatureDetector):
         self.renderer = renderer
@@ -150,12 +210,42 @@ class ImageSource:
     @classmethod
     def from_settings(cls, settings: SensorSettings, camera: PinholeCamera, target_points: np.ndarray,
                       streams: dict[str, np.random.Generator]) -> "ImageSource":
+        """The planar renderer of the target's texture and the detector the settings name.
+
+        Parameters
+        ----------
+        settings : SensorSettings
+            The sensor (``kind = "image"``, ``renderer = "planar"``).
+        camera : PinholeCamera
+            The true camera.
+        target_points : (N, 3) array
+            The target model in the target frame (:func:`target_texture`).
+        streams : dict of str to numpy.random.Generator
+            The named random streams of the imaging noise (:func:`~mpcvs.world.render.expose`).
+
+        Returns
+        -------
+        ImageSource
+            The source of the frames and their detections.
+        """
         texture = target_texture(settings, target_points)
         renderer = Renderer(camera, [texture], settings.imaging, streams)
         return cls(renderer, make_detector(settings, len(target_points), texture))
 
     def measure(self, cMo: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """``(pixels, visible, confidence)`` read from the frame rendered at ``cMo`` (copies)."""
+        """Render the frame at a pose and read it with the detector.
+
+        Parameters
+        ----------
+        cMo : (4, 4) array
+            The target's true pose in the camera frame.
+
+        Returns
+        -------
+        tuple of numpy.ndarray
+            ``(pixels, visible, confidence)`` of the detector (copies): (N, 2) mpcvs pixels (NaN
+            where not found), (N,) bool, (N,) in [0, 1].
+        """
         self.frame = self.renderer.render(cMo)
         d = self.detector
         d.detect(self.frame)
@@ -173,9 +263,18 @@ class Truth(Protocol):  # what MeasuredSensor needs of the truth sensor (mpcvs.w
 
 @dataclass
 class CapturedTruth:
-    """The truth when the delivered measurement was captured (:class:`~mpcvs.measurement.Truth`):
-    what the oracle estimators read, so that an oracle's depths and pose belong to the pixels they
-    go with (NaN before the first measurement)."""
+    """The truth when the delivered measurement was captured (:class:`~mpcvs.measurement.Truth`).
+
+    What the oracle estimators read, so that an oracle's depths and pose belong to the pixels they
+    go with (NaN before the first measurement).
+
+    Attributes
+    ----------
+    depths : (N,) array
+        The target points' true depths (m) at the capture.
+    cMo : (4, 4) array
+        The target's true pose in the camera frame at the capture.
+    """
 
     depths: np.ndarray
     cMo: np.ndarray
@@ -191,6 +290,7 @@ class MeasuredSensor:
     dt : float
         The control period (s): the k-th call of :meth:`observe` is at ``t = k dt``.
     timing : CameraTiming
+        Frame rate, latency, jitter and dropped frames (:class:`~mpcvs.world.timing.FrameClock`).
     rng : numpy Generator
         The timing stream.
     source : ImageSource or None
@@ -212,18 +312,61 @@ class MeasuredSensor:
         self.captured = CapturedTruth(np.full(n, np.nan), np.full((4, 4), np.nan))
         self._ticks = 0
 
-    # the truth, for the run record and the stopping rules
-    cMo = property(lambda self: self.truth.cMo)
-    points = property(lambda self: self.truth.points)
-    pixels = property(lambda self: self.truth.pixels)
-    depths = property(lambda self: self.truth.depths)
-    error = property(lambda self: self.truth.error)
-    pixel_error = property(lambda self: self.truth.pixel_error)
-    border = property(lambda self: self.truth.border)
-    min_border = property(lambda self: self.truth.min_border)
-    min_depth = property(lambda self: self.truth.min_depth)
-    max_depth = property(lambda self: self.truth.max_depth)
-    finite = property(lambda self: self.truth.finite)
+    # the truth now, for the run record and the stopping rules (the truth sensor's, after observe)
+    @property
+    def cMo(self) -> np.ndarray:
+        """The target's true pose in the camera frame (4x4)."""
+        return self.truth.cMo
+
+    @property
+    def points(self) -> np.ndarray:
+        """The target points in the true camera frame (N, 3)."""
+        return self.truth.points
+
+    @property
+    def pixels(self) -> np.ndarray:
+        """The target points' true pixels (N, 2), without noise."""
+        return self.truth.pixels
+
+    @property
+    def depths(self) -> np.ndarray:
+        """The target points' true depths (N,)."""
+        return self.truth.depths
+
+    @property
+    def error(self) -> np.ndarray:
+        """The true feature error (2N,), normalized coordinates less the goal's."""
+        return self.truth.error
+
+    @property
+    def pixel_error(self) -> float:
+        """The largest distance (px) of a true pixel from its goal pixel."""
+        return self.truth.pixel_error
+
+    @property
+    def border(self) -> np.ndarray:
+        """Each true pixel's distance (px) to the image border (N,; negative outside)."""
+        return self.truth.border
+
+    @property
+    def min_border(self) -> float:
+        """The smallest of :attr:`border` (px)."""
+        return self.truth.min_border
+
+    @property
+    def min_depth(self) -> float:
+        """The smallest true depth (m)."""
+        return self.truth.min_depth
+
+    @property
+    def max_depth(self) -> float:
+        """The largest true depth (m)."""
+        return self.truth.max_depth
+
+    @property
+    def finite(self) -> bool:
+        """Whether the true pose is finite."""
+        return self.truth.finite
 
     @property
     def frame(self) -> np.ndarray | None:
@@ -231,7 +374,18 @@ class MeasuredSensor:
         return None if self.source is None else self.source.frame
 
     def observe(self, wMc: np.ndarray, wMo: np.ndarray) -> None:
-        """One control period: the truth now; a frame if one is due; the latest delivered measurement."""
+        r"""One control period: the truth now; a frame if one is due; the latest delivered measurement.
+
+        The k-th call is at :math:`t = k\,\Delta t`; the measurement (``measured``, ``visible``,
+        ``confidence``, ``timestamp``, ``captured``) changes only when the clock delivers one.
+
+        Parameters
+        ----------
+        wMc : (4, 4) array
+            The camera's true pose in the world.
+        wMo : (4, 4) array
+            The target's true pose in the world.
+        """
         t = self._ticks * self.dt
         self._ticks += 1
         truth = self.truth
