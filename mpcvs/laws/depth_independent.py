@@ -46,19 +46,60 @@ __all__ = ["DepthIndependentAdaptiveLaw", "projection_of", "project_with", "proj
 
 
 def projection_of(camera: Any, cMb: np.ndarray) -> np.ndarray:
-    r""":math:`M = A\,[{}^cR_b \mid {}^ct_b]` (3 x 4), the projection of base-frame points by a
-    pinhole ``camera`` (its matrix :math:`A`) at ``cMb`` (eq. 73)."""
+    r"""The projection matrix of base-frame points by a pinhole camera, :math:`M = A\,[{}^cR_b \mid {}^ct_b]` (eq. 73).
+
+    Parameters
+    ----------
+    camera : PinholeCamera-like
+        The camera; its ``matrix`` is :math:`A` (3 x 3).
+    cMb : (4, 4) array
+        The robot base's pose in the camera frame.
+
+    Returns
+    -------
+    numpy.ndarray
+        The (3, 4) :math:`M` (not normalized).
+    """
     return camera.matrix @ np.asarray(cMb, float)[:3, :]
 
 
 def project_with(m: np.ndarray, x: np.ndarray) -> np.ndarray:
-    r"""Pixel :math:`(u, v)` of the homogeneous point ``x`` (4,): :math:`M\bar x / m_3^T\bar x` (eq. 73)."""
+    r"""The pixel of a homogeneous point through a projection matrix, :math:`M\bar x / m_3^T\bar x` (eq. 73).
+
+    Parameters
+    ----------
+    m : (3, 4) array
+        The projection matrix :math:`M`.
+    x : (4,) array
+        The point :math:`\bar x = (x, y, z, 1)` (base frame).
+
+    Returns
+    -------
+    numpy.ndarray
+        Its pixel :math:`(u, v)`.
+    """
     h = m @ x
     return h[:2] / h[2]
 
 
 def projection_parameters(m: np.ndarray) -> np.ndarray:
-    r""":math:`\varphi` (11,) of a 3x4 projection matrix, after normalizing :math:`m_{34} = 1`."""
+    r"""The parameters :math:`\varphi` of a projection matrix, after normalizing :math:`m_{34} = 1`.
+
+    Parameters
+    ----------
+    m : (3, 4) array
+        The projection matrix :math:`M`, finite, :math:`m_{34} \ne 0`.
+
+    Returns
+    -------
+    numpy.ndarray
+        The (11,) entries of :math:`M/m_{34}` row by row, without the last (1).
+
+    Raises
+    ------
+    ConfigurationError
+        When ``m`` is not a finite 3x4 array with :math:`m_{34} \ne 0`.
+    """
     m = np.asarray(m, float)
     if m.shape != (3, 4) or not np.isfinite(m).all() or abs(m[2, 3]) < 1e-12:
         raise ConfigurationError(f"projection matrix: must be a finite 3x4 array with m34 != 0, got {m!r}")
@@ -66,15 +107,40 @@ def projection_parameters(m: np.ndarray) -> np.ndarray:
 
 
 def projection_matrix(phi: np.ndarray) -> np.ndarray:
-    r"""The 3x4 :math:`M` with :math:`m_{34} = 1` from :math:`\varphi` (11,)."""
+    r"""The projection matrix of parameters :math:`\varphi`, the inverse of :func:`projection_parameters`.
+
+    Parameters
+    ----------
+    phi : (11,) array
+        The entries of :math:`M` row by row, without :math:`m_{34}`.
+
+    Returns
+    -------
+    numpy.ndarray
+        The (3, 4) :math:`M` with :math:`m_{34} = 1`.
+    """
     return np.append(np.asarray(phi, float), 1.0).reshape(3, 4)
 
 
 def projection_regressor(x: np.ndarray, p: np.ndarray) -> np.ndarray:
-    r""":math:`W(\bar x, p)` (3 x 11) of eq. 79, :math:`e_j = p\hat m_3^T\bar x - \widehat M\bar x = W\tilde\varphi`:
-    since :math:`p\,m_3^T\bar x = M\bar x`, :math:`e_j = \widetilde M\bar x - p\,\tilde m_3^T\bar x`
-    (:math:`\tilde m_{34} = 0`), rows :math:`(\bar x^T, 0, -u\bar x_{1:3}^T)`, :math:`(0, \bar x^T,
-    -v\bar x_{1:3}^T)` and zero."""
+    r"""The regressor :math:`W(\bar x, p)` of eq. 79: :math:`p\hat m_3^T\bar x - \widehat M\bar x = W\tilde\varphi`.
+
+    Since :math:`p\,m_3^T\bar x = M\bar x`, :math:`e_j = \widetilde M\bar x - p\,\tilde m_3^T\bar x`
+    (:math:`\tilde m_{34} = 0`): rows :math:`(\bar x^T, 0, -u\bar x_{1:3}^T)`, :math:`(0, \bar x^T,
+    -v\bar x_{1:3}^T)` and zero.
+
+    Parameters
+    ----------
+    x : (4,) array
+        The recorded position :math:`\bar x(t_j)` (homogeneous, base frame).
+    p : (2,) or (3,) array
+        Its recorded pixel :math:`p(t_j) = (u, v[, 1])`.
+
+    Returns
+    -------
+    numpy.ndarray
+        The (3, 11) :math:`W`.
+    """
     w = np.zeros((3, 11))
     w[0, 0:4], w[1, 4:8] = x, x
     w[0, 8:11], w[1, 8:11] = -p[0] * x[:3], -p[1] * x[:3]
@@ -82,9 +148,11 @@ def projection_regressor(x: np.ndarray, p: np.ndarray) -> np.ndarray:
 
 
 class DepthIndependentAdaptiveLaw(Controller):
-    r"""The law and adaptation of the module docstring, for one feature point (the target's first
-    point, on the tip) of the torque-driven arm (:class:`~mpcvs.rigs.torque_arm.TorqueArmRig`,
-    whose :math:`g(q)` and :math:`J(q)` the law knows). It reads the pixel, and :math:`q, \dot q`
+    r"""The depth-independent adaptive law (eq. 80, 81) for one feature point of a torque-driven arm.
+
+    The law and adaptation of the module docstring, for the target's first point, on the tip, of
+    the torque-driven arm (:class:`~mpcvs.rigs.torque_arm.TorqueArmRig`, whose :math:`g(q)` and
+    :math:`J(q)` the law knows). It reads the pixel, and :math:`q, \dot q`
     from the rig's readings (``observation.joints``), and returns the torques; its estimate
     :math:`\hat\varphi` (:attr:`phi`) is its state, advanced by one Euler step of the period per
     step and set back to :math:`\varphi(0)` by :meth:`reset`.
@@ -141,9 +209,24 @@ class DepthIndependentAdaptiveLaw(Controller):
         self._terms = compiled(arm_terms_function, task.rig.parameters)
 
     def step(self, observation: Observation) -> Command:
-        r"""The torque now (eq. 80), then :math:`\hat\varphi` advanced by one Euler step of the
-        period; a tip not visible gets the gravity compensation with damping,
-        :math:`g(q) - K_1\dot q`, with status ``invalid_input`` (the estimate is held)."""
+        r"""The torque now (eq. 80), then :math:`\hat\varphi` advanced by one Euler step of the period.
+
+        :math:`\hat\varphi \leftarrow \hat\varphi + \Delta t\,\Gamma^{-1}(Y^T\dot q + \sum_j W_j^TK_3e_j)`
+        (eq. 81 with the sign of the module docstring); a tip not visible gets the gravity
+        compensation with damping, :math:`g(q) - K_1\dot q`, with status ``invalid_input`` (the
+        estimate is held).
+
+        Parameters
+        ----------
+        observation : Observation
+            The measured pixel of the tip (``pixels[0]``, ``visible[0]``) and the rig's readings
+            ``joints`` :math:`(q, \dot q)`.
+
+        Returns
+        -------
+        Command
+            The joint torques :math:`\tau` (``control``) and the status.
+        """
         f = self._terms
         joints = observation.joints
         dq = joints[2:4]

@@ -74,6 +74,8 @@ class JacobianLaw(TwistLaw):
         Saturation of the twist (m/s, rad/s), direction kept.
     rcond : float
         Rank threshold of :math:`\\widehat J`.
+    name : str or None
+        The controller's name in runs and tables (None: ``"jacobian-<estimator>"``).
     """
 
     def __init__(self, *, estimator: str = "broyden", method: str = "proportional", gain: float = DEFAULT_LAW_GAIN,
@@ -158,8 +160,9 @@ class JacobianLaw(TwistLaw):
 
 
 class JointGaussNewton(Controller):
-    r"""The dynamic Gauss-Newton law of seed 003 eq. 48 in joint space (module docstring), on an arm
-    rig commanded by its joint velocities (:class:`~mpcvs.rigs.arm.ArmRig`): the features are the
+    r"""The dynamic Gauss-Newton law of seed 003 eq. 48 in joint space (module docstring).
+
+    On an arm rig commanded by its joint velocities (:class:`~mpcvs.rigs.arm.ArmRig`): the features are the
     pixel of the target's first point, :math:`\theta = q` (``observation.joints``), and the next
     joint position :math:`\theta_{k+1}` is commanded as the joint velocity
     :math:`(\theta_{k+1} - \theta_k)/h_t` held over the period, which the plant integrates exactly.
@@ -208,8 +211,25 @@ class JointGaussNewton(Controller):
         self.desired = np.asarray(task.desired_pixels, float)[0].copy()
 
     def step(self, observation: Observation) -> Command:
-        """The joint velocity to the next joint position, from the measured pixel and the target
-        image now; a pixel not visible keeps the joints still (status ``invalid_input``)."""
+        r"""The joint velocity to the next joint position, from the measured pixel and the target image now.
+
+        :math:`\dot q = -\frac{\gamma}{h_t}\widehat J^+(f_k + \widehat{\partial f/\partial t}\,h_t)`
+        (eq. 48, truncated SVD below ``rcond``), after Broyden's update of :math:`\widehat J` from
+        the last step's :math:`(\Delta q, \Delta y)`; a pixel not visible keeps the joints still
+        (status ``invalid_input``), a rank-deficient :math:`\widehat J` is reported as
+        ``singular_interaction``.
+
+        Parameters
+        ----------
+        observation : Observation
+            The measured pixel of the tip (``pixels[0]``), the joints ``joints`` and the time
+            ``time`` (for a moving ``goal``).
+
+        Returns
+        -------
+        Command
+            The joint velocities (``control``) and the status.
+        """
         dt = self.dt
         q, y = np.asarray(observation.joints, float), np.asarray(observation.pixels[0], float)
         y_star = self.desired if self.goal is None else np.asarray(self.goal(observation.time), float)
