@@ -39,12 +39,6 @@ PENDING_MODULES = (
     "mpcvs.sim.harness",
     "mpcvs.sim.metrics",
     "mpcvs.sim.settings",
-    "mpcvs.world.detected_features",
-    "mpcvs.world.detectors",
-    "mpcvs.world.image_sensor",
-    "mpcvs.world.mujoco_sensor",
-    "mpcvs.world.render",
-    "mpcvs.world.trackers",
     "mpcvs.analysis.sweep",
 )
 
