@@ -34,8 +34,6 @@ PROPERTY_CODES = frozenset({"GL08", "SS01"})
 # Modules other helpers are editing at the same time: skipped until their work is merged; the lead
 # empties this list after the merge. A name ending in ".*" covers the package and its submodules.
 PENDING_MODULES = (
-    "mpcvs.laws.depth_independent",
-    "mpcvs.laws.jacobian",
     "mpcvs.mpc.base",
     "mpcvs.mpc.condensing",
     "mpcvs.mpc.models",

@@ -120,7 +120,7 @@ class TorqueArmRig(Rig):
         return ca.Function("arm_dynamics", [x, u], [ca.vertcat(x[2:4], ca.solve(t["H"], u - t["C"] @ x[2:4] - t["g"]))])
 
     def step(self, x: Any, u: Any, dt: Any) -> Any:
-        """RK4 with :attr:`substeps` sub-steps of ``dt / substeps`` (module docstring).
+        r"""RK4 with :attr:`substeps` sub-steps of ``dt / substeps`` (module docstring).
 
         Parameters
         ----------
@@ -149,7 +149,7 @@ class TorqueArmRig(Rig):
         return x
 
     def tip(self, x: Any) -> Any:
-        """The tip's position in the base frame.
+        r"""The tip's position in the base frame.
 
         Parameters
         ----------
@@ -194,7 +194,7 @@ class TorqueArmRig(Rig):
         return ca.vertcat(-constant(self.bMc[:3, :3].T, x) @ jac, type(x).zeros(3, 2))
 
     def jacobian_input(self, x: Any, u: Any) -> Any:
-        """The joint speeds of the state (module docstring).
+        r"""The joint speeds of the state (module docstring).
 
         Parameters
         ----------
@@ -211,7 +211,7 @@ class TorqueArmRig(Rig):
         return x[2:4]
 
     def workspace_point(self, x: Any) -> Any:
-        """The tip's position (the camera does not move).
+        r"""The tip's position (the camera does not move).
 
         Parameters
         ----------

@@ -281,7 +281,7 @@ class Plant:
         return slowed
 
     def _braking_for(self, dt: float) -> tuple[np.ndarray, np.ndarray]:
-        """``(acceleration twice, d*)`` for the period ``dt``: each limited joint's acceleration
+        r"""``(acceleration twice, d*)`` for the period ``dt``: each limited joint's acceleration
         bound (for both limits at once) and a distance from which its braking speed is at least
         its speed bound (doubled from :math:`\bar v\,\Delta t` until it is; ``inf`` for an
         unbounded speed). Computed once per period length."""
