@@ -9,6 +9,13 @@ and ``nmpc-sqp`` are the condensed Gauss-Newton QP of the global model (``QpMpc(
 one QP per period, and iterated to convergence). Also printed: the median of a whole 1-period
 :func:`mpcvs.simulate` call, which adds the harness's own set-up (plant, sensor, estimators, run
 record) and one step.
+
+Then, for the arm (``problems/panda-eye-in-hand-joint-limit.toml``), the set-up of a *new target
+placement* (issue 19 item 3, target under 50 ms): a 1-period run of a placement never seen,
+through the same controller instance, after the first run of another placement (which builds the
+problem and the plant's functions, or loads them from the disk store), beside that first run. The
+compiled functions are keyed by the rig's structure (:meth:`mpcvs.rigs.base.Rig.structure`), not
+by where the target is.
 """
 
 from __future__ import annotations
@@ -16,11 +23,17 @@ from __future__ import annotations
 import argparse
 import statistics
 import time
+from pathlib import Path
 
 import numpy as np
 
 import mpcvs
 from mpcvs.registry import make_controller
+from mpcvs.rigs import EyeInHand
+from mpcvs.sim.harness import scenario_servo
+
+ARM_SCENARIO = Path(__file__).resolve().parents[1] / "problems" / "panda-eye-in-hand-joint-limit.toml"
+ARM_SPECS = ("joint-current", "qp-mpc-joint", "nmpc-joint-rti")
 
 SPECS = ("ibvs-current", "pbvs", "qp-mpc", "qp-mpc-daqp", "nmpc-ipopt", "nmpc-fatrop", "nmpc-rti",
          "nmpc-sqp")
@@ -38,7 +51,11 @@ def scenario() -> mpcvs.Scenario:
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--repeat", type=int, default=25)
+    parser.add_argument("--placements-only", action="store_true", help="only the arm's new placements")
     args = parser.parse_args()
+    if args.placements_only:
+        placements(args.repeat)
+        return
     sc = scenario()
     camera, _, _ = sc.controller_view()
     task = sc.servo_task(camera)
@@ -65,6 +82,48 @@ def main() -> None:
             runs.append(time.perf_counter() - start)
         print(f"{spec:22s} {first * 1e3:9.1f} ms {statistics.median(resets) * 1e3:11.3f} ms "
               f"{statistics.median(again) * 1e3:11.3f} ms {statistics.median(runs) * 1e3:10.3f} ms")
+    placements(args.repeat)
+
+
+def placed(sc: mpcvs.Scenario, shift: np.ndarray) -> mpcvs.Scenario:
+    """``sc`` with its target moved by ``shift`` (m, base frame), seen from the same joints."""
+    rig = sc.rig
+    bMo = rig.target_mount.copy()
+    bMo[:3, 3] += shift
+    moved = EyeInHand(rig.arm, rig.camera_mount, bMo)
+    return sc.with_changes(rig=moved, initial_pose=np.asarray(moved.camera_target(sc.initial_state), dtype=float))
+
+
+def placements(repeat: int) -> None:
+    """Print the set-up of new target placements of the arm (module docstring)."""
+    sc = mpcvs.load_scenario(ARM_SCENARIO)
+    dt = sc.simulation.dt
+    rng = np.random.default_rng(0)
+    print(f"\n{'arm controller':22s} {'first set-up':>13s} {'new placement':>14s} {'its 1-period run':>17s}   "
+          f"(medians of {repeat} new placements)")
+    for spec in ARM_SPECS:
+        controller = make_controller(spec)
+        start = time.perf_counter()
+        setup(placed(sc, np.zeros(3)), controller)
+        first = time.perf_counter() - start
+        setups, runs = [], []
+        for _ in range(repeat):
+            scenario = placed(sc, rng.uniform(-0.02, 0.02, 3))
+            start = time.perf_counter()
+            setup(scenario, controller)
+            setups.append(time.perf_counter() - start)
+            scenario = placed(sc, rng.uniform(-0.02, 0.02, 3))
+            start = time.perf_counter()
+            mpcvs.simulate(scenario, controller, duration=dt)
+            runs.append(time.perf_counter() - start)
+        print(f"{spec:22s} {first * 1e3:10.1f} ms {statistics.median(setups) * 1e3:11.2f} ms "
+              f"{statistics.median(runs) * 1e3:14.2f} ms")
+
+
+def setup(sc: mpcvs.Scenario, controller: mpcvs.Controller) -> None:
+    """What a run sets up before its first step: the plant and the servo (the controller's reset)."""
+    sc.plant()
+    scenario_servo(sc, controller)
 
 
 if __name__ == "__main__":

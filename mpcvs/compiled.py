@@ -431,7 +431,7 @@ def fingerprint(value: Any) -> Hashable:
     if isinstance(value, enum.Enum):
         return ("enum", type(value).__qualname__, value.name)
     if isinstance(value, np.ndarray):
-        return ("array", value.shape, str(value.dtype), value.tobytes())
+        return ("array", value.shape, value.dtype.str, value.tobytes())
     if isinstance(value, np.generic):
         return ("scalar", str(value.dtype), value.item())
     if isinstance(value, (list, tuple)):

@@ -266,7 +266,8 @@ class JointSpaceLaw(Controller):
         rig: Rig = task.rig
         self._rig = rig
         features = self.task_features(task)
-        f = self._function = compiled(joint_law_function, features, task.n_points, rig, self.interaction,
+        # keyed by the rig's structure: a new target placement builds nothing (Rig.structure)
+        f = self._function = compiled(joint_law_function, features, task.n_points, rig.structure()[0], self.interaction,
                                       self.depth, self.secondary, backend=self.backend)
         f.input("gain")[:] = self.gain_vector
         f.input("bound")[:] = task.control.bound if self.saturate else np.inf

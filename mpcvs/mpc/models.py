@@ -365,7 +365,9 @@ class GlobalModel(PredictionModel):
         Start from the measured pixels back-projected at the estimated depths, or from the
         simulator's ground truth (``cMo`` applied to the target model).
     rig : Rig, optional
-        The rig it predicts (the task's, once bound).
+        The rig it predicts (the task's, once bound); the model keeps its structure
+        (:meth:`~mpcvs.rigs.base.Rig.structure`), so every placement of the target shares one
+        compiled problem.
     """
 
     kind = "global"
@@ -375,7 +377,8 @@ class GlobalModel(PredictionModel):
         require(points in ("estimated", "true"), "points", points, "must be 'estimated' or 'true'")
         require(rig is None or isinstance(rig, Rig), "rig", rig, "must be a mpcvs Rig")
         self.points = points
-        self.rig = FreeCamera() if rig is None else rig
+        # the rig's structure: its target placement is not part of the prediction (Rig.structure)
+        self.rig = FreeCamera() if rig is None else rig.structure()[0]
         self.n_controls = self.rig.control_space(Constraints(), 1.0).dimension
         self.n_joints = self.rig.n_joints
 

@@ -56,6 +56,7 @@ class ArmRig(Rig):
     #: The mounting's name, and the names of its two poses.
     mounting = "arm"
     camera_name = target_name = ""
+    placement_field = "target_mount"
 
     def __post_init__(self) -> None:
         if not isinstance(self.arm, SerialArm):

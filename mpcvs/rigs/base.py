@@ -21,6 +21,7 @@ named ``"package.module:Name"`` in a scenario's ``[rig]`` table (:func:`mpcvs.ri
 
 from __future__ import annotations
 
+import copy
 import math
 from abc import ABC, abstractmethod
 from dataclasses import dataclass
@@ -86,6 +87,10 @@ class Rig(ABC):
     kind: str = "rig"
     #: True when the control is the camera twist itself (:math:`J = I`).
     twist_control: bool = False
+    #: The attribute holding the target's placement :math:`P` (a 4x4 pose) when the target pose is
+    #: :math:`{}^wM_o(x) = T(x)\,P` with :math:`T` free of it and nothing else reading it
+    #: (:meth:`structure`); None: the rig's numbers are all structure.
+    placement_field: str | None = None
 
     @property
     @abstractmethod
@@ -129,6 +134,27 @@ class Rig(ABC):
         points it measures with it. Rigs override it with the form in which the target's
         placement cancels."""
         return self.camera_target(x) @ pose_inverse(self.camera_target(x0))
+
+    def structure(self) -> tuple["Rig", np.ndarray]:
+        r"""``(rig, P)``: this rig with its target placement at the identity, and the placement,
+        :math:`{}^wM_o(x) = T(x)\,P` with :math:`T` the structural rig's :meth:`target_pose`.
+
+        The two rigs agree on every method a compiled function reads (:meth:`step`,
+        :meth:`camera_pose`, :meth:`camera_jacobian`, the prediction's :meth:`model_points` and
+        :meth:`model_position`, in which the placement cancels), so the compiled functions of the
+        predictive model and of the plant are built from the structural rig: a new placement of
+        the target is a new number, not a new build (their cache key is the structure). Computed
+        once per rig."""
+        if self.placement_field is None:
+            return self, np.eye(4)
+        known = self.__dict__.get("_structure")
+        if known is None:
+            rig = copy.copy(self)
+            rig.__dict__.pop("_structure", None)
+            object.__setattr__(rig, self.placement_field, np.eye(4))
+            known = (rig, np.array(getattr(self, self.placement_field), dtype=float))
+            object.__setattr__(self, "_structure", known)
+        return known
 
     # -- the frame a prediction works in ------------------------------------------------------
     def model_start(self, wMc: Any, joints: Any) -> tuple[Any, Any]:

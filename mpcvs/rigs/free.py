@@ -57,6 +57,7 @@ class FreeCamera(Rig):
     """
 
     kind = "free"
+    placement_field = "wMo"
     twist_control = True
 
     def __init__(self, wMo: Any = None):

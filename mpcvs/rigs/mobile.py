@@ -113,6 +113,7 @@ class MobileBasePan(Rig):
     """
 
     kind = "mobile-base"
+    placement_field = "wMo"
 
     def __init__(self, wMo: Any, *, pan_axis: Any = (0.1, 0.0, 0.3), camera_offset: Any = (0.05, 0.0, 0.0),
                  max_speed: float = 0.5, max_turn_rate: float = 1.0, max_pan_rate: float = 1.0,

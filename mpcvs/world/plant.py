@@ -239,7 +239,7 @@ class _Step:
     """The rig's compiled step, called through its input and output buffers."""
 
     def __init__(self, rig: Rig):
-        f = self._f = compiled(rig_step_function, rig)
+        f = self._f = compiled(rig_step_function, rig.structure()[0])
         self._x, self._u, self._dt, self._next = f.input("x"), f.input("u"), f.input("dt"), f.output("next")
 
     def __call__(self, x: np.ndarray, u: np.ndarray, dt: float) -> np.ndarray:
@@ -251,11 +251,14 @@ class _Step:
 
 
 class _View:
-    """The rig's compiled :func:`rig_view_function`: ``(wMc, J, wMo)`` at a state, fresh arrays (a
-    fixed target's ``wMo``, evaluated once at ``x0``, is shared)."""
+    """The compiled :func:`rig_view_function` of the rig's structure
+    (:meth:`~mpcvs.rigs.base.Rig.structure`, so that a new target placement builds nothing):
+    ``(wMc, J, wMo)`` at a state, fresh arrays; a moving target's ``wMo`` is :math:`T(x)\\,P`, a
+    fixed target's, evaluated once at ``x0``, is shared."""
 
     def __init__(self, rig: Rig, x0: np.ndarray):
-        f = self._f = compiled(rig_view_function, rig)
+        structure, self._placement = rig.structure()
+        f = self._f = compiled(rig_view_function, structure)
         self._x, self._wMc, self._J = f.input("x"), f.output_matrix("wMc"), f.output_matrix("J")
         moving = "wMo" in f.function.name_out()
         self._wMo = f.output_matrix("wMo") if moving else None
@@ -264,5 +267,5 @@ class _View:
     def __call__(self, x: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         self._x[:] = x
         self._f.evaluate()
-        wMo = self._fixed if self._wMo is None else self._wMo.copy()
+        wMo = self._fixed if self._wMo is None else self._wMo @ self._placement
         return self._wMc.copy(), self._J.copy(), wMo
