@@ -228,6 +228,11 @@ LOOKUPS = (("controllers", CONTROLLERS), ("feature sets ([task] features)", FEAT
 
 
 def _list_command(args: argparse.Namespace) -> int:
+    if args.cache:
+        from .compiled import cache_report
+
+        print("\n".join(cache_report()))
+        return 0
     files = _scenario_files()
     width = max([len(p.stem) for p in files] + [len(n) for _, r in LOOKUPS for n in r] + [10])
     print("scenarios (" + ", ".join(str(f) for f in scenario_folders()) + "):")
@@ -294,6 +299,8 @@ def _parser() -> argparse.ArgumentParser:
     demo.set_defaults(handler=_demo_command)
 
     listing = commands.add_parser("list", help="list the scenarios, controllers, feature sets, estimators and rigs")
+    listing.add_argument("--cache", action="store_true",
+                         help="print the compiled-function cache: its folder, its key and its entries")
     listing.set_defaults(handler=_list_command)
 
     from .cli_campaigns import add_campaign_commands

@@ -25,6 +25,7 @@ import dataclasses
 import enum
 import functools
 import hashlib
+import itertools
 import os
 import shutil
 import subprocess
@@ -43,7 +44,7 @@ import numpy as np
 from .errors import CompilationError
 
 __all__ = ["CompiledFunction", "compiled", "compile_library", "cache_dir", "c_compiler", "fingerprint",
-           "generated_source"]
+           "generated_source", "cache_report"]
 
 Backend = Literal["auto", "c", "casadi"]
 _C_FLAGS = ("-fPIC", "-shared")
@@ -183,9 +184,9 @@ class NativeCode:
 def _views(sizes: Sequence[int]) -> tuple[list[np.ndarray], list[int]]:
     """Consecutive zero vectors of the given sizes in one block, and their addresses."""
     block = np.zeros(max(sum(sizes), 1))
-    base, offsets = block.ctypes.data, np.concatenate([[0], np.cumsum(sizes)]).astype(int).tolist()
-    views = [block[start:start + size] for start, size in zip(offsets, sizes)]
-    return views, [base + 8 * start for start in offsets[:-1]]
+    base, starts = block.ctypes.data, [0, *itertools.accumulate(sizes)][:-1]
+    views = [block[start:start + size] for start, size in zip(starts, sizes)]
+    return views, [base + 8 * start for start in starts]
 
 
 class CompiledFunction:
@@ -540,3 +541,25 @@ def _stored(cache_key: Hashable, build: Callable[..., ca.Function], args: Sequen
     except (RuntimeError, OSError):
         pass  # a read-only cache: this process keeps its build
     return result
+
+
+def cache_report() -> list[str]:
+    """What keys the compiled-function cache, as lines (``mpcvs list --cache``): its folder, the
+    compiler, the digest of the code and of CasADi's version every stored Function's key includes
+    (:func:`_code_digest`), and the entries on disk. An entry's own key is that digest with the
+    builder and the :func:`fingerprint` of its arguments -- the structure of a problem, not its
+    numbers: a rig's target placement is not part of it (:meth:`mpcvs.rigs.base.Rig.structure`).
+
+    Returns
+    -------
+    list of str
+        The report's lines.
+    """
+    folder = cache_dir()
+    functions = folder / "functions"
+    stored = sorted(functions.glob("*.casadi")) if functions.is_dir() else []
+    libraries = sorted(folder.glob("*.so")) if folder.is_dir() else []
+    return [f"cache folder: {folder}" + ("" if folder.is_dir() else " (absent)"),
+            f"C compiler: {c_compiler() or 'none (CasADi evaluates)'}",
+            f"code key (mpcvs sources + CasADi {ca.__version__}): {_code_digest()[:24]}",
+            f"stored functions: {len(stored)}, compiled libraries: {len(libraries)}"]

@@ -113,3 +113,12 @@ def test_two_placements_through_one_build_equal_fresh_builds(problem: str, spec:
     for field in ("control", "twist", "pixels", "wMc", "joints"):
         np.testing.assert_allclose(run_b.arrays[field], fresh.arrays[field], rtol=0, atol=1e-9, err_msg=field)
     assert not np.allclose(run_a.arrays["pixels"][:len(run_b)], run_b.arrays["pixels"][:len(run_a)])
+
+
+def test_list_cache_prints_the_key(capsys: pytest.CaptureFixture[str]) -> None:
+    """``mpcvs list --cache``: the folder and the code key every stored Function's key includes."""
+    from mpcvs.cli import main
+
+    assert main(["list", "--cache"]) == 0
+    out = capsys.readouterr().out
+    assert mpcvs.compiled._code_digest()[:24] in out and str(mpcvs.compiled.cache_dir()) in out

@@ -41,6 +41,7 @@ repr and read back exactly.
 from __future__ import annotations
 
 import contextlib
+import copy
 import csv
 import ctypes
 import hashlib
@@ -59,6 +60,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Iterable, Iterator, Sequence
 
+import numpy as np
 from tqdm import tqdm
 
 from ..compiled import fingerprint
@@ -171,8 +173,22 @@ class Sweep:
 
 
 def sample_scenario(scenario: Scenario, distribution: SweepDistribution, sample: Sample) -> Scenario:
-    """The scenario of one sample: its initial pose and its noise (validated by the Scenario)."""
-    return scenario.with_changes(initial_pose=sample.initial_pose, noise=distribution.noise(scenario, sample.noise_seed))
+    """The scenario of one sample of :meth:`Sweep.sample`: the swept (validated) scenario with the
+    sample's initial pose and noise.
+
+    The sample's fields were checked when it was drawn -- every feature in front of the camera
+    plane and inside the image (:func:`~mpcvs.analysis.distribution.draw_sample`), its controller
+    camera possible (:meth:`Sweep.sample`), its noise by :class:`~mpcvs.sim.settings.Noise` -- and
+    nothing else of the structure changes, so the copy skips a second pass of every check of
+    :class:`Scenario` (half a millisecond a sample). A scenario with a depth limit, which the draw
+    does not check, is validated whole."""
+    noise = distribution.noise(scenario, sample.noise_seed)
+    if scenario.simulation.max_depth is not None:
+        return scenario.with_changes(initial_pose=sample.initial_pose, noise=noise)
+    out = copy.copy(scenario)
+    object.__setattr__(out, "initial_pose", np.array(sample.initial_pose, dtype=float))
+    object.__setattr__(out, "noise", noise)
+    return out
 
 
 # ---------------------------------------------------------------------------------------- workers

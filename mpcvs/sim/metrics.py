@@ -13,7 +13,7 @@ travel is measured along the optical axis of the camera at the start of the run,
 from __future__ import annotations
 
 import math
-from dataclasses import asdict, dataclass, fields
+from dataclasses import dataclass, fields
 from typing import TYPE_CHECKING, Any, Iterable, Sequence
 
 import numpy as np
@@ -63,7 +63,11 @@ class Metrics:
     joint_clipped_steps: int | None = None
 
     def as_dict(self) -> dict[str, Any]:
-        return asdict(self)
+        """The fields by name (all plain values: a shallow copy is the whole record)."""
+        return {name: getattr(self, name) for name in _METRIC_FIELDS}
+
+
+_METRIC_FIELDS = tuple(f.name for f in fields(Metrics))
 
 
 def _float(value: Any, default: float) -> float:

@@ -23,6 +23,7 @@ from __future__ import annotations
 import hashlib
 import io
 import json
+import math
 import os
 import secrets
 import shutil
@@ -483,11 +484,18 @@ def jsonable(value: Any) -> Any:
     JSON has no infinity or NaN: they are stored as the strings ``"inf"``, ``"-inf"`` and ``"nan"``,
     which ``float()`` reads back.
     """
+    kind = type(value)
+    if kind is float:  # the common leaves first, by exact type
+        return value if math.isfinite(value) else ("inf" if value > 0 else "-inf" if value < 0 else "nan")
+    if kind is str or kind is int or kind is bool or value is None:
+        return value
     if isinstance(value, dict):
         return {str(k): jsonable(v) for k, v in value.items()}
     if isinstance(value, (list, tuple)):
         return [jsonable(v) for v in value]
     if isinstance(value, np.ndarray):
+        if value.dtype.kind in "biu" or (value.dtype.kind == "f" and np.isfinite(value).all()):
+            return value.tolist()  # already JSON types: Python bools, ints and finite floats
         return jsonable(value.tolist())
     if isinstance(value, (bool, np.bool_)):
         return bool(value)

@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import math
 import numbers
+from collections.abc import Iterator, Mapping
 from dataclasses import dataclass
 from typing import Any
 
@@ -19,7 +20,7 @@ import numpy as np
 from ..controller import require
 from ..validation import check_period
 
-__all__ = ["Noise", "SimulationSettings", "NOISE_STREAMS", "noise_streams", "MAX_STEPS"]
+__all__ = ["Noise", "SimulationSettings", "NOISE_STREAMS", "NoiseStreams", "noise_streams", "MAX_STEPS"]
 
 #: The noise sources, each with its own random stream (append new sources at the end: the index
 #: is the stream's spawn key, so the existing sources keep their draws).
@@ -37,10 +38,48 @@ def _check_number(name: str, value: Any, *, minimum: float | None = None, positi
         require(value >= minimum, name, value, f"must be >= {minimum}")
 
 
-def noise_streams(seed: int) -> dict[str, np.random.Generator]:
-    """One independent generator per noise source (module docstring)."""
-    return {name: np.random.default_rng(np.random.SeedSequence(seed, spawn_key=(index,)))
-            for index, name in enumerate(NOISE_STREAMS)}
+class NoiseStreams(Mapping[str, np.random.Generator]):
+    """One independent generator per noise source (module docstring), by name, each seeded on
+    first use: seeding a generator costs about 50 us and a run reads a few of the sources, while a
+    sweep builds the streams of every sample. The generator of source ``i`` is
+    ``default_rng(SeedSequence(seed, spawn_key=(i,)))`` (the child ``spawn`` gives), whenever it
+    is made.
+
+    Parameters
+    ----------
+    seed : int
+        The scenario's seed.
+    """
+
+    def __init__(self, seed: int):
+        self.seed = seed
+        self._made: dict[str, np.random.Generator] = {}
+
+    def __getitem__(self, name: str) -> np.random.Generator:
+        made = self._made.get(name)
+        if made is None:
+            if name not in _STREAM_INDEX:
+                raise KeyError(name)
+            sequence = np.random.SeedSequence(self.seed, spawn_key=(_STREAM_INDEX[name],))
+            made = self._made[name] = np.random.Generator(np.random.PCG64(sequence))
+        return made
+
+    def __iter__(self) -> Iterator[str]:
+        return iter(NOISE_STREAMS)
+
+    def __len__(self) -> int:
+        return len(NOISE_STREAMS)
+
+    def __contains__(self, name: object) -> bool:
+        return name in _STREAM_INDEX
+
+
+_STREAM_INDEX = {name: index for index, name in enumerate(NOISE_STREAMS)}
+
+
+def noise_streams(seed: int) -> NoiseStreams:
+    """One independent generator per noise source (:class:`NoiseStreams`)."""
+    return NoiseStreams(seed)
 
 
 @dataclass(frozen=True)
@@ -75,7 +114,8 @@ class Noise:
                 "noise.seed", self.seed, "must be an integer")
         require(self.seed >= 0, "noise.seed", self.seed, "must be >= 0")
 
-    def streams(self) -> dict[str, np.random.Generator]:
+    def streams(self) -> NoiseStreams:
+        """The generators of the noise sources (:class:`NoiseStreams`)."""
         return noise_streams(int(self.seed))
 
 

@@ -27,12 +27,13 @@ state, the rate it had, which joints their position limit slowed or stopped and 
 
 from __future__ import annotations
 
-from typing import Any
+import weakref
+from typing import Any, Callable
 
 import casadi as ca
 import numpy as np
 
-from ..compiled import compiled
+from ..compiled import CompiledFunction, compiled
 from ..constraints import Constraints, ControlSpace, scale_into_box
 from ..rigs.base import JointRange, Rig
 from ..rigs.free import FreeCamera, pose_state, state_pose
@@ -195,7 +196,7 @@ class Plant:
         return slowed
 
     def _braking_for(self, dt: float) -> tuple[np.ndarray, np.ndarray]:
-        """``(acceleration twice, d*)`` for the period ``dt``: each limited joint's acceleration
+        r"""``(acceleration twice, d*)`` for the period ``dt``: each limited joint's acceleration
         bound (for both limits at once) and a distance from which its braking speed is at least
         its speed bound (doubled from :math:`\bar v\,\Delta t` until it is; ``inf`` for an
         unbounded speed). Computed once per period length."""
@@ -235,11 +236,29 @@ class Plant:
         arrays["acceleration_clipped"][k] = self._acceleration_clipped
 
 
+_TEMPLATES: "weakref.WeakKeyDictionary[Rig, dict[Any, CompiledFunction]]" = weakref.WeakKeyDictionary()
+
+
+def _compiled_for(build: Callable[[Rig], ca.Function], rig: Rig) -> CompiledFunction:
+    """:func:`~mpcvs.compiled.compiled` ``(build, structure)`` of the rig's structure, remembered
+    per structural rig object (:meth:`~mpcvs.rigs.base.Rig.structure` makes it once per rig, a
+    private copy nothing mutates, and the samples of a sweep share their rig), so a new plant of
+    the same rig skips the fingerprint of the rig. A rig that is its own structure (a user's) is
+    keyed by its fingerprint every time."""
+    structure = rig.structure()[0]
+    if structure is rig:
+        return compiled(build, structure)
+    known = _TEMPLATES.setdefault(structure, {})
+    if build not in known:
+        known[build] = compiled(build, structure)
+    return known[build].fresh()
+
+
 class _Step:
     """The rig's compiled step, called through its input and output buffers."""
 
     def __init__(self, rig: Rig):
-        f = self._f = compiled(rig_step_function, rig.structure()[0])
+        f = self._f = _compiled_for(rig_step_function, rig)
         self._x, self._u, self._dt, self._next = f.input("x"), f.input("u"), f.input("dt"), f.output("next")
 
     def __call__(self, x: np.ndarray, u: np.ndarray, dt: float) -> np.ndarray:
@@ -257,8 +276,8 @@ class _View:
     fixed target's, evaluated once at ``x0``, is shared."""
 
     def __init__(self, rig: Rig, x0: np.ndarray):
-        structure, self._placement = rig.structure()
-        f = self._f = compiled(rig_view_function, structure)
+        self._placement = rig.structure()[1]
+        f = self._f = _compiled_for(rig_view_function, rig)
         self._x, self._wMc, self._J = f.input("x"), f.output_matrix("wMc"), f.output_matrix("J")
         moving = "wMo" in f.function.name_out()
         self._wMo = f.output_matrix("wMo") if moving else None
