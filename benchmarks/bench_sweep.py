@@ -12,7 +12,8 @@ checking the samples, starting the workers and writing the results file.
 It then prints the per-sample time outside the simulated steps (issue 19 target: < 1 ms), in this
 process: the median over ``--overhead`` samples of drawing the sample, building its scenario,
 ``simulate`` cut to one control period (its set-up, one step, its metrics) and the results row,
-beside the median of a whole run of the same samples and its steps.
+beside the median of a whole run of the same samples and its steps; wall-clock and this process's
+CPU time (which the other processes of a loaded machine move less).
 """
 
 from __future__ import annotations
@@ -43,20 +44,25 @@ def per_sample_overhead(sweep: Sweep, count: int) -> None:
     controller = _controllers(sweep.controllers[:1])[0]
     dt = scenario.simulation.dt
 
-    def sample_cost(index: int, duration: float | None) -> tuple[float, int]:
-        start = time.perf_counter()
+    def sample_cost(index: int, duration: float | None) -> tuple[float, float, int]:
+        start, cpu = time.perf_counter(), time.process_time()
         run = simulate(sample_scenario(scenario, distribution, sweep.sample(index)), controller, duration=duration,
                        conditioning=False)
         run_row(run)
-        return time.perf_counter() - start, len(run)
+        return time.perf_counter() - start, time.process_time() - cpu, len(run)
 
     sample_cost(0, dt)  # warm-up: the controller's first set-up
     count = min(count, sweep.samples - 1)
-    outside = statistics.median(sample_cost(i, dt)[0] for i in range(1, count + 1))
+    outside = [sample_cost(i, dt) for i in range(1, count + 1)]
     whole = [sample_cost(i, None) for i in range(1, min(count, 50) + 1)]
+
+    def median_ms(rows: list[tuple[float, float, int]], column: int) -> float:
+        return statistics.median(r[column] for r in rows) * 1e3
+
     print(f"{sweep.controllers[0]}: per-sample time outside the simulated steps (one step included) "
-          f"median {outside * 1e3:.2f} ms; a whole run median {statistics.median(w for w, _ in whole) * 1e3:.2f} ms "
-          f"({statistics.median(n for _, n in whole):.0f} rows)", flush=True)
+          f"median {median_ms(outside, 0):.2f} ms wall, {median_ms(outside, 1):.2f} ms CPU; a whole run median "
+          f"{median_ms(whole, 0):.2f} ms wall, {median_ms(whole, 1):.2f} ms CPU "
+          f"({statistics.median(n for _, _, n in whole):.0f} rows); load average {os.getloadavg()[0]:.2f}", flush=True)
 
 
 def main() -> None:
