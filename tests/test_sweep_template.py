@@ -59,10 +59,11 @@ def test_sample_scenario_is_the_validated_scenario(max_depth: float | None) -> N
     sweep = Sweep(base, ("ibvs-current",), DISTRIBUTION, samples=4, seed=1)
     for index in range(4):
         sample = sweep.sample(index)
-        ours = sample_scenario(base, DISTRIBUTION, sample)
         theirs = base.with_changes(initial_pose=sample.initial_pose, noise=DISTRIBUTION.noise(base, sample.noise_seed))
-        assert isinstance(ours, Scenario) and ours is not base
-        for name in ("initial_pose", "desired_pose", "target_points"):
-            np.testing.assert_array_equal(getattr(ours, name), getattr(theirs, name))
-        assert ours.noise == theirs.noise and ours.simulation == theirs.simulation
-        assert not np.array_equal(ours.initial_pose, base.initial_pose)
+        for ours in (sample_scenario(base, DISTRIBUTION, sample), sample_scenario(base, DISTRIBUTION, sample,
+                                                                                  validate=True)):
+            assert isinstance(ours, Scenario) and ours is not base
+            for name in ("initial_pose", "desired_pose", "target_points"):
+                np.testing.assert_array_equal(getattr(ours, name), getattr(theirs, name))
+            assert ours.noise == theirs.noise and ours.simulation == theirs.simulation
+            assert not np.array_equal(ours.initial_pose, base.initial_pose)

@@ -161,7 +161,7 @@ class Sweep:
         check of :class:`Scenario`), then each controller built and run for one period on it (a
         controller that cannot serve the scenario fails here, naming its spec). Returns the
         controllers (this process reuses them)."""
-        first = sample_scenario(self.scenario, self.distribution, self.sample(0))
+        first = sample_scenario(self.scenario, self.distribution, self.sample(0), validate=True)
         controllers = _controllers(self.controllers)
         for spec, controller in zip(self.controllers, controllers):
             try:
@@ -172,7 +172,8 @@ class Sweep:
         return controllers
 
 
-def sample_scenario(scenario: Scenario, distribution: SweepDistribution, sample: Sample) -> Scenario:
+def sample_scenario(scenario: Scenario, distribution: SweepDistribution, sample: Sample, *,
+                    validate: bool = False) -> Scenario:
     """The scenario of one sample of :meth:`Sweep.sample`: the swept (validated) scenario with the
     sample's initial pose and noise.
 
@@ -181,9 +182,10 @@ def sample_scenario(scenario: Scenario, distribution: SweepDistribution, sample:
     camera possible (:meth:`Sweep.sample`), its noise by :class:`~mpcvs.sim.settings.Noise` -- and
     nothing else of the structure changes, so the copy skips a second pass of every check of
     :class:`Scenario` (half a millisecond a sample). A scenario with a depth limit, which the draw
-    does not check, is validated whole."""
+    does not check, is validated whole, and so is every one with ``validate=True`` (the first
+    sample, :meth:`Sweep.check`)."""
     noise = distribution.noise(scenario, sample.noise_seed)
-    if scenario.simulation.max_depth is not None:
+    if validate or scenario.simulation.max_depth is not None:
         return scenario.with_changes(initial_pose=sample.initial_pose, noise=noise)
     out = copy.copy(scenario)
     object.__setattr__(out, "initial_pose", np.array(sample.initial_pose, dtype=float))

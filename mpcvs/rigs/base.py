@@ -89,7 +89,8 @@ class Rig(ABC):
     twist_control: bool = False
     #: The attribute holding the target's placement :math:`P` (a 4x4 pose) when the target pose is
     #: :math:`{}^wM_o(x) = T(x)\,P` with :math:`T` free of it and nothing else reading it
-    #: (:meth:`structure`); None: the rig's numbers are all structure.
+    #: (:meth:`structure`); None: the rig's numbers are all structure. A subclass whose methods
+    #: read the placement elsewhere sets it back to None.
     placement_field: str | None = None
 
     @property
@@ -144,7 +145,15 @@ class Rig(ABC):
         :meth:`model_position`, in which the placement cancels), so the compiled functions of the
         predictive model and of the plant are built from the structural rig: a new placement of
         the target is a new number, not a new build (their cache key is the structure). Computed
-        once per rig."""
+        once per rig.
+
+        Returns
+        -------
+        rig : Rig
+            The structural rig (this rig itself when :attr:`placement_field` is None).
+        placement : (4, 4) array
+            :math:`P` (the identity when the rig has no placement of its own).
+        """
         if self.placement_field is None:
             return self, np.eye(4)
         known = self.__dict__.get("_structure")

@@ -78,7 +78,18 @@ _STREAM_INDEX = {name: index for index, name in enumerate(NOISE_STREAMS)}
 
 
 def noise_streams(seed: int) -> NoiseStreams:
-    """One independent generator per noise source (:class:`NoiseStreams`)."""
+    """One independent generator per noise source (:class:`NoiseStreams`).
+
+    Parameters
+    ----------
+    seed : int
+        The scenario's seed.
+
+    Returns
+    -------
+    NoiseStreams
+        The generators by source name, each seeded on first use.
+    """
     return NoiseStreams(seed)
 
 
