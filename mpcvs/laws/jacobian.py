@@ -25,22 +25,27 @@ motion is removed from the secant) and :math:`\theta_{k+1} = \theta_k - \gamma\w
 (f_k + \widehat{\partial f/\partial t}\,h_t)`.
 
 A rank-deficient :math:`\widehat J` (smallest singular value below ``rcond`` times the largest)
-is reported as ``singular_interaction`` with the truncated-SVD twist; a point not visible as
-``invalid_input`` with a zero twist (the estimate is held).
+is reported as ``singular_interaction`` with the truncated-SVD twist. With points not visible the law
+servoes on the rows of the visible ones while they have rank 6 (:mod:`mpcvs.laws.visible`), else
+reports ``insufficient_features`` with a zero twist; the estimate is held (updated only from two
+consecutive images with every point visible).
 """
 
 from __future__ import annotations
 
 import math
-from typing import Any
+from typing import Any, Callable
 
 import numpy as np
 
 from ..controller import Command, Controller, Observation, ServoTask, Status, require
 from ..estimation.interaction import BroydenEstimator, RlsEstimator
 from ..features.points import pixel_interaction_matrix
+from ..rigs.arm import ArmRig
 from ..validation import check_number
-from .common import LawOptions, proportional_twist
+from .common import DEFAULT_LAW_GAIN, LawOptions, proportional_twist
+from .through_rig import TwistLaw
+from .visible import insufficient, loss_message, lost_points, point_rows, rows_solve
 
 __all__ = ["JacobianLaw", "JointGaussNewton", "ESTIMATORS", "METHODS"]
 
@@ -48,7 +53,7 @@ ESTIMATORS = ("broyden", "rls")
 METHODS = ("proportional", "gauss-newton")
 
 
-class JacobianLaw(Controller):
+class JacobianLaw(TwistLaw):
     """The law on an estimated pixel interaction matrix (module docstring).
 
     Parameters
@@ -71,7 +76,7 @@ class JacobianLaw(Controller):
         Rank threshold of :math:`\\widehat J`.
     """
 
-    def __init__(self, *, estimator: str = "broyden", method: str = "proportional", gain: float = 0.5,
+    def __init__(self, *, estimator: str = "broyden", method: str = "proportional", gain: float = DEFAULT_LAW_GAIN,
                  depth: str | float = "desired", alpha: float = 1.0, forgetting: float = 0.95,
                  covariance: float = 1.0, max_linear: float = math.inf, max_angular: float = math.inf,
                  rcond: float = 1e-6, name: str | None = None):
@@ -91,11 +96,10 @@ class JacobianLaw(Controller):
         self.name = name or f"jacobian-{estimator}"
         self.estimator: BroydenEstimator | RlsEstimator | None = None
 
-    def needs(self, task: ServoTask) -> frozenset[str]:
+    def twist_needs(self, task: ServoTask) -> frozenset[str]:
         return frozenset({"previous_control"})  # the camera motion of the secant update
 
-    def reset(self, task: ServoTask) -> None:
-        self.check_rig(task)
+    def reset_twist(self, task: ServoTask) -> None:
         desired = np.asarray(task.desired_pixels, float)
         depths = task.desired_depths if self.depth == "desired" else np.full(task.n_points, float(self.depth))
         m = task.camera.to_normalized(desired)
@@ -119,33 +123,33 @@ class JacobianLaw(Controller):
         est = self.estimator
         return est.interaction if isinstance(est, RlsEstimator) else est.estimate
 
-    def step(self, observation: Observation) -> Command:
+    def twist_step(self, observation: Observation) -> Command:
         jac = self.interaction  # raises before reset
         s = np.asarray(observation.pixels, float).reshape(-1)
-        if not np.isfinite(s).all():
-            self._previous = None
-            return Command(control=np.zeros(6), status=Status.INVALID_INPUT,
-                           message="a point is not visible: zero twist, the estimate is held")
+        lost = lost_points(observation)
         est = self.estimator
-        if self._previous is not None:
+        if self._previous is not None and not lost.any():  # a secant of two full images
             motion = np.asarray(observation.previous_control, float) * self._dt
             if isinstance(est, RlsEstimator):
                 est.update(motion, s - self._previous, self._dt)
             else:
                 est.update(motion, s - self._previous)
             jac = self.interaction
-        self._previous = s.copy()
-        error = s - self._desired
+        self._previous = None if lost.any() else s.copy()
+        rows = point_rows(~lost)
+        error = (s - self._desired)[rows]
         target = error
         if isinstance(est, RlsEstimator) and est.time_varying:
-            target = error + est.feature_rate * self._dt
-        u, sv, vt = np.linalg.svd(jac, full_matrices=False)
-        keep = sv > self.rcond * sv[0]
-        direction = vt[keep].T @ ((u[:, keep].T @ target) / sv[keep])
+            target = error + (est.feature_rate * self._dt)[rows]
+        direction, rank = rows_solve(jac[rows], target, self.rcond)
+        seen = loss_message(lost, int(rows.sum()), rows.size) if lost.any() else ""
+        if lost.any() and rank < 6:
+            return insufficient(6, f"{seen}: rank {rank} < 6, the estimate is held")
         twist = proportional_twist(direction, float(np.linalg.norm(error)), self._gain, self.options.bound)
-        status = Status.OK if keep.all() else Status.SINGULAR
-        return Command(control=np.asarray(twist, float), status=status, interaction=jac.copy(),
-                       message="" if keep.all() else "rank-deficient estimated interaction matrix")
+        full = rank == min(6, int(rows.sum()))
+        message = "; ".join(m for m in (seen, "" if full else "rank-deficient estimated interaction matrix") if m)
+        return Command(control=np.asarray(twist, float), status=Status.OK if full else Status.SINGULAR,
+                       interaction=jac[rows].copy(), message=message)
 
     def settings(self) -> dict[str, Any]:
         return {"law": type(self).__name__, **self.options.as_dict(), "estimator": self.estimator_kind,
@@ -153,20 +157,17 @@ class JacobianLaw(Controller):
                 "covariance": self.covariance, "rcond": self.rcond}
 
 
-def _truncated_solve(jac: np.ndarray, rhs: np.ndarray, rcond: float) -> tuple[np.ndarray, bool]:
-    """Minimum-norm least-squares :math:`J^+ r` through a truncated SVD; and whether J had full rank."""
-    u, sv, vt = np.linalg.svd(jac, full_matrices=False)
-    keep = sv > rcond * sv[0]
-    return vt[keep].T @ ((u[:, keep].T @ rhs) / sv[keep]), bool(keep.all())
-
-
-class JointGaussNewton:
-    r"""The dynamic Gauss-Newton law of seed 003 eq. 48 in joint space (module docstring).
+class JointGaussNewton(Controller):
+    r"""The dynamic Gauss-Newton law of seed 003 eq. 48 in joint space (module docstring), on an arm
+    rig commanded by its joint velocities (:class:`~mpcvs.rigs.arm.ArmRig`): the features are the
+    pixel of the target's first point, :math:`\theta = q` (``observation.joints``), and the next
+    joint position :math:`\theta_{k+1}` is commanded as the joint velocity
+    :math:`(\theta_{k+1} - \theta_k)/h_t` held over the period, which the plant integrates exactly.
 
     Parameters
     ----------
-    initial : (m, n) array
-        :math:`\widehat J(0)` (features x joints), e.g. from small probing motions.
+    initial : (2, n) array
+        :math:`\widehat J(0)` (pixel x joints), e.g. from small probing motions.
     gain : float
         :math:`\gamma \in (0, 1]`, the fraction of the Newton step.
     dynamic : bool
@@ -175,24 +176,43 @@ class JointGaussNewton:
         Broyden's update speed.
     rcond : float
         Rank threshold of :math:`\widehat J`.
+    goal : callable, optional
+        :math:`y^*(t)`: the moving target image (pixels, (2,)) at the time since the servo's first
+        measurement; None: the task's desired pixel, fixed.
     """
 
+    name = "joint-gauss-newton"
+    commands_twist = False
+
     def __init__(self, initial: np.ndarray, *, gain: float = 1.0, dynamic: bool = True, alpha: float = 1.0,
-                 rcond: float = 1e-6):
+                 rcond: float = 1e-6, goal: Callable[[float], np.ndarray] | None = None):
         self.estimator = BroydenEstimator(initial, alpha=alpha)
         self.gain = check_number("gain", gain, positive=True, maximum=1.0)
         self.dynamic = bool(dynamic)
         self.rcond = check_number("rcond", rcond, positive=True, maximum=1.0)
-        self.reset()
-
-    def reset(self) -> None:
-        self.estimator.reset()
+        require(goal is None or callable(goal), "goal", goal, "must be None or a function of the time (s)")
+        self.goal = goal
         self._previous: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None
-        self.singular = 0
 
-    def step(self, q: np.ndarray, y: np.ndarray, y_star: np.ndarray, dt: float) -> np.ndarray:
-        """The next joint position from the measured features ``y`` and target ``y_star`` now."""
-        q, y, y_star = (np.asarray(a, float) for a in (q, y, y_star))
+    def serves_rig(self, rig: Any) -> str:
+        return "" if isinstance(rig, ArmRig) else "it commands the joint velocities of an arm rig"
+
+    def needs(self, task: ServoTask) -> frozenset[str]:
+        return frozenset({"joints"})
+
+    def reset(self, task: ServoTask) -> None:
+        self.check_rig(task)
+        self.estimator.reset()
+        self._previous = None
+        self.dt = task.dt
+        self.desired = np.asarray(task.desired_pixels, float)[0].copy()
+
+    def step(self, observation: Observation) -> Command:
+        """The joint velocity to the next joint position, from the measured pixel and the target
+        image now; a pixel not visible keeps the joints still (status ``invalid_input``)."""
+        dt = self.dt
+        q, y = np.asarray(observation.joints, float), np.asarray(observation.pixels[0], float)
+        y_star = self.desired if self.goal is None else np.asarray(self.goal(observation.time), float)
         rate = np.zeros_like(y)
         if self._previous is not None:
             q_prev, y_prev, star_prev = self._previous
@@ -202,7 +222,11 @@ class JointGaussNewton:
         self._previous = (q.copy(), y.copy(), y_star.copy())
         f = y - y_star
         if not (np.isfinite(f).all() and np.isfinite(rate).all()):
-            return q
-        step, full = _truncated_solve(self.estimator.estimate, f + rate * dt, self.rcond)
-        self.singular += not full
-        return q - self.gain * step
+            return Command(control=np.zeros_like(q), status=Status.INVALID_INPUT, message="no pixel of the tip")
+        step, rank = rows_solve(self.estimator.estimate, f + rate * dt, self.rcond)
+        full = rank >= min(self.estimator.estimate.shape)
+        return Command(control=-self.gain * step / dt, status=Status.OK if full else Status.SINGULAR)
+
+    def settings(self) -> dict[str, Any]:
+        return {"law": type(self).__name__, "gain": self.gain, "dynamic": self.dynamic, "rcond": self.rcond,
+                "moving_goal": self.goal is not None}

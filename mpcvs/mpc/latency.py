@@ -160,10 +160,11 @@ class LatencyCompensated(Controller):
         require(isinstance(controller, Controller), "controller", controller, "must be a mpcvs Controller")
         self.inner = controller
         self.features = controller.features
+        self.commands_twist = controller.commands_twist
         self.name = name or f"{controller.name}+latency"
         self.compensator: LatencyCompensator | None = None
 
-    def serves(self, rig: Any) -> str:
+    def serves_rig(self, rig: Any) -> str:
         return self.inner.serves(rig)
 
     def reset(self, task: ServoTask) -> None:
