@@ -79,6 +79,7 @@ class FreeCamera(Rig):
     """
 
     kind = "free"
+    placement_field = "wMo"
     twist_control = True
 
     def __init__(self, wMo: Any = None):
