@@ -52,9 +52,9 @@ class Status:
 #: (the pixels, the visibility flags and the time, always given): the estimates ``"depth"``,
 #: ``"pose"`` and ``"points"`` (the measured points back-projected at the estimated depths), and the
 #: robot's readings ``"wMc"`` (odometry), ``"previous_control"`` (the control applied over the last
-#: period) and ``"joints"`` (encoders). The observation carries exactly what is declared; the rest is
-#: NaN (None for the joints).
-NEEDS = ("depth", "pose", "points", "wMc", "previous_control", "joints")
+#: period), ``"joints"`` (encoders) and ``"moments"`` (the dots' measured ellipses). The observation
+#: carries exactly what is declared; the rest is NaN (None for the joints).
+NEEDS = ("depth", "pose", "points", "wMc", "previous_control", "joints", "moments")
 
 
 def require(condition: bool, name: str, value: Any, reason: str) -> None:
@@ -273,6 +273,10 @@ class Observation:
         encoder); None for the free camera, whose state is ``wMc``.
     stamp : float
         The measurement's own timestamp (s, the camera's clock; ``time`` when not given).
+    moments : ndarray (N, 5) or None
+        The measured ellipse of each point's dot, normalized ``(x_g, y_g, n20, n11, n02)``
+        (:func:`~mpcvs.features.ellipse.ellipse_from_pixels` of the measurement's, with the
+        controller's camera); NaN where not measured (None: not given).
 
     Only what the controller declares (:data:`NEEDS`) is filled; the rest is NaN.
     """
@@ -287,6 +291,7 @@ class Observation:
     visible: np.ndarray | None = None
     joints: np.ndarray | None = None
     stamp: float | None = None
+    moments: np.ndarray | None = None
 
     def __post_init__(self) -> None:
         if self.stamp is None:

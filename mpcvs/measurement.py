@@ -58,6 +58,11 @@ class Measurement:
     camera_twist : ndarray (6,), optional
         The camera's body twist over the last period (odometry; depth filters from motion read it;
         default: the last command when the control is the camera twist).
+    moments : ndarray (N, 5), optional
+        The ellipse of each point's dot measured in pixels, ``(u_g, v_g, m20, m11, m02)``: the
+        centroid (px) and the second centred moments :math:`\mu_{ij}/a` (px², the optical blur
+        taken off; :func:`mpcvs.features.ellipse.ellipse_from_pixels`); NaN where not measured
+        (a dot tracker's; None: no ellipses measured).
 
     An array given is copied and checked (an error naming the field); a point marked visible must
     have finite pixels.
@@ -71,6 +76,7 @@ class Measurement:
     wMc: np.ndarray | None = None
     applied_control: np.ndarray | None = None
     camera_twist: np.ndarray | None = None
+    moments: np.ndarray | None = None
 
     def __post_init__(self) -> None:
         if isinstance(self.time, bool) or not isinstance(self.time, (int, float, np.floating)) \
@@ -106,11 +112,15 @@ class Measurement:
             if value is not None:
                 arr = _array(name, value, shape)
                 object.__setattr__(self, name, arr.reshape(-1) if shape is None else arr)
+        if self.moments is not None:
+            moments = _array("moments", self.moments, (n, 5), allow_nan=True)
+            moments[~visible] = np.nan
+            object.__setattr__(self, "moments", moments)
 
     @classmethod
     def unchecked(cls, time: float, pixels: np.ndarray, visible: np.ndarray, *, joints: np.ndarray | None = None,
                   wMc: np.ndarray | None = None, applied_control: np.ndarray | None = None,
-                  camera_twist: np.ndarray | None = None) -> "Measurement":
+                  camera_twist: np.ndarray | None = None, moments: np.ndarray | None = None) -> "Measurement":
         """A measurement from a sensor whose arrays are well formed by construction (the
         simulator's: float (N, 2) pixels, NaN exactly where the bool (N,) ``visible`` is false),
         built without the checks (they cost more than a classical control step). ``pixels`` and
@@ -132,6 +142,8 @@ class Measurement:
             The control the drive applied last period.
         camera_twist : numpy.ndarray, shape (6,), optional
             The camera twist applied last period.
+        moments : numpy.ndarray, shape (N, 5), optional
+            The dots' ellipses in pixels, NaN where not measured (copied).
 
         Returns
         -------
@@ -141,7 +153,8 @@ class Measurement:
         m = object.__new__(cls)
         for name, value in (("time", float(time)), ("pixels", pixels.copy()), ("visible", visible.copy()),
                             ("confidence", visible.astype(float)), ("joints", joints), ("wMc", wMc),
-                            ("applied_control", applied_control), ("camera_twist", camera_twist)):
+                            ("applied_control", applied_control), ("camera_twist", camera_twist),
+                            ("moments", None if moments is None else moments.copy())):
             object.__setattr__(m, name, value)
         return m
 

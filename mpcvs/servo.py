@@ -16,7 +16,8 @@ Each :meth:`Servo.step`
    frame (filters from motion hold their state for a point not visible);
 2. computes only what the controller declares it reads (:meth:`~mpcvs.controller.Controller.needs`):
    the depths, the pose (PnP on the visible points by default), the back-projected points, and
-   passes the robot's readings it declares (odometry ``wMc``, the previous control, the joints); the
+   passes the robot's readings it declares (odometry ``wMc``, the previous control, the joints, the
+   dots' measured ellipses ``moments`` normalized with the task's camera); the
    rest of the :class:`~mpcvs.controller.Observation` is NaN, so a controller cannot read what it
    did not declare;
 3. steps the controller, and when the whole step took longer than ``deadline`` seconds, applies the
@@ -39,6 +40,7 @@ import numpy as np
 
 from .controller import NEEDS, Command, Controller, Observation, ServoTask, Status, require
 from .errors import ConfigurationError
+from .features.ellipse import ellipse_from_pixels
 from .estimation import DepthEstimator, DesiredDepth, MotionDepth, PnpPose, PoseEstimator
 from .measurement import Measurement
 
@@ -114,6 +116,7 @@ class Servo:
         n, nu = task.n_points, task.control.dimension
         self._nan_pose, self._nan_points = np.full((4, 4), np.nan), np.full((n, 3), np.nan)
         self._nan_depths, self._nan_control = np.full(n, np.nan), np.full(nu, np.nan)
+        self._nan_moments = np.full((n, 5), np.nan)
         self._twist_is_control = task.rig.twist_control
         self.reset()
 
@@ -184,7 +187,9 @@ class Servo:
             depths=depths if "depth" in needs else self._nan_depths, cMo=pose, points=points,
             wMc=self._reading(measurement, "wMc", needs) if "wMc" in needs else self._nan_pose,
             previous_control=np.array(previous, dtype=float) if "previous_control" in needs else self._nan_control,
-            joints=self._reading(measurement, "joints", needs) if "joints" in needs else None)
+            joints=self._reading(measurement, "joints", needs) if "joints" in needs else None,
+            moments=self._nan_moments if "moments" not in needs or measurement.moments is None
+            else ellipse_from_pixels(measurement.moments, task.camera))
         stepped = time.perf_counter()
         command = self.controller.step(observation)
         compute_time = time.perf_counter() - stepped

@@ -41,12 +41,17 @@ class View:
         Depths of the points (estimated, predicted or desired).
     cMo : (4, 4)
         Pose of the target in the camera frame (estimated, predicted or desired).
+    moments : (5N,) or None
+        The measured ellipse of each point's dot, ``(x_g, y_g, n20, n11, n02)`` point after point
+        (normalized; :class:`~mpcvs.features.ellipse.EllipseFeatures`), NaN where not measured;
+        None when the view has none (a prediction, the goal).
     """
 
     x: Any
     y: Any
     z: Any
     cMo: Any
+    moments: Any = None
 
     @property
     def n_points(self) -> int:
@@ -68,7 +73,7 @@ class View:
         View
             A copy with depths ``z``.
         """
-        return View(self.x, self.y, z, self.cMo)
+        return View(self.x, self.y, z, self.cMo, self.moments)
 
 
 class FeatureSet(ABC):

@@ -61,6 +61,24 @@ fronto-parallel circle, 0 edge-on, < 0 for no ellipse). :meth:`Circle.ellipse` a
 :meth:`Sphere.ellipse` on numbers raise :class:`~mpcvs.errors.GeometryError` naming the case, and
 the proportional law reports the rank-deficient matrix of an edge-on circle as
 ``singular_interaction`` with a finite twist.
+
+**Measured ellipses.** A dot tracker measures a dot's ellipse in pixels: the centroid
+:math:`(u_g, v_g)` and the second centred moments :math:`S_p = \begin{pmatrix} m_{20} & m_{11} \\
+m_{11} & m_{02}\end{pmatrix}` of its region (:math:`\mu_{ij}/a`, px², the optical blur taken off:
+:mod:`mpcvs.world.detected_features`). Pixels are :math:`p = K_2\,m + p_0` with
+:math:`K_2 = \begin{pmatrix} f_x & s \\ 0 & f_y\end{pmatrix}`, so the normalized features are
+(:func:`ellipse_from_pixels`)
+
+.. math::
+    (x_g, y_g) = K_2^{-1}\,((u_g, v_g) - p_0), \qquad
+    \begin{pmatrix} n_{20} & n_{11} \\ n_{11} & n_{02}\end{pmatrix} = K_2^{-1} S_p K_2^{-T}
+
+(the moments of a linear image of a region transform as :math:`K_2^{-1} S K_2^{-T}`). An
+:class:`EllipseFeatures` of a dot (``dot = i``, the dot centred on target point i) takes its value
+from the measured ellipse of that dot when the view carries one (:attr:`View.moments
+<mpcvs.features.base.View.moments>`, the servo's ``"moments"``), and the interaction matrix at that
+value with the plane :math:`(A, B, C)` of the pose estimate; where the dot is not measured (an ideal
+sensor, a lost dot, a prediction, the goal) both come from the pose, as above.
 """
 
 from __future__ import annotations
@@ -76,7 +94,7 @@ from ..errors import ConfigurationError, GeometryError
 from .base import FeatureSet, View, register_feature
 
 __all__ = ["CONIC_FLOOR", "PLANE_FLOOR", "Circle", "Sphere", "conic_ellipse", "ellipse_condition",
-           "ellipse_interaction_rows", "EllipseFeatures", "circle_ellipse", "sphere_ellipse"]
+           "ellipse_interaction_rows", "ellipse_from_pixels", "EllipseFeatures", "circle_ellipse", "sphere_ellipse"]
 
 #: Lower bound on :math:`|\det M| / \lVert M\rVert_F^2` in the divisions (module docstring).
 CONIC_FLOOR = 1e-12
@@ -357,6 +375,33 @@ def ellipse_interaction_rows(xg: Any, yg: Any, n20: Any, n11: Any, n02: Any,
     ]
 
 
+def ellipse_from_pixels(moments: np.ndarray, camera: Any) -> np.ndarray:
+    r"""The normalized ellipses ``(x_g, y_g, n20, n11, n02)`` (N, 5) of the ellipses measured in
+    pixels ``(u_g, v_g, m20, m11, m02)`` (N, 5; px, px²) through ``camera``'s intrinsics (module
+    docstring, *Measured ellipses*); NaN rows stay NaN.
+
+    Parameters
+    ----------
+    moments : numpy.ndarray, shape (N, 5)
+        Centroids (px) and second centred moments :math:`\mu_{ij}/a` (px², blur taken off).
+    camera : PinholeCamera
+        The camera model (fx, fy, u0, v0, skew).
+
+    Returns
+    -------
+    numpy.ndarray, shape (N, 5)
+        The ellipse features in normalized coordinates.
+    """
+    moments = np.asarray(moments, dtype=float).reshape(-1, 5)
+    k_inv = np.linalg.inv(np.array([[camera.fx, camera.skew], [0.0, camera.fy]]))
+    out = np.empty_like(moments)
+    out[:, :2] = camera.to_normalized(moments[:, :2])
+    s = np.stack([moments[:, [2, 3]], moments[:, [3, 4]]], axis=1)  # (N, 2, 2)
+    n = k_inv @ s @ k_inv.T
+    out[:, 2], out[:, 3], out[:, 4] = n[:, 0, 0], n[:, 0, 1], n[:, 1, 1]
+    return out
+
+
 class EllipseFeatures(FeatureSet):
     r"""The ellipse of a circle or sphere of the target, :math:`s = (x_g, y_g, n_{20}, n_{11}, n_{02})`,
     with the interaction matrix of the module docstring (ViSP ``vpFeatureEllipse``).
@@ -370,10 +415,17 @@ class EllipseFeatures(FeatureSet):
     circle's contour, ``[target] shape = "circle"``, or markers on the sphere) give the pose
     estimate. :meth:`independent_rows` declares the rank 3 of a sphere's matrix.
 
+    With ``dot = i`` the circle is the dot of target point i, and the value is the dot's measured
+    ellipse where the view has it (module docstring, *Measured ellipses*; ``needs = {"pose",
+    "moments"}``).
+
     Parameters
     ----------
     shape : Circle or Sphere
         The geometry in the object frame.
+    dot : int or None
+        The target point whose dot is this circle (its measured ellipse is the value); None: the
+        value is always the projection at the pose.
     selection, weight
         As for every :class:`~mpcvs.features.base.FeatureSet`.
     """
@@ -381,23 +433,43 @@ class EllipseFeatures(FeatureSet):
     name = "ellipse"
     needs = frozenset({"pose"})
 
-    def __init__(self, shape: Circle | Sphere, *, selection: tuple[int, ...] | None = None, weight: float = 1.0):
+    def __init__(self, shape: Circle | Sphere, *, dot: int | None = None, selection: tuple[int, ...] | None = None,
+                 weight: float = 1.0):
         super().__init__(selection=selection, weight=weight)
         if not isinstance(shape, (Circle, Sphere)):
             raise ConfigurationError(f"shape = {shape!r}: must be a Circle or a Sphere")
+        if dot is not None and (isinstance(dot, bool) or not isinstance(dot, int) or dot < 0):
+            raise ConfigurationError(f"dot = {dot!r}: must be None or the index (>= 0) of a target point")
+        if dot is not None and not isinstance(shape, Circle):
+            raise ConfigurationError(f"dot = {dot!r}: a dot is a circle (shape is {shape!r})")
         self.shape = shape
+        self.dot = dot
+        if dot is not None:
+            self.needs = frozenset({"pose", "moments"})
 
     def dimension(self, n_points: int) -> int:
+        if self.dot is not None and self.dot >= n_points:
+            raise ConfigurationError(f"dot = {self.dot}: the target has {n_points} points")
         return 5
 
+    def _ellipse(self, view: View) -> list[Any]:
+        """The measured ellipse of the dot where the view has it, else the projection at the pose."""
+        s = conic_ellipse(self.shape.conic(view.cMo))
+        if self.dot is None or view.moments is None:
+            return s
+        ops = ops_for(view.cMo, view.moments)
+        measured = [view.moments[5 * self.dot + j] for j in range(5)]
+        finite = measured[0] * 0.0 + 1.0
+        for m in measured:
+            finite = finite * (ops.fabs(m) < math.inf)
+        return [ops.where(finite > 0.5, m, p) for m, p in zip(measured, s)]
+
     def value(self, view: View, goal: View) -> Any:
-        ops = ops_for(view.cMo)
-        return ops.vector(conic_ellipse(self.shape.conic(view.cMo)))
+        return ops_for(view.cMo).vector(self._ellipse(view))
 
     def interaction(self, view: View, goal: View) -> Any:
         ops = ops_for(view.cMo)
-        s = conic_ellipse(self.shape.conic(view.cMo))
-        return ops.matrix(ellipse_interaction_rows(*s, *self.shape.plane(view.cMo)))
+        return ops.matrix(ellipse_interaction_rows(*self._ellipse(view), *self.shape.plane(view.cMo)))
 
     def independent_rows(self, n_points: int) -> np.ndarray | None:
         """The ellipse of a sphere fixes only the direction and distance of its centre: :math:`L_s`
@@ -442,10 +514,12 @@ class EllipseFeatures(FeatureSet):
 
     def settings(self) -> dict[str, Any]:
         kind = "circle" if isinstance(self.shape, Circle) else "sphere"
-        return {**super().settings(), "shape": {"kind": kind, **{k: v for k, v in vars(self.shape).items()}}}
+        return {**super().settings(), "shape": {"kind": kind, **{k: v for k, v in vars(self.shape).items()}},
+                "dot": self.dot}
 
     def __repr__(self) -> str:
-        return f"EllipseFeatures({self.shape!r}, selection={self.selection!r}, weight={self.weight!r})"
+        return (f"EllipseFeatures({self.shape!r}, dot={self.dot!r}, selection={self.selection!r}, "
+                f"weight={self.weight!r})")
 
 
 def circle_ellipse(centre: Sequence[float] = (0.0, 0.0, 0.0), normal: Sequence[float] = (0.0, 0.0, 1.0),

@@ -289,6 +289,8 @@ class JointSpaceLaw(Controller):
         f.input("lower")[:], f.input("upper")[:] = control_limits(rig, task.control.dimension)
         f.input("secondary")[:] = self.secondary_params
         self._pixels, self._depths, self._cMo, self._q = (f.input(k) for k in ("pixels", "depths", "cMo", "q"))
+        self._moments, self._reads_moments = f.input("moments"), "moments" in self.task_features(task).needs
+        self._moments[:] = np.nan  # not measured: the features fall back to the pose estimate
         self._qdot, self._error, self._check = f.output("qdot"), f.output("error"), f.output("check")
         self._jacobian = f.output_matrix("jacobian")
         self._rank = structural_rank(features.dimension(task.n_points), task.control.dimension)
@@ -325,6 +327,8 @@ class JointSpaceLaw(Controller):
         self._q[:] = rig.measured_state(observation.wMc, observation.joints)
         if self._check_pose:
             self._cMo[:] = observation.cMo.ravel(order="F")
+        if self._reads_moments and observation.moments is not None:
+            self._moments[:] = observation.moments.reshape(-1)
         f.evaluate()
         if lost.any():
             return self._visible_rows_command(lost, depths)

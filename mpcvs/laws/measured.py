@@ -25,7 +25,8 @@ class MeasuredTask:
     r"""The symbolic measurement of a classical step and the task's error and estimate from it.
 
     ``inputs`` are the symbols named :attr:`NAMES`: the measured ``pixels`` (2N) and ``depths`` (N),
-    the pose estimate ``cMo``, the goal's ``desired_pixels``, ``desired_depths`` and ``cdMo``, and
+    the pose estimate ``cMo``, the measured dot ellipses ``moments`` (5N, NaN where not measured:
+    :attr:`~mpcvs.features.base.View.moments`), the goal's ``desired_pixels``, ``desired_depths`` and ``cdMo``, and
     the controller camera's ``intrinsics`` (5). ``error`` is :math:`e = s - s^*`, ``l_hat`` the
     task's :math:`\widehat L` (:func:`~mpcvs.features.points.interaction_estimate`: current,
     desired or mean), ``current_depths`` the depths in the current matrix and ``min_depth`` the
@@ -33,7 +34,7 @@ class MeasuredTask:
     """
 
     NAMES: ClassVar[tuple[str, ...]] = ("pixels", "depths", "cMo", "desired_pixels", "desired_depths", "cdMo",
-                                        "intrinsics")
+                                        "intrinsics", "moments")
     inputs: tuple[ca.SX, ...]
     view: View
     goal: View
@@ -45,15 +46,15 @@ class MeasuredTask:
     def of(cls, features: Task, n: int, interaction: Interaction, depth: str) -> "MeasuredTask":
         pixels, depths, cMo = ca.SX.sym("pixels", 2 * n), ca.SX.sym("depths", n), ca.SX.sym("cMo", 4, 4)
         desired_pixels, desired_depths = ca.SX.sym("desired_pixels", 2 * n), ca.SX.sym("desired_depths", n)
-        cdMo, intr = ca.SX.sym("cdMo", 4, 4), ca.SX.sym("intrinsics", 5)
+        cdMo, intr, moments = ca.SX.sym("cdMo", 4, 4), ca.SX.sym("intrinsics", 5), ca.SX.sym("moments", 5 * n)
         intrinsics = tuple(intr[i] for i in range(5))
         x, y = pixel_to_normalized(pixels[0::2], pixels[1::2], intrinsics)
         xd, yd = pixel_to_normalized(desired_pixels[0::2], desired_pixels[1::2], intrinsics)
-        view, goal = View(x, y, depths, cMo), View(xd, yd, desired_depths, cdMo)
+        view, goal = View(x, y, depths, cMo, moments), View(xd, yd, desired_depths, cdMo)
         current_depths = depths if depth == "estimated" else desired_depths
         l_hat = interaction_estimate(interaction, features.interaction(view.with_depths(current_depths), goal),
                                      features.interaction(goal, goal))
-        return cls((pixels, depths, cMo, desired_pixels, desired_depths, cdMo, intr), view, goal,
+        return cls((pixels, depths, cMo, desired_pixels, desired_depths, cdMo, intr, moments), view, goal,
                    features.error(view, goal), l_hat, current_depths)
 
     @property

@@ -237,6 +237,8 @@ class ProportionalLaw(TwistLaw):
         self._rank = 0 if self.inversion == "transpose" else declared_rank(features, task.n_points, self.interaction)
         self._check_depth = "depth" in features.needs and self.interaction != "desired"
         self._check_pose = "pose" in features.needs
+        self._moments, self._reads_moments = f.input("moments"), "moments" in features.needs
+        self._moments[:] = np.nan  # not measured: the features fall back to the pose estimate
         self._needs_e0 = self.options.smooth_start is not None
         self._desired_pixels = np.asarray(task.desired_pixels, float).reshape(-1, 2)
         self._desired_depths = np.asarray(task.desired_depths, float)
@@ -263,6 +265,8 @@ class ProportionalLaw(TwistLaw):
         self._depths[:] = observation.depths
         if self._check_pose:
             self._cMo[:] = observation.cMo
+        if self._reads_moments and observation.moments is not None:
+            self._moments[:] = observation.moments.reshape(-1)
         if self._needs_e0:
             self._decay[0] = 0.0
             f.evaluate()

@@ -228,7 +228,8 @@ def simulate(scenario: Scenario, controller: Controller, *, duration: float | No
                 video.write(sensor.frame)
                 last_frame = sensor.frame
         measurement = Measurement.unchecked(t, sensor.measured, sensor.visible, joints=joints, wMc=wMc,
-                                            applied_control=previous, camera_twist=last_twist)
+                                            applied_control=previous, camera_twist=last_twist,
+                                            moments=getattr(sensor, "moments", None))
         try:
             out = servo.step(measurement)
         except Exception as exc:  # a controller bug must not take the whole sweep down

@@ -9,17 +9,18 @@ with ``[sensor] kind = "image"`` servoes on exactly these.
 
 *Ellipse.* A dot's tracker (:class:`~mpcvs.world.trackers.DotTracker`) measures the centroid and
 the second centred moments :math:`\mu_{ij}/a` (px²) of the dot's coverage; the image of a circle
-is an ellipse, and its features of :mod:`mpcvs.features.ellipse` (Chaumette 2004,
-:math:`s = (x_g, y_g, n_{20}, n_{11}, n_{02})`, normalized coordinates) are, for a camera without
-skew,
+is an ellipse. :func:`dot_moments` takes the optical blur off, in pixels,
 
 .. math::
-    (x_g, y_g) = A^{-1} (u_g, v_g, 1), \qquad
-    n_{20} = \frac{\mu_{20}/a - \sigma^2}{f_x^2},\quad n_{11} = \frac{\mu_{11}/a}{f_x f_y},\quad
-    n_{02} = \frac{\mu_{02}/a - \sigma^2}{f_y^2},
+    (m_{20}, m_{11}, m_{02}) = (\mu_{20}/a - \sigma^2,\ \mu_{11}/a,\ \mu_{02}/a - \sigma^2)
 
-with :math:`\sigma` the optical blur (a Gaussian blur adds :math:`\sigma^2` to both second moments
-of the region's coverage and nothing to the others).
+(a Gaussian blur of :math:`\sigma` px adds :math:`\sigma^2` to both second moments of the region's
+coverage and nothing to the others): the ellipse ``(u_g, v_g, m20, m11, m02)`` the image sensor
+delivers (:attr:`mpcvs.measurement.Measurement.moments`). Its normalized features of
+:mod:`mpcvs.features.ellipse` (Chaumette 2004, :math:`s = (x_g, y_g, n_{20}, n_{11}, n_{02})`) are
+:func:`~mpcvs.features.ellipse.ellipse_from_pixels` of it (for a camera without skew
+:math:`n_{20} = m_{20}/f_x^2`, :math:`n_{11} = m_{11}/(f_x f_y)`, :math:`n_{02} = m_{02}/f_y^2`);
+:func:`dot_ellipse` is both for one dot.
 """
 
 from __future__ import annotations
@@ -31,9 +32,10 @@ import numpy as np
 from ..camera import PinholeCamera
 from ..errors import ConfigurationError
 from ..features.base import View
+from ..features.ellipse import ellipse_from_pixels
 from ..features.lines import Lines
 
-__all__ = ["detected_lines", "dot_ellipse"]
+__all__ = ["detected_lines", "dot_ellipse", "dot_moments"]
 
 
 def detected_lines(pixels: np.ndarray, camera: PinholeCamera,
@@ -49,15 +51,19 @@ def detected_lines(pixels: np.ndarray, camera: PinholeCamera,
     return np.asarray(Lines(pairs).value(view, view), dtype=float)
 
 
+def dot_moments(centres: np.ndarray, moments: np.ndarray, blur_sigma: float = 0.0) -> np.ndarray:
+    """The dots' ellipses in pixels ``(u_g, v_g, m20, m11, m02)`` (N, 5) from the tracked centroids
+    ``centres`` (N, 2; px) and moments ``(mu20, mu11, mu02) / a`` (N, 3; px²), the blur of
+    ``blur_sigma`` px taken off (module docstring); NaN rows stay NaN."""
+    centres, moments = np.asarray(centres, dtype=float).reshape(-1, 2), np.asarray(moments, dtype=float).reshape(-1, 3)
+    s2 = float(blur_sigma) ** 2
+    return np.column_stack([centres, moments[:, 0] - s2, moments[:, 1], moments[:, 2] - s2])
+
+
 def dot_ellipse(centre: np.ndarray, moments: np.ndarray, camera: PinholeCamera, blur_sigma: float = 0.0) -> np.ndarray:
     """The ellipse features ``(x_g, y_g, n20, n11, n02)`` of a dot from its detected centroid
     ``centre`` (px) and moments ``(mu20, mu11, mu02) / a`` (px²) (module docstring)."""
     centre, moments = np.asarray(centre, dtype=float).reshape(2), np.asarray(moments, dtype=float).reshape(3)
-    if camera.skew != 0:
-        raise ConfigurationError(f"camera.skew = {camera.skew}: the dot ellipse needs a camera without skew")
     if not (np.isfinite(centre).all() and np.isfinite(moments).all()):
         raise ConfigurationError(f"centre = {centre.tolist()}, moments = {moments.tolist()}: the dot was not detected")
-    xg, yg = camera.to_normalized(centre[None])[0]
-    s2 = float(blur_sigma) ** 2
-    return np.array([xg, yg, (moments[0] - s2) / camera.fx ** 2, moments[1] / (camera.fx * camera.fy),
-                     (moments[2] - s2) / camera.fy ** 2])
+    return ellipse_from_pixels(dot_moments(centre, moments, blur_sigma), camera)[0]

@@ -9,7 +9,8 @@ at the true pose, :mod:`mpcvs.world.render`, read by a detector or tracker,
 object with ``observe(wMc, wMo)`` and the attributes of :class:`mpcvs.world.sensor.CameraSensor`)
 observes every control period (the run record and the stopping rules use it), while the
 measurement the controller gets is the latest one the camera delivered: ``measured`` (N, 2, NaN
-where missing), ``visible`` (N,), ``confidence`` (N,), ``timestamp`` (its capture time, NaN
+where missing), ``visible`` (N,), ``confidence`` (N,), ``moments`` (N, 5, the dots' ellipses in
+pixels, NaN where not measured), ``timestamp`` (its capture time, NaN
 before the first) and ``captured`` (the true depths and pose at that time, for the oracle
 estimators: a delayed measurement goes with the truth of its capture, not of now). The texture is made from the target model: an AprilTag 36h11 whose black
 square's corners are the four target points (``detector = "apriltag"`` or ``"klt"``), or black dots
@@ -30,6 +31,7 @@ from ..camera import PinholeCamera
 from ..errors import ConfigurationError
 from ..geometry import homogeneous
 from ..validation import check_choice, check_integer, check_number
+from .detected_features import dot_moments
 from .detectors import AprilTagDetector, FeatureDetector
 from .render import Imaging, Renderer, Texture, apriltag_texture, dots_texture
 from .timing import CameraTiming, FrameClock
@@ -140,25 +142,36 @@ class Frames(Protocol):  # what draws an ImageSource's frames (Renderer, mujoco_
 
 
 class ImageSource:
-    """Renders the frame at the true pose and lets the detector read it; keeps the last ``frame``."""
+    """Renders the frame at the true pose and lets the detector read it; keeps the last ``frame``.
+    A dot tracker's ellipses are measured too (:func:`~mpcvs.world.detected_features.dot_moments`,
+    the optics' ``blur_sigma`` px taken off)."""
 
-    def __init__(self, renderer: Frames, detector: FeatureDetector):
+    def __init__(self, renderer: Frames, detector: FeatureDetector, blur_sigma: float = 0.0):
         self.renderer = renderer
         self.detector = detector
+        self.blur_sigma = float(blur_sigma)
         self.frame: np.ndarray | None = None
+        self.moments: np.ndarray | None = None
 
     @classmethod
     def from_settings(cls, settings: SensorSettings, camera: PinholeCamera, target_points: np.ndarray,
                       streams: dict[str, np.random.Generator]) -> "ImageSource":
         texture = target_texture(settings, target_points)
         renderer = Renderer(camera, [texture], settings.imaging, streams)
-        return cls(renderer, make_detector(settings, len(target_points), texture))
+        return cls(renderer, make_detector(settings, len(target_points), texture), settings.imaging.blur_sigma)
 
     def measure(self, cMo: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """``(pixels, visible, confidence)`` read from the frame rendered at ``cMo`` (copies)."""
+        """``(pixels, visible, confidence)`` read from the frame rendered at ``cMo`` (copies); the
+        dots' ellipses in pixels in ``moments`` (N, 5; NaN where not measured or without a dot
+        tracker)."""
         self.frame = self.renderer.render(cMo)
         d = self.detector
         d.detect(self.frame)
+        if isinstance(d, DotTracker):
+            self.moments = dot_moments(d.pixels, d.moments, self.blur_sigma)
+            self.moments[~d.visible] = np.nan
+        else:
+            self.moments = np.full((len(d.visible), 5), np.nan)
         return d.pixels.copy(), d.visible.copy(), d.confidence.copy()
 
 
@@ -208,6 +221,7 @@ class MeasuredSensor:
         self.measured = np.full((n, 2), np.nan)
         self.visible = np.zeros(n, dtype=bool)
         self.confidence = np.zeros(n)
+        self.moments = np.full((n, 5), np.nan)
         self.timestamp = math.nan
         self.captured = CapturedTruth(np.full(n, np.nan), np.full((4, 4), np.nan))
         self._ticks = 0
@@ -238,15 +252,17 @@ class MeasuredSensor:
         truth.observe(wMc, wMo)
         if truth.finite and self.clock.due(t):
             if self.source is None:
-                payload = (truth.measured.copy(), truth.visible.copy(), truth.visible.astype(float))
+                payload = (truth.measured.copy(), truth.visible.copy(), truth.visible.astype(float),
+                           np.full((self.n, 5), np.nan))
             else:
-                payload = self.source.measure(truth.cMo)
+                payload = (*self.source.measure(truth.cMo), self.source.moments)
             self.clock.push(t, (*payload, truth.depths.copy(), truth.cMo.copy()))
         delivered = self.clock.deliver(t)
         if delivered is None:
             return
-        self.timestamp, (pixels, visible, confidence, depths, cMo) = delivered
+        self.timestamp, (pixels, visible, confidence, moments, depths, cMo) = delivered
         self.measured[:] = pixels
         self.visible = visible
         self.confidence[:] = confidence
+        self.moments[:] = moments
         self.captured.depths, self.captured.cMo = depths, cMo

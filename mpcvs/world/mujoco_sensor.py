@@ -114,4 +114,4 @@ def mujoco_image_source(settings: SensorSettings, plant: Plant, camera: PinholeC
         raise ConfigurationError(f"robot.mujoco.texture = {texture!r}: sensor.detector = "
                                  f"{settings.detector!r} reads a {wanted} target (set robot.mujoco.texture)")
     detector = make_detector(settings, len(target_points), target_texture(settings, target_points))
-    return ImageSource(frames, detector)
+    return ImageSource(frames, detector, settings.imaging.blur_sigma)
