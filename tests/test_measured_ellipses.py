@@ -5,6 +5,8 @@ against the true ellipses, and the classical law servoed on them from rendered f
 
 from __future__ import annotations
 
+import dataclasses
+
 import numpy as np
 import pytest
 
@@ -15,7 +17,7 @@ from mpcvs.features.ellipse import Circle, EllipseFeatures, conic_ellipse, ellip
 from mpcvs.measurement import Measurement
 from mpcvs.registry import make_controller
 from mpcvs.sim.harness import scenario_servo
-from mpcvs.world.image_sensor import ImageSource, SensorSettings
+from mpcvs.world.image_sensor import CapturedTruth, ImageSource, SensorSettings
 from mpcvs.world.render import Imaging
 
 CAMERA = PinholeCamera(800.0, 800.0, 320.0, 240.0, 640, 480)
@@ -113,4 +115,54 @@ def test_ibvs_converges_from_measured_dot_ellipses_in_rendered_frames(problems_d
     scenario = mpcvs.load_scenario(problems_dir / "circle-ellipse-images.toml")
     run = mpcvs.simulate(scenario, make_controller("ibvs-current:gain=1"))
     assert run.meta["outcome"] == "converged", run.meta["message"]
-    assert (np.asarray(run.status) == "ok").all()
+    status = np.asarray(run.status)
+    assert set(status[status != ""]) == {"ok"}  # the step that converged records no command
+
+
+@pytest.mark.parametrize("spec", ["ibvs-current", "nmpc-ipopt"])
+def test_on_measured_ellipses_a_controller_reads_exactly_what_it_declares(spec, problems_dir) -> None:
+    """Frames rendered along a run of circle-ellipse-images: the observation carries only what the
+    controller declares (the rest NaN), and a twin given every field at its true value (the true
+    depths, points and pose, the measured moments) commands the same, bit for bit. The predictive
+    controller's global model predicts the pose: the ellipses it servoes are those of the predicted
+    pose, so its problem does not read the moments (its classical fallback declares them)."""
+    scenario = mpcvs.load_scenario(problems_dir / "circle-ellipse-images.toml")
+    servo = scenario_servo(scenario, make_controller(spec))
+    twin = make_controller(spec)
+    twin.reset(servo.task)
+    source = ImageSource.from_settings(scenario.sensor, scenario.camera, scenario.target_points,
+                                       {"shot": np.random.default_rng(1), "read": np.random.default_rng(2)})
+    plant, truth = scenario.plant(), CapturedTruth(np.zeros(4), np.eye(4))
+    for estimator in (servo.depth, servo.pose):
+        estimator.bind(truth) if hasattr(estimator, "bind") else None
+    applied, dt = np.zeros(6), scenario.simulation.dt
+    for k in range(3):
+        wMc = plant.camera_pose()
+        cMo = np.linalg.inv(wMc) @ plant.target_pose()
+        truth.cMo, truth.depths = cMo, ((cMo[:3, :3] @ scenario.target_points.T).T + cMo[:3, 3])[:, 2]
+        pixels, visible, _ = source.measure(cMo)
+        m = Measurement(k * dt, pixels, visible, wMc=wMc, applied_control=applied, moments=source.moments)
+        out = servo.step(m)
+        seen = out.observation
+        points = (cMo[:3, :3] @ scenario.target_points.T).T + cMo[:3, 3]
+        full = dataclasses.replace(
+            seen, depths=points[:, 2] if "depth" not in servo.needs else seen.depths,
+            cMo=cMo if "pose" not in servo.needs else seen.cMo,
+            points=points if "points" not in servo.needs else seen.points, wMc=wMc.copy(),
+            previous_control=applied.copy(), moments=ellipse_from_pixels(source.moments, servo.task.camera))
+        for name, need in (("depths", "depth"), ("cMo", "pose"), ("points", "points"), ("moments", "moments")):
+            if need not in servo.needs:
+                assert np.isnan(getattr(seen, name)).all(), name
+        expected = twin.step(full)
+        assert np.array_equal(out.control, expected.control), (k, out.command.message)
+        applied, _, _ = plant.apply(out.control, applied, dt)
+    assert {"pose", "moments"} <= servo.needs
+
+
+@pytest.mark.slow
+def test_nmpc_converges_on_circle_ellipse_images(problems_dir) -> None:
+    """The predictive controller on the same frames (PnP on the tracked centroids; the ellipses of
+    the predicted pose): converges, every point within 1 px (measured: at 5.1 s of 10; 35 s wall)."""
+    scenario = mpcvs.load_scenario(problems_dir / "circle-ellipse-images.toml")
+    run = mpcvs.simulate(scenario, make_controller("nmpc-ipopt"))
+    assert run.meta["outcome"] == "converged", run.meta["message"]
