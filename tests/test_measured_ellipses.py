@@ -166,3 +166,12 @@ def test_nmpc_converges_on_circle_ellipse_images(problems_dir) -> None:
     scenario = mpcvs.load_scenario(problems_dir / "circle-ellipse-images.toml")
     run = mpcvs.simulate(scenario, make_controller("nmpc-ipopt"))
     assert run.meta["outcome"] == "converged", run.meta["message"]
+
+
+def test_measured_moments_are_checked_and_cleared_where_not_visible() -> None:
+    """Measurement.moments: an error naming the field for a wrong shape; NaN for a point not visible."""
+    pixels = np.array([[10.0, 20.0], [30.0, 40.0], [np.nan, np.nan]])
+    with pytest.raises(ConfigurationError, match=r"(?s)measurement.moments = .*must have shape \(3, 5\)"):
+        Measurement(0.0, pixels, moments=np.zeros((3, 3)))
+    m = Measurement(0.0, pixels, moments=np.ones((3, 5)))
+    assert np.isfinite(m.moments[:2]).all() and np.isnan(m.moments[2]).all()
