@@ -97,6 +97,11 @@ def test_the_servo_passes_the_moments_the_features_declare_and_the_law_servoes_o
     out = servo.step(Measurement(0.1, pixels))
     assert np.isnan(out.observation.moments).all()
     assert np.allclose(law.last_error, true.reshape(-1) - goal, rtol=0, atol=1e-8)  # PnP on exact pixels
+    lost = servo.step(Measurement(0.2, np.where([[True], [False], [True], [True]], pixels, np.nan), moments=moments))
+    assert np.isnan(lost.observation.moments[1]).all() and np.isfinite(lost.observation.moments[[0, 2, 3]]).all()
+    # PnP on the three dots left gives no pose, so no plane (A, B, C) for any row: reported, finite
+    assert lost.status == "insufficient_features" and np.isfinite(lost.control).all()
+
     on_points = scenario_servo(mpcvs.load_scenario(problems_dir / "seed002-four-points.toml"),
                                make_controller("ibvs-current"))
     assert "moments" not in on_points.needs
