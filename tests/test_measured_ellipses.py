@@ -167,7 +167,7 @@ def test_on_measured_ellipses_a_controller_reads_exactly_what_it_declares(spec, 
 @pytest.mark.slow
 def test_nmpc_converges_on_circle_ellipse_images(problems_dir) -> None:
     """The predictive controller on the same frames (PnP on the tracked centroids; the ellipses of
-    the predicted pose): converges, every point within 1 px (measured: at 5.1 s of 10; 35 s wall)."""
+    the predicted pose): converges, every point within 1 px (measured: at 5.1 s; 18-35 s wall)."""
     scenario = mpcvs.load_scenario(problems_dir / "circle-ellipse-images.toml")
     run = mpcvs.simulate(scenario, make_controller("nmpc-ipopt"))
     assert run.meta["outcome"] == "converged", run.meta["message"]
