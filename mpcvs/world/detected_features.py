@@ -9,17 +9,18 @@ with ``[sensor] kind = "image"`` servoes on exactly these.
 
 *Ellipse.* A dot's tracker (:class:`~mpcvs.world.trackers.DotTracker`) measures the centroid and
 the second centred moments :math:`\mu_{ij}/a` (px²) of the dot's coverage; the image of a circle
-is an ellipse, and its features of :mod:`mpcvs.features.ellipse` (Chaumette 2004,
-:math:`s = (x_g, y_g, n_{20}, n_{11}, n_{02})`, normalized coordinates) are, for a camera without
-skew,
+is an ellipse. :func:`dot_moments` takes the optical blur off, in pixels,
 
 .. math::
-    (x_g, y_g) = A^{-1} (u_g, v_g, 1), \qquad
-    n_{20} = \frac{\mu_{20}/a - \sigma^2}{f_x^2},\quad n_{11} = \frac{\mu_{11}/a}{f_x f_y},\quad
-    n_{02} = \frac{\mu_{02}/a - \sigma^2}{f_y^2},
+    (m_{20}, m_{11}, m_{02}) = (\mu_{20}/a - \sigma^2,\ \mu_{11}/a,\ \mu_{02}/a - \sigma^2)
 
-with :math:`\sigma` the optical blur (a Gaussian blur adds :math:`\sigma^2` to both second moments
-of the region's coverage and nothing to the others).
+(a Gaussian blur of :math:`\sigma` px adds :math:`\sigma^2` to both second moments of the region's
+coverage and nothing to the others): the ellipse ``(u_g, v_g, m20, m11, m02)`` the image sensor
+delivers (:attr:`mpcvs.measurement.Measurement.moments`). Its normalized features of
+:mod:`mpcvs.features.ellipse` (Chaumette 2004, :math:`s = (x_g, y_g, n_{20}, n_{11}, n_{02})`) are
+:func:`~mpcvs.features.ellipse.ellipse_from_pixels` of it (for a camera without skew
+:math:`n_{20} = m_{20}/f_x^2`, :math:`n_{11} = m_{11}/(f_x f_y)`, :math:`n_{02} = m_{02}/f_y^2`);
+:func:`dot_ellipse` is both for one dot.
 """
 
 from __future__ import annotations
@@ -31,9 +32,10 @@ import numpy as np
 from ..camera import PinholeCamera
 from ..errors import ConfigurationError
 from ..features.base import View
+from ..features.ellipse import ellipse_from_pixels
 from ..features.lines import Lines
 
-__all__ = ["detected_lines", "dot_ellipse"]
+__all__ = ["detected_lines", "dot_ellipse", "dot_moments"]
 
 
 def detected_lines(pixels: np.ndarray, camera: PinholeCamera,
@@ -72,12 +74,39 @@ def detected_lines(pixels: np.ndarray, camera: PinholeCamera,
     return np.asarray(Lines(pairs).value(view, view), dtype=float)
 
 
+def dot_moments(centres: np.ndarray, moments: np.ndarray, blur_sigma: float = 0.0) -> np.ndarray:
+    r"""The dots' ellipses in pixels from their tracked centroids and moments, the blur taken off.
+
+    :math:`(m_{20}, m_{11}, m_{02}) = (\mu_{20}/a - \sigma^2,\ \mu_{11}/a,\ \mu_{02}/a - \sigma^2)`
+    (module docstring); NaN rows stay NaN.
+
+    Parameters
+    ----------
+    centres : (N, 2) array
+        The dots' centroids :math:`(u_g, v_g)` (mpcvs pixels).
+    moments : (N, 3) array
+        Their second centred moments over the area, :math:`(\mu_{20}, \mu_{11}, \mu_{02})/a` (px²),
+        as :class:`~mpcvs.world.trackers.DotTracker` keeps them in ``moments``.
+    blur_sigma : float, optional
+        The optical blur's standard deviation :math:`\sigma` (px) (default 0: no blur).
+
+    Returns
+    -------
+    numpy.ndarray
+        The (N, 5) ellipses :math:`(u_g, v_g, m_{20}, m_{11}, m_{02})` (px, px²).
+    """
+    centres, moments = np.asarray(centres, dtype=float).reshape(-1, 2), np.asarray(moments, dtype=float).reshape(-1, 3)
+    s2 = float(blur_sigma) ** 2
+    return np.column_stack([centres, moments[:, 0] - s2, moments[:, 1], moments[:, 2] - s2])
+
+
 def dot_ellipse(centre: np.ndarray, moments: np.ndarray, camera: PinholeCamera, blur_sigma: float = 0.0) -> np.ndarray:
     r"""The ellipse features of a dot from its detected centroid and moments (module docstring).
 
-    :math:`(x_g, y_g) = A^{-1}(u_g, v_g, 1)`, :math:`n_{20} = (\mu_{20}/a - \sigma^2)/f_x^2`,
-    :math:`n_{11} = (\mu_{11}/a)/(f_x f_y)`, :math:`n_{02} = (\mu_{02}/a - \sigma^2)/f_y^2`
-    (Chaumette 2004, the features of :mod:`mpcvs.features.ellipse`).
+    :func:`~mpcvs.features.ellipse.ellipse_from_pixels` of :func:`dot_moments` (Chaumette 2004, the
+    features of :mod:`mpcvs.features.ellipse`); for a camera without skew :math:`(x_g, y_g) =
+    A^{-1}(u_g, v_g, 1)`, :math:`n_{20} = (\mu_{20}/a - \sigma^2)/f_x^2`, :math:`n_{11} =
+    (\mu_{11}/a)/(f_x f_y)`, :math:`n_{02} = (\mu_{02}/a - \sigma^2)/f_y^2`.
 
     Parameters
     ----------
@@ -87,7 +116,7 @@ def dot_ellipse(centre: np.ndarray, moments: np.ndarray, camera: PinholeCamera, 
         Its second centred moments over the area, :math:`(\mu_{20}, \mu_{11}, \mu_{02})/a` (px²),
         as :class:`~mpcvs.world.trackers.DotTracker` keeps them in ``moments``.
     camera : PinholeCamera
-        The controller's camera model, without skew.
+        The controller's camera model (its intrinsics, skew included).
     blur_sigma : float, optional
         The optical blur's standard deviation :math:`\sigma` (px) removed from the second
         moments (default 0: no blur).
@@ -100,15 +129,9 @@ def dot_ellipse(centre: np.ndarray, moments: np.ndarray, camera: PinholeCamera, 
     Raises
     ------
     ConfigurationError
-        When the camera has skew or the dot was not detected (non-finite ``centre`` or
-        ``moments``).
+        When the dot was not detected (non-finite ``centre`` or ``moments``).
     """
     centre, moments = np.asarray(centre, dtype=float).reshape(2), np.asarray(moments, dtype=float).reshape(3)
-    if camera.skew != 0:
-        raise ConfigurationError(f"camera.skew = {camera.skew}: the dot ellipse needs a camera without skew")
     if not (np.isfinite(centre).all() and np.isfinite(moments).all()):
         raise ConfigurationError(f"centre = {centre.tolist()}, moments = {moments.tolist()}: the dot was not detected")
-    xg, yg = camera.to_normalized(centre[None])[0]
-    s2 = float(blur_sigma) ** 2
-    return np.array([xg, yg, (moments[0] - s2) / camera.fx ** 2, moments[1] / (camera.fx * camera.fy),
-                     (moments[2] - s2) / camera.fy ** 2])
+    return ellipse_from_pixels(dot_moments(centre, moments, blur_sigma), camera)[0]
