@@ -260,3 +260,41 @@ def test_sparse_qp_has_the_condensed_qps_solution_on_the_panda():
     for form in ("condensed", "sparse"):
         np.testing.assert_allclose(_solve_form(problem, task, obs, weights, plan, form, "qpsolvers:clarabel"),
                                    exact, rtol=0, atol=1e-6, err_msg=form)
+
+
+@pytest.mark.parametrize("block_size", [400_000, 3_000], ids=["one-block", "row-blocks"])
+@pytest.mark.parametrize("model", [LocalModel(interaction="mean", frozen=False), GlobalModel()],
+                         ids=["local-predicted-mean", "global"])
+def test_assembled_condensed_qp_equals_the_linearized_nlp(seed002_camera, model, block_size):
+    """The QP formed by CondensedAssembly (generated sparse part + BLAS Gram of the dense rows, in
+    row blocks or one) is the independent linearization of the NLP, at random plans and states."""
+    from mpcvs.mpc.condensed_assembly import CondensedAssembly
+
+    sc = scenario(seed002_camera)
+    problem = problem_for(ProblemStructure.of(model, 4, 5, sc.constraints))
+    task = sc.servo_task(sc.camera)
+    qp = CompiledFunction(problem.condensed_split_qp(), backend="casadi", sparse_outputs=True)
+    assembly = CondensedAssembly(qp.output_sparsity("P_l"), qp.output_sparsity("S"), block_size=block_size)
+    assert (len(assembly._blocks) > 1) == (block_size < 400_000)
+    initial = CompiledFunction(problem.initial_function(), backend="casadi")
+    rng = np.random.default_rng(11)
+    for trial in range(3):
+        cMo = sc.initial_pose @ se3_exp(rng.normal(scale=0.05, size=6))
+        obs = observation_at(sc, cMo, previous=rng.normal(scale=0.05, size=6))
+        weights = MpcWeights(rate=0.3, reference_gain=0.8).vector(task.dt, 1.0)
+        plan = rng.normal(scale=0.1, size=(problem.horizon, problem.nw))
+        plan[:, 6:] = np.abs(plan[:, 6:])
+        outputs = qp(observation_vector(obs), plan.ravel(), task_vector(task), weights)
+        p_nz, q = assembly(*[qp.output(name) for name in ("P_l", "q_l", "s", "S")], plan.ravel())
+        z0, theta = initial(observation_vector(obs), task_vector(task))
+        params = np.concatenate([task_vector(task), theta, weights])
+        p_full, q_ref, a_rows, offset, _ = condensed_linearization(problem, z0, plan, params)
+        shape, colind, row = assembly.p_pattern
+        p_upper = np.zeros(shape)
+        for j in range(shape[1]):
+            p_upper[row[colind[j]:colind[j + 1]], j] = p_nz[colind[j]:colind[j + 1]]
+        scale = max(1.0, np.abs(p_full).max())
+        np.testing.assert_allclose(p_upper, np.triu(p_full), rtol=0, atol=1e-9 * scale)
+        np.testing.assert_allclose(q, q_ref, rtol=0, atol=1e-9 * max(1.0, np.abs(q_ref).max()))
+        n_rows = a_rows.shape[0]
+        np.testing.assert_allclose(outputs[5][:n_rows], offset, rtol=0, atol=1e-9 * max(1.0, np.abs(offset).max()))

@@ -8,7 +8,9 @@ is linear and the QP is the problem itself; otherwise (the local model re-evalua
 :math:`\widehat L`, or the global model) it is one Gauss-Newton real-time iteration.
 
 The QP is built in one of two equivalent forms (``transcription``): ``"condensed"``, over the
-plan only (:meth:`~mpcvs.mpc.ocp.PredictiveProblem.condensed_qp`: small and dense), or
+plan only (:meth:`~mpcvs.mpc.ocp.PredictiveProblem.condensed_qp`: small and dense; evaluated as
+:meth:`~mpcvs.mpc.ocp.PredictiveProblem.condensed_split_qp`, the Gram matrix of its dense residual
+rows formed by BLAS, :mod:`mpcvs.mpc.condensed_assembly`), or
 ``"sparse"``, the predicted states kept as variables
 (:meth:`~mpcvs.mpc.ocp.PredictiveProblem.sparse_qp`: larger, sparse, stage-wise), or
 ``"structured"``, every predicted state kept (the copy states too) so that each row involves one
@@ -35,6 +37,7 @@ from ..compiled import Backend, compiled
 from ..controller import Observation, ServoTask, Status, require
 from ..validation import (check_bool, check_choice, check_integer, check_number, check_optional_integer,
                           check_optional_positive)
+from .condensed_assembly import CondensedAssembly
 from .base import PredictiveController, SolveResult, problem_function
 from .models import INTERACTION_CHOICES, GlobalModel, LocalModel, PredictionModel
 from .ocp import Extension
@@ -175,6 +178,7 @@ class QpMpc(PredictiveController):
     def _setup(self, task: ServoTask) -> None:
         p = self.problem
         m = self.control_horizon
+        self._assembly: CondensedAssembly | None = None
         if self.transcription == "sparse":
             qp = compiled(problem_function, self._structure, "sparse_qp", backend=self.backend, sparse_outputs=True)
             lower, upper = p.sparse_qp_row_bounds(task)
@@ -185,15 +189,24 @@ class QpMpc(PredictiveController):
             lower, upper = p.structured_qp_row_bounds(task)
             self._plan_index = structured_qp_structure(p.ocp)["plan"]
         else:
-            qp = compiled(problem_function, self._structure, "condensed_qp", m, backend=self.backend,
+            qp = compiled(problem_function, self._structure, "condensed_split_qp", m, backend=self.backend,
                           sparse_outputs=True)
             lower, upper = p.qp_row_bounds(task, m)
             self._plan_index = np.arange(m * p.nw)
+            self._assembly = CondensedAssembly(qp.output_sparsity("P_l"), qp.output_sparsity("S"))
         qp.set("task", self.task_params)
         qp.set("weights", self.weight_vector)
         self._qp = qp
+        self._rows = (qp.output("A"), qp.output("offset"))
+        self._point = None if self._assembly is not None else qp.output("point")
+        if self._assembly is None:
+            self._hessian = (qp.output("P"), qp.output("q"))
+        else:
+            self._parts = [qp.output(name) for name in ("P_l", "q_l", "s", "S")]
         # the last rows of A bound the controls of the plan
-        self._layout = QpLayout(qp.output_sparsity("P"), qp.output_sparsity("A"), lower, upper, self._plan_index)
+        p_pattern = qp.output_sparsity("P") if self._assembly is None else self._assembly.p_pattern
+        self._layout = QpLayout(p_pattern, qp.output_sparsity("A"), lower, upper, self._plan_index)
+        self._row_bounds = (np.empty_like(lower), np.empty_like(upper))  # the bounds less the offset
         self._backend = make_backend(self.solver, self._layout, tolerance=self.tolerance,
                                      max_iterations=self.max_iterations, polishing=self.polishing,
                                      time_limit=self.time_limit)
@@ -201,13 +214,16 @@ class QpMpc(PredictiveController):
     # -- solving ----------------------------------------------------------------------------
     def _matrices(self, observation_vec: np.ndarray, reference: np.ndarray) -> list[np.ndarray]:
         """``(P, q, A, offset, point)``: the nonzeros of the QP linearized at the plan
-        ``reference`` and the reference in the QP's variables (one compiled call)."""
+        ``reference`` and the reference in the QP's variables (one compiled call; the condensed
+        QP then formed by :class:`~mpcvs.mpc.condensed_assembly.CondensedAssembly`)."""
         qp = self._qp
         qp.input("observation")[:] = observation_vec
-        qp.input("plan")[:] = reference.ravel()
+        point = reference.ravel()
+        qp.input("plan")[:] = point
         qp.evaluate()
-        point = reference.ravel() if self.transcription == "condensed" else qp.output("point")
-        return [qp.output(name) for name in ("P", "q", "A", "offset")] + [point]
+        if self._assembly is None:
+            return [*self._hessian, *self._rows, self._point]
+        return [*self._assembly(*self._parts, point), *self._rows, point]
 
     def _solve(self, observation_vec: np.ndarray, observation: Observation) -> SolveResult:
         p = self.problem
@@ -215,20 +231,24 @@ class QpMpc(PredictiveController):
         reference = self.shifted_plan()[:m]
         total_iterations, total_time, status, message = 0, 0.0, Status.OK, ""
         layout = self._layout
-        for _ in range(self.iterations):
+        lower, upper = self._row_bounds
+        for iteration in range(self.iterations):
             p_nz, q, a_nz, offset, point = self._matrices(observation_vec, reference)
-            outcome = self._backend.solve(p_nz, q, a_nz, layout.lower - offset, layout.upper - offset, point)
+            np.subtract(layout.lower, offset, out=lower)
+            np.subtract(layout.upper, offset, out=upper)
+            outcome = self._backend.solve(p_nz, q, a_nz, lower, upper, point)
             total_iterations += outcome.iterations or 1
             total_time += outcome.solve_time
             status, message = outcome.status, outcome.message
             if outcome.x is None:
                 return SolveResult(None, status, total_iterations, total_time, message)
             x = outcome.x[self._plan_index].reshape(m, p.nw)
-            moved = float(np.abs(x - reference).max())
+            last = iteration + 1 == self.iterations
+            moved = 0.0 if last else float(np.abs(x - reference).max())
             reference = x
-            if moved < self.step_tolerance:
+            if last or moved < self.step_tolerance:
                 break
-        plan = reference[np.minimum(np.arange(p.horizon), m - 1)]
+        plan = reference if m == p.horizon else reference[np.minimum(np.arange(p.horizon), m - 1)]
         return SolveResult(plan, status, total_iterations, total_time, message)
 
     def settings(self) -> dict[str, Any]:
