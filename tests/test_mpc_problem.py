@@ -274,7 +274,7 @@ def test_assembled_condensed_qp_equals_the_linearized_nlp(seed002_camera, model,
     problem = problem_for(ProblemStructure.of(model, 4, 5, sc.constraints))
     task = sc.servo_task(sc.camera)
     qp = CompiledFunction(problem.condensed_split_qp(), backend="casadi", sparse_outputs=True)
-    assembly = CondensedAssembly(qp.output_sparsity("P_l"), qp.output_sparsity("S"), block_size=block_size)
+    assembly = CondensedAssembly(qp.output_sparsity("P_l"), qp.output_sparsity("R")[0][0], block_size=block_size)
     assert (len(assembly._blocks) > 1) == (block_size < 400_000)
     initial = CompiledFunction(problem.initial_function(), backend="casadi")
     rng = np.random.default_rng(11)
@@ -285,7 +285,7 @@ def test_assembled_condensed_qp_equals_the_linearized_nlp(seed002_camera, model,
         plan = rng.normal(scale=0.1, size=(problem.horizon, problem.nw))
         plan[:, 6:] = np.abs(plan[:, 6:])
         outputs = qp(observation_vector(obs), plan.ravel(), task_vector(task), weights)
-        p_nz, q = assembly(*[qp.output(name) for name in ("P_l", "q_l", "s", "S")], plan.ravel())
+        p_nz, q = assembly(*[qp.output(name) for name in ("P_l", "q_l", "R")], plan.ravel())
         z0, theta = initial(observation_vector(obs), task_vector(task))
         params = np.concatenate([task_vector(task), theta, weights])
         p_full, q_ref, a_rows, offset, _ = condensed_linearization(problem, z0, plan, params)
@@ -297,4 +297,4 @@ def test_assembled_condensed_qp_equals_the_linearized_nlp(seed002_camera, model,
         np.testing.assert_allclose(p_upper, np.triu(p_full), rtol=0, atol=1e-9 * scale)
         np.testing.assert_allclose(q, q_ref, rtol=0, atol=1e-9 * max(1.0, np.abs(q_ref).max()))
         n_rows = a_rows.shape[0]
-        np.testing.assert_allclose(outputs[5][:n_rows], offset, rtol=0, atol=1e-9 * max(1.0, np.abs(offset).max()))
+        np.testing.assert_allclose(outputs[3][:n_rows], offset, rtol=0, atol=1e-9 * max(1.0, np.abs(offset).max()))

@@ -88,7 +88,7 @@ class SingleShooting:
 
     def condensed_split_expressions(self, z0: ca.SX, p: ca.SX,
                                     control_horizon: int | None = None) -> tuple[ca.SX, list[ca.SX]]:
-        """``(plan, [P_l, q_l, s, S, A, offset])``: the condensed QP with the Gram matrix of its
+        """``(plan, [P_l, q_l, A, offset, R])``: the condensed QP with the Gram matrix of its
         dense residual rows left to BLAS, as CSE'd expressions of the symbol ``plan`` and of ``z0``
         and ``p``. The residual rows :math:`r` split by their number of nonzeros in
         :math:`J_r`: the *local* ones (at most :data:`LOCAL_ROW_NONZEROS` per control, e.g. the
@@ -97,13 +97,14 @@ class SingleShooting:
 
         .. math::
             P = \\underbrace{2 J_l^T J_l}_{P_l} + S^T S,\\quad
-            q = \\underbrace{2 J_l^T (r_l - J_l W_r) + \\nabla\\ell}_{q_l} + S^T (s - S W_r),\\quad
-            S = \\sqrt2\\, J_d,\\; s = \\sqrt2\\, r_d;
+            q = \\underbrace{2 J_l^T (r_l - J_l W_r) + \\nabla\\ell}_{q_l} + S^T s - S^T S\\, W_r,\\quad
+            R = (S \\;\\; s) = \\sqrt2\\, (J_d \\;\\; r_d)
 
-        ``P_l`` is the upper triangle, ``A`` and ``offset`` those of :meth:`condensed_qp`. Unrolled
-        as one expression (:meth:`condensed_qp_expressions`), :math:`S^T S` is most of the code
-        (about 195,000 instructions on the reference problem at N = 10); left out, the generated
-        code is the rollout, its first derivatives and the sparse :math:`P_l` (a third of that)."""
+        (``R`` dense; :math:`R^T R` holds both :math:`S^T S` and :math:`S^T s`); ``P_l`` is the
+        upper triangle, ``A`` and ``offset`` those of :meth:`condensed_qp`. Unrolled as one
+        expression (:meth:`condensed_qp_expressions`), :math:`S^T S` is most of the code (about
+        195,000 instructions on the reference problem at N = 10); left out, the generated code is
+        the rollout, its first derivatives and the sparse :math:`P_l` (76,000)."""
         plan, r, g, linear = self._condensed_terms(control_horizon)
         j_r = ca.jacobian(r, plan)
         per_row = np.bincount(np.array(j_r.sparsity().row(), dtype=np.int64), minlength=r.numel())
@@ -115,9 +116,8 @@ class SingleShooting:
         grad_l = 2 * (j_l.T @ (r_l - j_l @ plan)) + ca.gradient(linear, plan)
         # the identity rows bound the plan itself: no offset there
         offset = ca.vertcat(g - j_c @ plan, ca.SX.zeros(plan.numel()))
-        root2 = math.sqrt(2.0)
-        outputs = [ca.triu(hess_l), grad_l, root2 * r[dense], root2 * j_r[dense, :],
-                   ca.vertcat(j_c, ca.SX.eye(plan.numel())), offset]
+        dense_rows = math.sqrt(2.0) * ca.horzcat(j_r[dense, :], r[dense])
+        outputs = [ca.triu(hess_l), grad_l, ca.vertcat(j_c, ca.SX.eye(plan.numel())), offset, dense_rows]
         at = ca.Function("split_qp_at_z", [self.z, self.p, plan], outputs)
         return plan, list(ca.cse(at(z0, p, plan)))
 
@@ -127,7 +127,9 @@ class SingleShooting:
         expressions of the symbol ``plan`` and of ``z0`` and ``p`` (any expressions of the
         caller's symbols, substituted into the problem): :meth:`condensed_split_expressions` with
         its dense part multiplied out."""
-        plan, (hess_l, grad_l, s, s_jac, a, offset) = self.condensed_split_expressions(z0, p, control_horizon)
+        plan, (hess_l, grad_l, a, offset, dense_rows) = self.condensed_split_expressions(z0, p, control_horizon)
+        n = plan.numel()
+        s_jac, s = dense_rows[:, :n], dense_rows[:, n]
         hess = hess_l + ca.triu(s_jac.T @ s_jac)
         grad = grad_l + s_jac.T @ (s - s_jac @ plan)
         return plan, list(ca.cse([hess, grad, a, offset]))

@@ -452,16 +452,16 @@ class PredictiveProblem:
         """The QP of :meth:`condensed_qp` with the Gram matrix of its dense residual rows left to
         BLAS (:meth:`OptimalControlProblem.condensed_split_expressions`,
         :class:`~mpcvs.mpc.condensed_assembly.CondensedAssembly`): ``(observation, plan_ref,
-        task, weights) -> (P_l, q_l, s, S, A, offset)``."""
+        task, weights) -> (P_l, q_l, A, offset, R)``, ``R`` dense."""
         m = control_horizon or self.horizon
         require(1 <= m <= self.horizon, "control_horizon", m, f"must be in 1..{self.horizon}")
         sym = self.sym
         z0, theta = self.initial_function()(sym.observation, sym.task)
-        plan, (hess_l, grad_l, s, s_jac, a, offset) = self.ocp.condensed_split_expressions(
+        plan, (hess_l, grad_l, a, offset, dense_rows) = self.ocp.condensed_split_expressions(
             z0, ca.vertcat(sym.task, theta, self.weights), m)
         return ca.Function("mpc_condensed_split_qp", [sym.observation, plan, sym.task, self.weights],
-                           [hess_l, ca.densify(grad_l), ca.densify(s), s_jac, a, ca.densify(offset)],
-                           ["observation", "plan", "task", "weights"], ["P_l", "q_l", "s", "S", "A", "offset"])
+                           [hess_l, ca.densify(grad_l), a, ca.densify(offset), ca.densify(dense_rows)],
+                           ["observation", "plan", "task", "weights"], ["P_l", "q_l", "A", "offset", "R"])
 
     def qp_row_bounds(self, task: ServoTask, control_horizon: int | None = None) -> tuple[np.ndarray, np.ndarray]:
         """Lower and upper bounds of the rows of :meth:`condensed_qp` (before the offset),

@@ -193,7 +193,7 @@ class QpMpc(PredictiveController):
                           sparse_outputs=True)
             lower, upper = p.qp_row_bounds(task, m)
             self._plan_index = np.arange(m * p.nw)
-            self._assembly = CondensedAssembly(qp.output_sparsity("P_l"), qp.output_sparsity("S"))
+            self._assembly = CondensedAssembly(qp.output_sparsity("P_l"), qp.output_sparsity("R")[0][0])
         qp.set("task", self.task_params)
         qp.set("weights", self.weight_vector)
         self._qp = qp
@@ -202,7 +202,7 @@ class QpMpc(PredictiveController):
         if self._assembly is None:
             self._hessian = (qp.output("P"), qp.output("q"))
         else:
-            self._parts = [qp.output(name) for name in ("P_l", "q_l", "s", "S")]
+            self._parts = [qp.output(name) for name in ("P_l", "q_l", "R")]
         # the last rows of A bound the controls of the plan
         p_pattern = qp.output_sparsity("P") if self._assembly is None else self._assembly.p_pattern
         self._layout = QpLayout(p_pattern, qp.output_sparsity("A"), lower, upper, self._plan_index)
