@@ -271,10 +271,8 @@ register("joint-current-gradient", lambda **kw: JointSpaceLaw(interaction="curre
          "joint-space law with joint-limit avoidance by gradient projection in the null space of J_s")
 
 
-# daqp on the condensed QP: 0.29 ms per step on the Panda task against 0.47-0.49 ms for OSQP on the
-# sparse QP, same 140 steps (benchmarks/bench_arm.py; OSQP stays available as solver=osqp)
-register("qp-mpc-joint", _predictive(QpMpc, model=JointSpaceModel(), solver="daqp"),
-         "QP-MPC in joint space for an arm (state q, features by the kinematics; joint limits), daqp on the condensed QP")
+register("qp-mpc-joint", _predictive(QpMpc, model=JointSpaceModel()),
+         "QP-MPC in joint space for an arm (state q, features by the kinematics; joint limits), OSQP on the sparse QP")
 register("nmpc-joint-ipopt", _predictive(Nmpc, model=JointSpaceModel(), solver="ipopt"),
          "NMPC in joint space for an arm, IPOPT")
 register("nmpc-joint-fatrop", _predictive(Nmpc, model=JointSpaceModel(), solver="fatrop"),
