@@ -101,7 +101,15 @@ def main_configs(codegen: bool) -> list[dict[str, Any]]:
     return rows
 
 
+#: Substrings of the labels to measure (``--only``; empty: every configuration).
+ONLY: list[str] = []
+
+
 def scaling_configs(codegen: bool, horizon: int = 10, points: int = 4) -> list[dict[str, Any]]:
+    return [c for c in _scaling_configs(codegen, horizon, points) if not ONLY or any(s in c["label"] for s in ONLY)]
+
+
+def _scaling_configs(codegen: bool, horizon: int, points: int) -> list[dict[str, Any]]:
     tag = " (codegen)" if codegen else ""
     return [config("qp-mpc osqp (persistent)", "qp-osqp", "QpMpc", horizon, points, solver="osqp"),
             config("qp-mpc daqp", "qp-solvers", "QpMpc", horizon, points, solver="daqp"),
@@ -377,8 +385,12 @@ def main() -> None:
                         help="skip a configuration whose set-up takes longer, s (default 240)")
     parser.add_argument("--run-timeout", type=float, default=240.0,
                         help="skip a configuration whose runs take longer, s (default 240)")
+    parser.add_argument("--only", action="append", default=[], metavar="TEXT",
+                        help="scaling sections: only the configurations whose label contains TEXT (repeatable), "
+                             "e.g. --only 'nmpc-rti (condensed' --only 'nmpc-sqp (condensed'")
     parser.add_argument("--worker", help=argparse.SUPPRESS)
     args = parser.parse_args()
+    ONLY.extend(args.only)
     if args.repeat < 1:
         parser.error("--repeat must be >= 1")
     if args.worker:
