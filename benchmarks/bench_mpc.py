@@ -388,9 +388,18 @@ def main() -> None:
     parser.add_argument("--only", action="append", default=[], metavar="TEXT",
                         help="scaling sections: only the configurations whose label contains TEXT (repeatable), "
                              "e.g. --only 'nmpc-rti (condensed' --only 'nmpc-sqp (condensed'")
+    parser.add_argument("--horizons", default=",".join(map(str, HORIZONS)),
+                        help=f"horizons of the horizon section (default {','.join(map(str, HORIZONS))})")
+    parser.add_argument("--point-counts", default=",".join(map(str, POINT_COUNTS)),
+                        help=f"point counts of the points section (default {','.join(map(str, POINT_COUNTS))})")
     parser.add_argument("--worker", help=argparse.SUPPRESS)
     args = parser.parse_args()
     ONLY.extend(args.only)
+    try:
+        horizons = tuple(int(v) for v in args.horizons.split(","))
+        point_counts = tuple(int(v) for v in args.point_counts.split(","))
+    except ValueError:
+        parser.error(f"--horizons {args.horizons!r} / --point-counts {args.point_counts!r}: comma-separated integers")
     if args.repeat < 1:
         parser.error("--repeat must be >= 1")
     if args.worker:
@@ -407,9 +416,9 @@ def main() -> None:
         if section == "main":
             main_section(m, codegen)
         elif section == "horizon":
-            scaling_section(m, codegen, "horizon", HORIZONS)
+            scaling_section(m, codegen, "horizon", horizons)
         else:
-            scaling_section(m, codegen, "points", POINT_COUNTS)
+            scaling_section(m, codegen, "points", point_counts)
 
 
 if __name__ == "__main__":
