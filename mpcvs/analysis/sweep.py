@@ -1,41 +1,36 @@
 """Monte Carlo sweeps: many controllers over many draws of one scenario, resumable, in parallel.
 
 A :class:`Sweep` runs every controller (an *arm*) on every sample of a
-:class:`~mpcvs.analysis.distribution.SweepDistribution` (common random numbers: the arms of a
-sample share its initial pose and its noise seed). Everything that can be checked is checked
-before the results file is touched, so a corrected rerun starts afresh: the executor's settings
-(``workers``, ``chunk_size`` >= 1), the distribution and the scenario (the first sample's whole
-scenario is built), every controller (built and run for one period on that scenario, so a
-controller that cannot serve it fails naming both) and an existing results file (readable, of the
-same sweep). Sample ``i`` is drawn from its own stream (it does not depend on how many are drawn),
-so the samples are drawn as their chunks go out: a sweep of any size starts at once. (A later
-sample that cannot be drawn -- every try hides a feature, or the calibration error draws an
-impossible camera -- then stops the sweep naming that sample, the rows so far kept; the first
-sample shows a distribution that is wrong everywhere before anything is written.)
+:class:`~mpcvs.analysis.distribution.SweepDistribution` (common random numbers: the arms of a sample share its initial
+pose and its noise seed). Everything that can be checked is checked before the results file is touched, so a corrected
+rerun starts afresh: the executor's settings (``workers``, ``chunk_size`` >= 1), the distribution and the scenario (the
+first sample's whole scenario is built), every controller (built and run for one period on that scenario, so a
+controller that cannot serve it fails naming both) and an existing results file (readable, of the same sweep). Sample
+``i`` is drawn from its own stream (it does not depend on how many are drawn), so the samples are drawn as their chunks
+go out: a sweep of any size starts at once. (A later sample that cannot be drawn -- every try hides a feature, or the
+calibration error draws an impossible camera -- then stops the sweep naming that sample, the rows so far kept; the
+first sample shows a distribution that is wrong everywhere before anything is written.)
 
-Execution (:func:`run_sweep`): in this process (``workers=1``), over a pool of local processes
-(``workers=None`` means one per core), or on a Dask cluster (``scheduler="tcp://host:8786"`` or a
-``distributed.Client``). Work goes out in chunks of samples; each worker builds the scenario's
-controllers once and reuses them (and their solvers) for every chunk it gets. A run depends only
-on its sample and its controller, so the table is the same bit for bit whatever the executor and
-the number of workers (the wall-clock columns :data:`~mpcvs.analysis.campaign.TIMING_COLUMNS`
-excepted: they measure the machine).
+Execution (:func:`run_sweep`): in this process (``workers=1``), over a pool of local processes (``workers=None`` means
+one per core), or on a Dask cluster (``scheduler="tcp://host:8786"`` or a ``distributed.Client``). Work goes out in
+chunks of samples; each worker builds the scenario's controllers once and reuses them (and their solvers) for every
+chunk it gets. A run depends only on its sample and its controller, so the table is the same bit for bit whatever the
+executor and the number of workers (the wall-clock columns :data:`~mpcvs.analysis.campaign.TIMING_COLUMNS` excepted:
+they measure the machine).
 
-One sweep at a time per results file: a sweep holds an exclusive lock (``fcntl.flock``) on
-``<file>.lock`` from before it reads the file to its end, and a second sweep on the same file is
-refused. Pool workers ignore Ctrl-C: the parent, interrupted, terminates them (the chunks they were
-running are lost, the stored rows kept); they end themselves when their parent dies, even by
-SIGKILL (``PR_SET_PDEATHSIG`` on Linux, and a watchdog thread checking the parent's pid).
+One sweep at a time per results file: a sweep holds an exclusive lock (``fcntl.flock``) on ``<file>.lock`` from before
+it reads the file to its end, and a second sweep on the same file is refused. Pool workers ignore Ctrl-C: the parent,
+interrupted, terminates them (the chunks they were running are lost, the stored rows kept); they end themselves when
+their parent dies, even by SIGKILL (``PR_SET_PDEATHSIG`` on Linux, and a watchdog thread checking the parent's pid).
 
-Results file (CSV): each finished chunk is appended as whole lines with one ``write`` on a file
-opened in append mode, then synced, so a killed sweep leaves complete rows and at most one partial
-last line. The file's header and a ``<file>.json`` beside it, describing the sweep, are written
-first. Restarting the same sweep on the same file drops a partial last line, skips the (sample,
-arm) pairs already there and appends the rest: the resulting table (:func:`load_results`, sorted
-by sample and arm) is the one an uninterrupted sweep writes. Restarting a *different* sweep on
-that file is refused, naming what differs; a file that is not a sweep's results (garbage, binary,
-other columns) is refused naming it, untouched. Floats are written with Python's shortest round-trip
-repr and read back exactly.
+Results file (CSV): each finished chunk is appended as whole lines with one ``write`` on a file opened in append mode,
+then synced, so a killed sweep leaves complete rows and at most one partial last line. The file's header and a
+``<file>.json`` beside it, describing the sweep, are written first. Restarting the same sweep on the same file drops a
+partial last line, skips the (sample, arm) pairs already there and appends the rest: the resulting table
+(:func:`load_results`, sorted by sample and arm) is the one an uninterrupted sweep writes. Restarting a *different*
+sweep on that file is refused, naming what differs; a file that is not a sweep's results (garbage, binary, other
+columns) is refused naming it, untouched. Floats are written with Python's shortest round-trip repr and read back
+exactly.
 """
 
 from __future__ import annotations
@@ -83,7 +78,17 @@ SWEEP_COLUMNS: tuple[str, ...] = SAMPLE_COLUMNS + tuple(c for c in RESULT_COLUMN
 
 
 def deterministic_columns(columns: Iterable[str]) -> list[str]:
-    """``columns`` without the wall-clock ones (what a reproducibility check compares)."""
+    """``columns`` without the wall-clock ones (:data:`~mpcvs.analysis.campaign.TIMING_COLUMNS`), in order: what a
+    reproducibility check compares.
+
+    Parameters
+    ----------
+    columns : iterable of str
+
+    Returns
+    -------
+    list of str
+    """
     return [c for c in columns if c not in TIMING_COLUMNS]
 
 
@@ -132,7 +137,12 @@ class Sweep:
         check_optional_positive("duration", self.duration)
 
     def describe(self) -> dict[str, Any]:
-        """What identifies this sweep's table (stored beside the results, checked on resume)."""
+        """What identifies this sweep's table (stored beside the results, checked on resume).
+
+        Returns
+        -------
+        dict
+        """
         core = self.scenario.with_changes(source=None, description="", notes={}, controllers=("-",))
         digest = hashlib.sha256(repr(fingerprint(core)).encode()).hexdigest()
         return jsonable({"scenario": self.scenario.name, "scenario_sha256": digest,
@@ -141,9 +151,17 @@ class Sweep:
                          "columns": list(SWEEP_COLUMNS)})
 
     def sample(self, index: int) -> Sample:
-        """Sample ``index`` (:func:`~mpcvs.analysis.distribution.draw_sample`), with its controller
-        camera checked (the one check a pose that keeps the features visible can still fail: a
-        calibration error drawing an impossible camera)."""
+        """Sample ``index`` (:func:`~mpcvs.analysis.distribution.draw_sample`), its controller camera checked.
+
+        Parameters
+        ----------
+        index : int
+            The sample (>= 0); its camera check is the one a visible pose can still fail (calibration error).
+
+        Returns
+        -------
+        Sample
+        """
         sample = draw_sample(self.scenario, self.distribution, self.seed, index)
         noise = self.distribution.noise(self.scenario, sample.noise_seed)
         if noise.focal_error or noise.principal_point_error:
@@ -157,10 +175,14 @@ class Sweep:
         return sample
 
     def check(self) -> list[Controller]:
-        """Every check of the sweep that needs no run: the first sample's whole scenario (every
-        check of :class:`Scenario`), then each controller built and run for one period on it (a
-        controller that cannot serve the scenario fails here, naming its spec). Returns the
-        controllers (this process reuses them)."""
+        """Every check that needs no run: the first sample's whole scenario (every check of :class:`Scenario`), then
+        each controller built and run for one period on it (one that cannot serve it fails here, naming its spec).
+
+        Returns
+        -------
+        list of Controller
+            The built controllers, in arm order (this process reuses them).
+        """
         first = sample_scenario(self.scenario, self.distribution, self.sample(0), validate=True)
         controllers = _controllers(self.controllers)
         for spec, controller in zip(self.controllers, controllers):
@@ -174,16 +196,14 @@ class Sweep:
 
 def sample_scenario(scenario: Scenario, distribution: SweepDistribution, sample: Sample, *,
                     validate: bool = False) -> Scenario:
-    """The scenario of one sample of :meth:`Sweep.sample`: the swept (validated) scenario with the
-    sample's initial pose and noise.
+    """The scenario of one sample (:meth:`Sweep.sample`): the swept, validated scenario with the sample's pose and noise.
 
-    The sample's fields were checked when it was drawn -- every feature in front of the camera
-    plane and inside the image (:func:`~mpcvs.analysis.distribution.draw_sample`), its controller
-    camera possible (:meth:`Sweep.sample`), its noise by :class:`~mpcvs.sim.settings.Noise` -- and
-    nothing else of the structure changes, so the copy skips a second pass of every check of
-    :class:`Scenario` (half a millisecond a sample). A scenario with a depth limit, which the draw
-    does not check, is validated whole, and so is every one with ``validate=True`` (the first
-    sample, :meth:`Sweep.check`)."""
+    The sample's fields were checked when it was drawn -- every feature in front of the camera plane and inside the
+    image (:func:`~mpcvs.analysis.distribution.draw_sample`), its controller camera possible (:meth:`Sweep.sample`),
+    its noise by :class:`~mpcvs.sim.settings.Noise` -- and nothing else of the structure changes, so the copy skips a
+    second pass of every check of :class:`Scenario` (half a millisecond a sample). A scenario with a depth limit, which
+    the draw does not check, is validated whole, and so is every one with ``validate=True`` (the first sample,
+    :meth:`Sweep.check`)."""
     noise = distribution.noise(scenario, sample.noise_seed)
     if validate or scenario.simulation.max_depth is not None:
         return scenario.with_changes(initial_pose=sample.initial_pose, noise=noise)
@@ -205,9 +225,9 @@ def _controllers(specs: tuple[str, ...]) -> list[Controller]:
 
 
 class _QuietSpawnProcess(multiprocessing.context.SpawnProcess):
-    """A spawned worker that ignores Ctrl-C from its first instruction (the parent stops the
-    pool): the disposition is set around the spawn and kept by the new interpreter, which would
-    otherwise print a KeyboardInterrupt while it imports, before :func:`_watch_parent` runs."""
+    """A spawned worker that ignores Ctrl-C from its first instruction (the parent stops the pool): the disposition is
+    set around the spawn and kept by the new interpreter, which would otherwise print a KeyboardInterrupt while it
+    imports, before :func:`_watch_parent` runs."""
 
     def start(self) -> None:
         if threading.current_thread() is not threading.main_thread():
@@ -224,12 +244,23 @@ class _QuietSpawnContext(multiprocessing.context.SpawnContext):
 
 
 def process_pool(n_workers: int, **options: Any) -> ProcessPoolExecutor:
-    """The sweep's worker processes, spawned (``options`` go to the executor): a plain ``fork``
-    copies the parent's threads' locks without their threads -- BLAS, OpenMP or CasADi pools busy
-    in the parent when it forks -- and a worker waiting on such a lock hangs forever (reproduced
-    in tests/test_processes.py); a fork server would be the workers' parent, which they watch
-    (:func:`_watch_parent`). The workers import mpcvs afresh; the compiled functions they need are
-    loaded from the disk store (:func:`mpcvs.compiled.compiled`)."""
+    """The sweep's worker processes, spawned.
+
+    A plain ``fork`` copies the parent's threads' locks without their threads -- BLAS, OpenMP or CasADi pools busy in
+    the parent when it forks -- and a worker waiting on such a lock hangs forever (tests/test_processes.py); a fork
+    server would be the workers' parent, which they watch (:func:`_watch_parent`). The workers import mpcvs afresh and
+    load the compiled functions they need from the disk store (:func:`mpcvs.compiled.compiled`).
+
+    Parameters
+    ----------
+    n_workers : int
+    **options
+        Keyword arguments of :class:`~concurrent.futures.ProcessPoolExecutor`.
+
+    Returns
+    -------
+    concurrent.futures.ProcessPoolExecutor
+    """
     return ProcessPoolExecutor(max_workers=n_workers, mp_context=_QuietSpawnContext(), **options)
 
 
@@ -319,6 +350,14 @@ def load_results(path: str | Path) -> Any:
     """The table of a sweep's results file, as a pandas DataFrame sorted by (sample, arm).
 
     A partial last line is ignored; a (sample, arm) pair present twice keeps its first row.
+
+    Parameters
+    ----------
+    path : str or Path
+
+    Returns
+    -------
+    pandas.DataFrame
 
     Raises
     ------
@@ -443,11 +482,10 @@ def run_sweep(sweep: Sweep, output: str | Path | None = None, *, workers: int | 
     ----------
     sweep : Sweep
     output : path, optional
-        The CSV results file, appended as chunks finish and resumed (module docstring). Without
-        it the table is only returned.
+        The CSV results file, appended per chunk and resumed (module docstring); without it the table is only returned.
     workers : int, optional
-        Local processes (>= 1; default: one per core); 1 runs in this process. With a scheduler: the
-        cluster's worker threads (for the chunk size).
+        Local processes (>= 1; default: one per core); 1 runs in this process. With a scheduler: the cluster's
+        worker threads (for the chunk size).
     scheduler : str or distributed.Client, optional
         A Dask scheduler address (or client): the chunks run on its workers.
     chunk_size : int, optional
@@ -456,6 +494,10 @@ def run_sweep(sweep: Sweep, output: str | Path | None = None, *, workers: int | 
         Continue an existing results file of the same sweep (else an existing file is an error).
     progress : bool, optional
         Show a tqdm bar (default: when stderr is a terminal).
+
+    Returns
+    -------
+    pandas.DataFrame
     """
     if chunk_size is not None:
         check_integer("chunk_size", chunk_size, minimum=1)

@@ -91,9 +91,29 @@ def _metadata(scenario: Scenario, controller: Controller, task_camera: Any, esti
 
 def scenario_servo(scenario: Scenario, controller: Controller, streams: dict[str, Any] | None = None,
                    truth: Truth | None = None, deadline: float | None = None) -> Servo:
-    """The :class:`~mpcvs.servo.Servo` a run of ``scenario`` drives: the scenario's task seen
-    through the controller's camera, and its estimators drawn from the noise ``streams`` (by
-    default the scenario's), the oracle ones bound to ``truth`` (the simulated world)."""
+    """The :class:`~mpcvs.servo.Servo` a run of ``scenario`` drives.
+
+    It holds the scenario's task seen through the controller's camera, and its estimators drawn
+    from the noise ``streams``, the oracle ones bound to ``truth`` (the simulated world).
+
+    Parameters
+    ----------
+    scenario : Scenario
+        The problem whose task and estimators the servo gets.
+    controller : Controller
+        The controller the servo drives.
+    streams : dict, optional
+        The noise generators (by default ``scenario.noise.streams()``).
+    truth : Truth, optional
+        The simulated world the oracle estimators read.
+    deadline : float, optional
+        The servo's deadline per step (s).
+
+    Returns
+    -------
+    Servo
+        The servo (its constructor resets the controller on the task).
+    """
     streams = scenario.noise.streams() if streams is None else streams
     camera, depth_estimator, pose_estimator = scenario.controller_view(streams, truth)
     task = scenario.servo_task(camera, getattr(depth_estimator, "factors", None))

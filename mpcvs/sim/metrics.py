@@ -27,7 +27,75 @@ __all__ = ["Metrics", "compute_metrics", "metrics_table", "TABLE_COLUMNS"]
 
 @dataclass(frozen=True)
 class Metrics:
-    """Summary of a run (module docstring for the units)."""
+    r"""Summary of a run (module docstring for the units).
+
+    Attributes
+    ----------
+    controller : str
+        The controller's name.
+    scenario : str
+        The scenario's name.
+    outcome : str
+        How the run ended (``converged``, ``left_image``, ``stalled`` ...).
+    converged : bool
+        Whether the outcome is ``converged``.
+    time_to_converge : float or None
+        The run's end time when it converged (s), else None.
+    final_pixel_error : float
+        The pixel error at the last step (px).
+    border_violation_px : float
+        The farthest a feature went outside the image (px, 0 if never).
+    margin_violation_px : float
+        The farthest a feature went inside the margin band ``constraints.margin_px`` (px).
+    min_depth : float
+        The smallest depth of a point over the run (m).
+    path_length : float
+        The camera's path length :math:`\sum_k \|p_{k+1} - p_k\|` (m).
+    max_axial_travel : float
+        The largest distance along the initial optical axis from the start (m).
+    max_retreat : float
+        The largest backward travel along the initial optical axis (m, >= 0).
+    peak_linear_speed : float
+        The largest applied linear speed :math:`\|v\|` (m/s).
+    peak_angular_speed : float
+        The largest applied angular speed :math:`\|\omega\|` (rad/s).
+    twist_bound_excess : float
+        The largest excess of an applied twist component over its bound (0 if none).
+    twist_change_excess : float
+        The largest excess of an applied twist change per step over its bound (0 if none).
+    command_bound_excess : float
+        The largest excess of a commanded control component over its bound (0 if none).
+    workspace_excess : float
+        The farthest the camera went outside the workspace box (m, 0 if never).
+    compute_median_ms : float
+        Median time of a control step (ms).
+    compute_p95_ms : float
+        95th percentile of the control step's time (ms).
+    solve_median_ms : float
+        Median time of the solver within a step (ms).
+    steps : int
+        The number of applied steps.
+    non_ok_steps : int
+        The steps whose status was not ``ok``.
+    fallback_steps : int
+        The steps that applied a fallback command.
+    saturated_steps : int
+        The steps whose command the drive saturated.
+    stalled_since : float or None
+        Start of the window over which the error stopped decreasing (s), None if it never did.
+    joint_limit_margin : float or None
+        The smallest distance of a joint to its limits (rad or m); None without joints.
+    joint_path_length : float or None
+        The joint path length :math:`\sum_k \|q_{k+1} - q_k\|`; None without joints.
+    peak_joint_speed : float or None
+        :math:`\max |\dot q_i| / \dot q_i^{max}`; None without joints.
+    peak_joint_acceleration : float or None
+        :math:`\max |\Delta \dot q_i| / (\ddot q_i^{max} \Delta t)`; None without joints.
+    joint_limit_steps : int or None
+        The steps with a joint stopped at a limit; None without joints.
+    joint_clipped_steps : int or None
+        The steps the drive clipped a joint command; None without joints.
+    """
 
     controller: str
     scenario: str
@@ -63,7 +131,13 @@ class Metrics:
     joint_clipped_steps: int | None = None
 
     def as_dict(self) -> dict[str, Any]:
-        """The fields by name (all plain values: a shallow copy is the whole record)."""
+        """The fields by name.
+
+        Returns
+        -------
+        dict
+            Field name to value (all plain values: a shallow copy is the whole record).
+        """
         return {name: getattr(self, name) for name in _METRIC_FIELDS}
 
 
@@ -112,7 +186,18 @@ def joint_metrics(run: Run) -> dict[str, Any]:
 
 
 def compute_metrics(run: Run) -> Metrics:
-    """The :class:`Metrics` of a run, from its arrays and its metadata."""
+    """The :class:`Metrics` of a run, from its arrays and its metadata.
+
+    Parameters
+    ----------
+    run : Run
+        A recorded run (:func:`mpcvs.sim.harness.simulate`, or loaded from a file).
+
+    Returns
+    -------
+    Metrics
+        The run's summary numbers (module docstring for their definitions).
+    """
     meta = run.meta
     camera = meta["camera"]
     constraints = meta.get("constraints", {})
@@ -215,10 +300,19 @@ JOINT_COLUMNS: Sequence[tuple[str, str, str]] = (
 def metrics_table(runs: Iterable[Run | Metrics], form: str = "text") -> Any:
     """A table comparing runs (one row each).
 
-    ``form="text"``: the plain-text table printed by ``mpcvs run`` (the :data:`TABLE_COLUMNS`, and the
-    :data:`JOINT_COLUMNS` when a run has joints);
-    ``form="frame"``: a ``pandas.DataFrame`` with every :class:`Metrics` field as a column
-    (numbers as numbers, ``None`` as NaN; needs pandas).
+    Parameters
+    ----------
+    runs : iterable of Run or Metrics
+        The runs, or their metrics, in row order.
+    form : {"text", "frame"}
+        ``"text"``: the plain-text table printed by ``mpcvs run`` (the :data:`TABLE_COLUMNS`, and
+        the :data:`JOINT_COLUMNS` when a run has joints); ``"frame"``: a ``pandas.DataFrame`` with
+        every :class:`Metrics` field as a column (numbers as numbers, ``None`` as NaN; needs pandas).
+
+    Returns
+    -------
+    str or pandas.DataFrame
+        The table in the requested form.
     """
     if form not in ("text", "frame"):
         raise ConfigurationError(f"form = {form!r}: must be 'text' or 'frame'")

@@ -126,7 +126,13 @@ class Noise:
         require(self.seed >= 0, "noise.seed", self.seed, "must be >= 0")
 
     def streams(self) -> NoiseStreams:
-        """The generators of the noise sources (:class:`NoiseStreams`)."""
+        """The generators of the noise sources, seeded from ``seed``.
+
+        Returns
+        -------
+        NoiseStreams
+            One generator per noise source (:func:`noise_streams` of ``seed``).
+        """
         return noise_streams(int(self.seed))
 
 
