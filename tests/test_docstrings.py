@@ -36,16 +36,11 @@ PROPERTY_CODES = frozenset({"GL08", "SS01"})
 PENDING_MODULES = (
     "mpcvs.mpc.base",
     "mpcvs.mpc.condensing",
-    "mpcvs.mpc.models",
     "mpcvs.mpc.nmpc",
     "mpcvs.mpc.qp",
     "mpcvs.mpc.qp_solvers",
     "mpcvs.mpc.sparse_qp",
     "mpcvs.mpc.structured_qp",
-    "mpcvs.sim.harness",
-    "mpcvs.sim.metrics",
-    "mpcvs.sim.settings",
-    "mpcvs.analysis.sweep",
 )
 
 

@@ -84,7 +84,19 @@ TASK_FIELDS = ("desired_pixels", "desired_depths", "intrinsics", "dt", "target_p
 class ModelSymbols:
     """CasADi symbols of the task parameters and of one observation, for N points, named as the
     fields of :class:`~mpcvs.controller.ServoTask` and :class:`~mpcvs.controller.Observation`;
-    the parameter vectors are laid out from these symbols (:func:`pack`), never by hand."""
+    the parameter vectors are laid out from these symbols (:func:`pack`), never by hand.
+
+    Attributes
+    ----------
+    n : int
+        The number of points N.
+    desired_pixels, desired_depths, intrinsics, dt, target_points, cdMo : casadi.SX
+        The task's: goal pixels (2N) and depths (N), ``(fx, fy, u0, v0, skew)``, period, target
+        points (3 x N), goal pose (4 x 4).
+    pixels, depths, points, cMo, wMc, previous_control, joints : casadi.SX
+        The observation's: pixels (2N), depths (N), points (3 x N), poses (4 x 4), previous control,
+        joints.
+    """
 
     n: int
     desired_pixels: ca.SX
@@ -103,6 +115,16 @@ class ModelSymbols:
 
     @classmethod
     def create(cls, n: int, n_controls: int = 6, n_joints: int = 0) -> "ModelSymbols":
+        """Fresh symbols, each named as its field, for ``n`` points, the control's and the joints' sizes.
+
+        Parameters
+        ----------
+        n, n_controls, n_joints : int
+
+        Returns
+        -------
+        ModelSymbols
+        """
         return cls(n=n, desired_pixels=ca.SX.sym("desired_pixels", 2 * n), desired_depths=ca.SX.sym("desired_depths", n),
                    intrinsics=ca.SX.sym("intrinsics", 5), dt=ca.SX.sym("dt"),
                    target_points=ca.SX.sym("target_points", 3, n), cdMo=ca.SX.sym("cdMo", 4, 4),
@@ -112,7 +134,16 @@ class ModelSymbols:
                    joints=ca.SX.sym("joints", n_joints))
 
     def layout(self, fields: tuple[str, ...]) -> dict[str, slice]:
-        """Where each field's symbol sits in the vector that stacks ``fields``."""
+        """Where each field's symbol sits in the vector that stacks ``fields``.
+
+        Parameters
+        ----------
+        fields : tuple of str
+
+        Returns
+        -------
+        dict of str to slice
+        """
         out, start = {}, 0
         for name in fields:
             size = getattr(self, name).numel()
@@ -132,27 +163,48 @@ class ModelSymbols:
 
     @property
     def intrinsics_tuple(self) -> tuple[Any, ...]:
+        """The intrinsics as the tuple ``(fx, fy, u0, v0, skew)`` of scalar symbols (the kernels' argument)."""
         return tuple(self.intrinsics[i] for i in range(5))
 
     def measured_view(self) -> View:
         """The view of the measured pixels (normalized through the controller's camera), the
-        estimated depths and the estimated pose."""
+        estimated depths and the estimated pose.
+
+        Returns
+        -------
+        View
+        """
         x, y = pixel_to_normalized(self.pixels[0::2], self.pixels[1::2], self.intrinsics_tuple)
         return View(x, y, self.depths, self.cMo)
 
     def goal_view(self) -> View:
         """The view at the goal (desired pixels through the controller's camera, desired depths and
-        pose)."""
+        pose).
+
+        Returns
+        -------
+        View
+        """
         xd, yd = pixel_to_normalized(self.desired_pixels[0::2], self.desired_pixels[1::2], self.intrinsics_tuple)
         return View(xd, yd, self.desired_depths, self.cdMo)
 
     def measured_features(self) -> ca.SX:
-        """The normalized coordinates of the measured points, stacked."""
+        r"""The normalized coordinates of the measured points, stacked :math:`(x_1, y_1, \dots, x_N, y_N)`.
+
+        Returns
+        -------
+        casadi.SX
+        """
         view = self.measured_view()
         return stack_points(view.x, view.y)
 
     def desired_features(self) -> ca.SX:
-        """The normalized coordinates of the desired points, stacked."""
+        """The normalized coordinates of the desired points, stacked.
+
+        Returns
+        -------
+        casadi.SX
+        """
         view = self.goal_view()
         return stack_points(view.x, view.y)
 
@@ -170,7 +222,20 @@ def _flat(name: str, value: Any) -> np.ndarray:
 
 def pack(sym: ModelSymbols, fields: tuple[str, ...], source: Any, out: np.ndarray | None = None) -> np.ndarray:
     """The numeric vector of ``fields`` read by name from ``source`` (a task, an observation or a
-    mapping), laid out as :meth:`ModelSymbols.layout` says; written into ``out`` if given."""
+    mapping), laid out as :meth:`ModelSymbols.layout` says; written into ``out`` if given.
+
+    Parameters
+    ----------
+    sym : ModelSymbols
+    fields : tuple of str
+    source : object or dict
+    out : numpy.ndarray, optional
+
+    Returns
+    -------
+    numpy.ndarray
+        Poses flattened column by column, points and vectors point by point (:data:`POSE_FIELDS`).
+    """
     get = source.get if isinstance(source, dict) else (lambda name: getattr(source, name))
     layout = sym.layout(fields)
     out = np.zeros(sum(s.stop - s.start for s in layout.values())) if out is None else out
@@ -181,7 +246,16 @@ def pack(sym: ModelSymbols, fields: tuple[str, ...], source: Any, out: np.ndarra
 
 
 def task_vector(task: ServoTask) -> np.ndarray:
-    """Numeric task parameters (see :attr:`ModelSymbols.task`)."""
+    """Numeric task parameters (see :attr:`ModelSymbols.task`).
+
+    Parameters
+    ----------
+    task : ServoTask
+
+    Returns
+    -------
+    numpy.ndarray
+    """
     values = {"desired_pixels": task.desired_pixels, "desired_depths": task.desired_depths,
               "intrinsics": task.camera.intrinsics, "dt": task.dt, "target_points": task.target_points,
               "cdMo": task.cdMo}
@@ -189,14 +263,30 @@ def task_vector(task: ServoTask) -> np.ndarray:
 
 
 def observation_vector(observation: Observation) -> np.ndarray:
-    """The numeric observation (see :attr:`ModelSymbols.observation`), as a new vector."""
+    """The numeric observation (see :attr:`ModelSymbols.observation`), as a new vector.
+
+    Parameters
+    ----------
+    observation : Observation
+
+    Returns
+    -------
+    numpy.ndarray
+    """
     joints = 0 if observation.joints is None else np.asarray(observation.joints).size
     packer = ObservationPacker(observation.pixels.shape[0], np.asarray(observation.previous_control).size, joints)
     return packer(observation).copy()
 
 
 class ObservationPacker:
-    """Writes observations into the parameter vector of one problem, by field name."""
+    """Writes observations into the parameter vector of one problem, by field name: called with an
+    observation, it writes its fields into ``vector`` (reused) and returns it.
+
+    Parameters
+    ----------
+    n_points, n_controls, n_joints : int
+        The sizes of the problem (its points, its control, its joint readings).
+    """
 
     def __init__(self, n_points: int, n_controls: int, n_joints: int = 0):
         sym = ModelSymbols.create(n_points, n_controls, n_joints)
@@ -222,11 +312,23 @@ class PredictionModel(ABC):
 
     @abstractmethod
     def initial(self, sym: ModelSymbols) -> tuple[ca.SX, ca.SX]:
-        """``(x0, theta)``: the initial state and the per-step parameters, from the observation."""
+        """``(x0, theta)``: the initial state and the per-step parameters, from the observation.
+
+        Parameters
+        ----------
+        sym : ModelSymbols
+        """
 
     @abstractmethod
     def step(self, x: ca.SX, u: ca.SX, theta: ca.SX, sym: ModelSymbols) -> ca.SX:
-        """The state after one control period with the twist ``u``."""
+        """The state after one control period with the twist ``u``, :math:`x_{k+1} = f(x_k, u_k)`.
+
+        Parameters
+        ----------
+        x, u, theta : casadi.SX
+            The state, the control and the parameters of :meth:`initial`.
+        sym : ModelSymbols
+        """
 
     #: Whether :meth:`view` predicts the target pose (feature sets that need it require so).
     predicts_pose: bool = False
@@ -234,13 +336,33 @@ class PredictionModel(ABC):
     @abstractmethod
     def view(self, x: ca.SX, theta: ca.SX, sym: ModelSymbols) -> View:
         """The predicted :class:`~mpcvs.features.base.View`: normalized coordinates and depths of
-        the N points, and the target pose (NaN when the model does not predict it)."""
+        the N points, and the target pose (NaN when the model does not predict it).
+
+        Parameters
+        ----------
+        x, theta : casadi.SX
+            The state and the parameters of :meth:`initial`.
+        sym : ModelSymbols
+        """
 
     @abstractmethod
     def position(self, x: ca.SX, theta: ca.SX, sym: ModelSymbols) -> ca.SX:
-        """Predicted camera position in the world frame."""
+        """Predicted camera position in the world frame.
+
+        Parameters
+        ----------
+        x, theta : casadi.SX
+            The state and the parameters of :meth:`initial`.
+        sym : ModelSymbols
+        """
 
     def settings(self) -> dict[str, Any]:
+        """The model's settings (its kind and options), as a controller's settings record them.
+
+        Returns
+        -------
+        dict
+        """
         return {"model": self.kind}
 
     #: Size of the control the model is commanded with (the camera twist), and of the joint
@@ -249,37 +371,105 @@ class PredictionModel(ABC):
     n_joints: int = 0
 
     def for_rig(self, rig: Any) -> "PredictionModel":
-        """The model for this rig (itself; the global model binds to the rig)."""
+        """The model for this rig (itself; the global model binds to the rig).
+
+        Parameters
+        ----------
+        rig : Rig
+
+        Returns
+        -------
+        PredictionModel
+        """
         return self
 
     def for_task(self, task: ServoTask) -> "PredictionModel":
-        """The model for this task's rig (:meth:`for_rig`)."""
+        """The model for this task's rig (:meth:`for_rig`).
+
+        Parameters
+        ----------
+        task : ServoTask
+
+        Returns
+        -------
+        PredictionModel
+        """
         return self.for_rig(task.rig)
 
     def serves(self, rig: Any) -> str:
         """Why this model cannot predict ``rig`` (``""`` when it can): by default it is commanded
-        with the camera twist."""
+        with the camera twist.
+
+        Parameters
+        ----------
+        rig : Rig
+
+        Returns
+        -------
+        str
+        """
         return "" if rig.twist_control else f"the {self.kind} model is commanded with the camera twist"
 
     def control_jacobian(self, theta: ca.SX, sym: ModelSymbols) -> ca.SX | None:
-        """The camera twist per unit of control at the current state (6 x n_controls), for the
-        price on the feature motion (:mod:`mpcvs.mpc.ocp`); None: the control is the twist."""
+        r"""The camera twist per unit of control at the current state, :math:`J(x_0)` (6 x n_controls), for
+        the price on the feature motion :math:`L^*\,J(x_0)\,u_k` (:mod:`mpcvs.mpc.ocp`).
+
+        Parameters
+        ----------
+        theta : casadi.SX
+            The parameters of :meth:`initial`.
+        sym : ModelSymbols
+
+        Returns
+        -------
+        casadi.SX or None
+            None: the control is the twist.
+        """
         return None
 
     def control_residuals(self, u: ca.SX, weights: dict[str, ca.SX]) -> list[tuple[str, ca.SX]]:
-        """Cost residuals on the control: the linear and the angular speed (the square-rooted
-        weights by name, :data:`~mpcvs.mpc.weights.WEIGHT_ORDER`)."""
+        """Cost residuals on the control: the linear and the angular speed.
+
+        Parameters
+        ----------
+        u : casadi.SX
+        weights : dict of str to casadi.SX
+            The square-rooted weights by name (:data:`~mpcvs.mpc.weights.WEIGHT_ORDER`).
+
+        Returns
+        -------
+        list of (str, casadi.SX)
+            Each residual's name and its expression (a weight times control components).
+        """
         return [("linear_speed", weights["linear"] * u[:3]), ("angular_speed", weights["angular"] * u[3:])]
 
     def declare(self, ocp: Any, x: ca.SX) -> None:
-        """Constraints of the model's own, added to the declaration (none)."""
+        """Constraints of the model's own, added to the declaration (none here; the global model's joints).
+
+        Parameters
+        ----------
+        ocp : OptimalControlProblem
+            The declaration (:class:`~mpcvs.mpc.declaration.OptimalControlProblem`).
+        x : casadi.SX
+            The state of a stage.
+        """
 
     def set_bounds(self, ocp: Any, task: ServoTask) -> None:
-        """Bounds of the constraints of :meth:`declare` for this task (none)."""
+        """Bounds of the constraints of :meth:`declare` for this task (none here).
+
+        Parameters
+        ----------
+        ocp : OptimalControlProblem
+        task : ServoTask
+        """
 
 
 class LocalModel(PredictionModel):
     r"""The local (image) model: features move by :math:`\Delta t\,\widehat L u` (module docstring).
+
+    :meth:`for_rig` is itself on a rig commanded by the twist. The image motion under a twist means
+    nothing to a rig with its own control: there the local model is the rig's global model
+    (linearized at each step by the QP-MPC, a Gauss-Newton real-time iteration).
 
     Parameters
     ----------
@@ -315,9 +505,6 @@ class LocalModel(PredictionModel):
         return l_hat, depth_interaction_matrix(xs, ys, z)
 
     def for_rig(self, rig: Any) -> "PredictionModel":
-        """Itself on a rig commanded by the twist. The image motion under a twist means nothing
-        to a rig with its own control: there the local model is the rig's global model
-        (linearized at each step by the QP-MPC, a Gauss-Newton real-time iteration)."""
         return self if rig.twist_control else GlobalModel(rig=rig)
 
     def initial(self, sym: ModelSymbols) -> tuple[ca.SX, ca.SX]:
@@ -358,6 +545,11 @@ class GlobalModel(PredictionModel):
     """The global (3D) model over a rig: the rig's state propagated exactly, the points moved by
     the rig's kinematics and projected (module docstring); bound to the task's rig by
     :meth:`for_task` when a controller is reset (the free camera until then).
+
+    Its :meth:`control_jacobian` is the rig's camera Jacobian at the measured state
+    (:meth:`~mpcvs.rigs.base.Rig.camera_jacobian`), its :meth:`control_residuals` one per control group of
+    the rig (:meth:`~mpcvs.rigs.base.Rig.control_groups`), and it declares the joint position constraint
+    on the rig's limited positions.
 
     Parameters
     ----------
@@ -416,15 +608,12 @@ class GlobalModel(PredictionModel):
         return self.rig.model_position(x, theta[: self.rig.state_dimension])
 
     def control_jacobian(self, theta: ca.SX, sym: ModelSymbols) -> ca.SX:
-        """The rig's camera Jacobian at the measured state."""
         return self.rig.camera_jacobian(theta[: self.rig.state_dimension])
 
     def control_residuals(self, u: ca.SX, weights: dict[str, ca.SX]) -> list[tuple[str, ca.SX]]:
-        """One residual per control group of the rig (:meth:`~mpcvs.rigs.base.Rig.control_groups`)."""
         return [(name, weights[weight] * u[list(index)]) for name, weight, index in self.rig.control_groups()]
 
     def declare(self, ocp: Any, x: ca.SX) -> None:
-        """The joint position constraint, on the rig's limited positions."""
         limits = self.rig.joint_range
         if limits is not None:
             ocp.add_constraint("joints", x[list(limits.state)], stages="states")
