@@ -95,7 +95,7 @@ class ModelSymbols:
         points (3 x N), goal pose (4 x 4).
     pixels, depths, points, cMo, wMc, previous_control, joints : casadi.SX
         The observation's: pixels (2N), depths (N), points (3 x N), poses (4 x 4), previous control,
-        joints.
+        the arm's joints (empty without an arm).
     """
 
     n: int
@@ -111,7 +111,7 @@ class ModelSymbols:
     cMo: ca.SX
     wMc: ca.SX
     previous_control: ca.SX
-    joints: ca.SX  #: the arm's joints (empty without an arm)
+    joints: ca.SX
 
     @classmethod
     def create(cls, n: int, n_controls: int = 6, n_joints: int = 0) -> "ModelSymbols":
