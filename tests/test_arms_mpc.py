@@ -12,7 +12,7 @@ import pytest
 from mpcvs.controller import Observation, Status
 from mpcvs.geometry import transform_points
 from mpcvs.mpc.models import JointSpaceModel
-from mpcvs.mpc.models import ModelSymbols
+from mpcvs.mpc.symbols import ModelSymbols
 from mpcvs.registry import make_controller
 from mpcvs.robots import JointLimits, SerialArm
 from mpcvs.rigs import MountedArm

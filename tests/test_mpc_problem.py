@@ -19,7 +19,8 @@ from mpcvs.controller import Observation
 from mpcvs.features import point_interaction_matrix
 from mpcvs.geometry import pose_inverse, se3_exp, transform_points
 from mpcvs.mpc.base import problem_for
-from mpcvs.mpc.models import GlobalModel, LocalModel, observation_vector, task_vector
+from mpcvs.mpc.models import GlobalModel, LocalModel
+from mpcvs.mpc.symbols import observation_vector, task_vector
 from mpcvs.mpc.ocp import ProblemStructure
 from mpcvs.mpc.weights import MpcWeights
 

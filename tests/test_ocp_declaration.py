@@ -20,7 +20,8 @@ from mpcvs.controller import Observation
 from mpcvs.errors import ConfigurationError
 from mpcvs.geometry import pose_inverse, transform_points
 from mpcvs.mpc.declaration import SLACK_QUADRATIC, OptimalControlProblem
-from mpcvs.mpc.models import GlobalModel, observation_vector, task_vector
+from mpcvs.mpc.models import GlobalModel
+from mpcvs.mpc.symbols import observation_vector, task_vector
 from mpcvs.mpc.ocp import PredictiveProblem, ProblemStructure
 from mpcvs.mpc.weights import MpcWeights
 

@@ -40,7 +40,7 @@ from ..controller import Observation
 from ..errors import ConfigurationError
 from ..geometry import pose_inverse, se3_exp, transform_points
 from ..mpc.base import PredictiveController, problem_for, problem_function
-from ..mpc.models import ObservationPacker, task_vector
+from ..mpc.symbols import ObservationPacker, task_vector
 from ..mpc.ocp import ProblemStructure
 from ..sim.scenario import Scenario
 from ..validation import check_number

@@ -24,7 +24,8 @@ from ..features.task import as_task
 from ..laws.ibvs import IBVS
 from ..validation import check_choice, check_integer, check_number, check_string
 from .latency import compensator_for
-from .models import ObservationPacker, PredictionModel, task_vector
+from .models import PredictionModel
+from .symbols import ObservationPacker, task_vector
 from .ocp import Extension, PredictiveProblem, ProblemStructure
 from .weights import MpcWeights
 

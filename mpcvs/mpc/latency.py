@@ -42,7 +42,8 @@ from ..camera import normalized_to_pixel
 from ..compiled import Backend, compiled
 from ..controller import Command, Controller, Observation, ServoTask, require
 from ..features.points import stack_points
-from .models import GlobalModel, ModelSymbols, ObservationPacker, PredictionModel, task_vector
+from .models import GlobalModel, PredictionModel
+from .symbols import ModelSymbols, ObservationPacker, task_vector
 
 __all__ = ["LatencyCompensator", "LatencyCompensated", "latency_function", "delay_steps", "with_latency_option"]
 

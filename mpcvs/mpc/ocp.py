@@ -90,7 +90,8 @@ from ..features.points import stack_points
 from ..features.task import Task
 from ..rigs.arm import ArmRig
 from .declaration import SLACK_QUADRATIC, OptimalControlProblem
-from .models import OBSERVATION_FIELDS, ModelSymbols, PredictionModel
+from .models import PredictionModel
+from .symbols import OBSERVATION_FIELDS, ModelSymbols
 from .structured_qp import structured_qp_expressions, structured_qp_row_bounds
 from .weights import WEIGHT_ORDER
 
@@ -311,7 +312,7 @@ class PredictiveProblem:
         self._layout: dict[str, Any] | None = None
 
     def observation_fields(self) -> frozenset[str]:
-        """The fields of the observation (:data:`~mpcvs.mpc.models.OBSERVATION_FIELDS`) the problem reads.
+        """The fields of the observation (:data:`~mpcvs.mpc.symbols.OBSERVATION_FIELDS`) the problem reads.
 
         Tried on a generic observation -- a symbol can appear in an expression whose value does not
         depend on it (a product with zero, a branch not taken), which a structural test would count.
