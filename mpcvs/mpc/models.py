@@ -43,7 +43,7 @@ effector), the joint position constraint :math:`x^{min} + m \le x_{k,i} \le x^{m
 problem's input bounds, and the price on the feature motion is on :math:`L^*\,J(x_0)\,u_k`. In the
 declaration the control keeps its name ``"twist"``; it is the rig's control.
 
-Symbols shared by both (:class:`ModelSymbols`): the task parameters (desired pixels and depths,
+Symbols shared by both (:class:`~mpcvs.mpc.symbols.ModelSymbols`): the task parameters (desired pixels and depths,
 the controller's intrinsics, :math:`\Delta t`) and the observation (pixels, depth estimates, point
 estimates, pose estimate, camera pose, previous twist).
 """
@@ -51,163 +51,24 @@ estimates, pose estimate, camera pose, previous twist).
 from __future__ import annotations
 
 from abc import ABC, abstractmethod
-from dataclasses import dataclass
 from typing import Any
 
 import casadi as ca
-import numpy as np
 
-from ..camera import pixel_to_normalized, project_normalized
-from ..controller import Observation, ServoTask, require
+from ..camera import project_normalized
+from ..controller import ServoTask, require
 from ..features.points import (
     INTERACTION_CHOICES,
     depth_interaction_matrix,
     interaction_estimate,
     point_interaction_matrix,
-    stack_points,
 )
 from ..features.base import View
 from ..constraints import Constraints
 from ..rigs import FreeCamera, Rig
+from .symbols import ModelSymbols
 
-__all__ = ["ModelSymbols", "PredictionModel", "LocalModel", "GlobalModel", "JointSpaceModel", "ObservationPacker", "observation_vector", "task_vector", "pack",
-           "OBSERVATION_FIELDS", "TASK_FIELDS"]
-
-
-#: The observation's fields the predictive controllers read, in the order of the parameter vector.
-OBSERVATION_FIELDS = ("pixels", "depths", "points", "cMo", "wMc", "previous_control", "joints")
-#: The task's fields, likewise (``intrinsics`` are the controller camera's).
-TASK_FIELDS = ("desired_pixels", "desired_depths", "intrinsics", "dt", "target_points", "cdMo")
-
-
-@dataclass(frozen=True)
-class ModelSymbols:
-    """CasADi symbols of the task parameters and of one observation, for N points, named as the
-    fields of :class:`~mpcvs.controller.ServoTask` and :class:`~mpcvs.controller.Observation`;
-    the parameter vectors are laid out from these symbols (:func:`pack`), never by hand."""
-
-    n: int
-    desired_pixels: ca.SX
-    desired_depths: ca.SX
-    intrinsics: ca.SX
-    dt: ca.SX
-    target_points: ca.SX
-    cdMo: ca.SX
-    pixels: ca.SX
-    depths: ca.SX
-    points: ca.SX
-    cMo: ca.SX
-    wMc: ca.SX
-    previous_control: ca.SX
-    joints: ca.SX  #: the arm's joints (empty without an arm)
-
-    @classmethod
-    def create(cls, n: int, n_controls: int = 6, n_joints: int = 0) -> "ModelSymbols":
-        return cls(n=n, desired_pixels=ca.SX.sym("desired_pixels", 2 * n), desired_depths=ca.SX.sym("desired_depths", n),
-                   intrinsics=ca.SX.sym("intrinsics", 5), dt=ca.SX.sym("dt"),
-                   target_points=ca.SX.sym("target_points", 3, n), cdMo=ca.SX.sym("cdMo", 4, 4),
-                   pixels=ca.SX.sym("pixels", 2 * n), depths=ca.SX.sym("depths", n),
-                   points=ca.SX.sym("points", 3, n), cMo=ca.SX.sym("cMo", 4, 4), wMc=ca.SX.sym("wMc", 4, 4),
-                   previous_control=ca.SX.sym("previous_control", n_controls),
-                   joints=ca.SX.sym("joints", n_joints))
-
-    def layout(self, fields: tuple[str, ...]) -> dict[str, slice]:
-        """Where each field's symbol sits in the vector that stacks ``fields``."""
-        out, start = {}, 0
-        for name in fields:
-            size = getattr(self, name).numel()
-            out[name] = slice(start, start + size)
-            start += size
-        return out
-
-    @property
-    def task(self) -> ca.SX:
-        """Task parameters: the symbols of :data:`TASK_FIELDS`, stacked column by column."""
-        return ca.vertcat(*[ca.vec(getattr(self, f)) for f in TASK_FIELDS])
-
-    @property
-    def observation(self) -> ca.SX:
-        """Observation: the symbols of :data:`OBSERVATION_FIELDS`, stacked column by column."""
-        return ca.vertcat(*[ca.vec(getattr(self, f)) for f in OBSERVATION_FIELDS])
-
-    @property
-    def intrinsics_tuple(self) -> tuple[Any, ...]:
-        return tuple(self.intrinsics[i] for i in range(5))
-
-    def measured_view(self) -> View:
-        """The view of the measured pixels (normalized through the controller's camera), the
-        estimated depths and the estimated pose."""
-        x, y = pixel_to_normalized(self.pixels[0::2], self.pixels[1::2], self.intrinsics_tuple)
-        return View(x, y, self.depths, self.cMo)
-
-    def goal_view(self) -> View:
-        """The view at the goal (desired pixels through the controller's camera, desired depths and
-        pose)."""
-        xd, yd = pixel_to_normalized(self.desired_pixels[0::2], self.desired_pixels[1::2], self.intrinsics_tuple)
-        return View(xd, yd, self.desired_depths, self.cdMo)
-
-    def measured_features(self) -> ca.SX:
-        """The normalized coordinates of the measured points, stacked."""
-        view = self.measured_view()
-        return stack_points(view.x, view.y)
-
-    def desired_features(self) -> ca.SX:
-        """The normalized coordinates of the desired points, stacked."""
-        view = self.goal_view()
-        return stack_points(view.x, view.y)
-
-
-#: Fields stored as (4, 4) poses: flattened column by column, as CasADi stores a matrix symbol.
-#: Every other field is an array of points or a vector, flattened point by point (row by row):
-#: an (N, 3) array of points is the 3 x N symbol, an (N, 2) array of pixels the 2N vector.
-POSE_FIELDS = frozenset({"cMo", "wMc", "cdMo"})
-
-
-def _flat(name: str, value: Any) -> np.ndarray:
-    arr = np.asarray(value, dtype=float)
-    return arr.ravel(order="F") if name in POSE_FIELDS else arr.reshape(-1)
-
-
-def pack(sym: ModelSymbols, fields: tuple[str, ...], source: Any, out: np.ndarray | None = None) -> np.ndarray:
-    """The numeric vector of ``fields`` read by name from ``source`` (a task, an observation or a
-    mapping), laid out as :meth:`ModelSymbols.layout` says; written into ``out`` if given."""
-    get = source.get if isinstance(source, dict) else (lambda name: getattr(source, name))
-    layout = sym.layout(fields)
-    out = np.zeros(sum(s.stop - s.start for s in layout.values())) if out is None else out
-    for name, where in layout.items():
-        if where.stop > where.start:  # an empty field (no joints) may be None
-            out[where] = _flat(name, get(name))
-    return out
-
-
-def task_vector(task: ServoTask) -> np.ndarray:
-    """Numeric task parameters (see :attr:`ModelSymbols.task`)."""
-    values = {"desired_pixels": task.desired_pixels, "desired_depths": task.desired_depths,
-              "intrinsics": task.camera.intrinsics, "dt": task.dt, "target_points": task.target_points,
-              "cdMo": task.cdMo}
-    return pack(ModelSymbols.create(task.n_points, task.control.dimension), TASK_FIELDS, values)
-
-
-def observation_vector(observation: Observation) -> np.ndarray:
-    """The numeric observation (see :attr:`ModelSymbols.observation`), as a new vector."""
-    joints = 0 if observation.joints is None else np.asarray(observation.joints).size
-    packer = ObservationPacker(observation.pixels.shape[0], np.asarray(observation.previous_control).size, joints)
-    return packer(observation).copy()
-
-
-class ObservationPacker:
-    """Writes observations into the parameter vector of one problem, by field name."""
-
-    def __init__(self, n_points: int, n_controls: int, n_joints: int = 0):
-        sym = ModelSymbols.create(n_points, n_controls, n_joints)
-        self._fields = [(name, where) for name, where in sym.layout(OBSERVATION_FIELDS).items()
-                        if where.stop > where.start]
-        self.vector = np.zeros(sym.observation.numel())
-
-    def __call__(self, observation: Observation) -> np.ndarray:
-        for name, where in self._fields:
-            self.vector[where] = _flat(name, getattr(observation, name))
-        return self.vector
+__all__ = ["PredictionModel", "LocalModel", "GlobalModel", "JointSpaceModel"]
 
 
 class PredictionModel(ABC):
@@ -222,11 +83,23 @@ class PredictionModel(ABC):
 
     @abstractmethod
     def initial(self, sym: ModelSymbols) -> tuple[ca.SX, ca.SX]:
-        """``(x0, theta)``: the initial state and the per-step parameters, from the observation."""
+        """``(x0, theta)``: the initial state and the per-step parameters, from the observation.
+
+        Parameters
+        ----------
+        sym : ModelSymbols
+        """
 
     @abstractmethod
     def step(self, x: ca.SX, u: ca.SX, theta: ca.SX, sym: ModelSymbols) -> ca.SX:
-        """The state after one control period with the twist ``u``."""
+        """The state after one control period with the twist ``u``, :math:`x_{k+1} = f(x_k, u_k)`.
+
+        Parameters
+        ----------
+        x, u, theta : casadi.SX
+            The state, the control and the parameters of :meth:`initial`.
+        sym : ModelSymbols
+        """
 
     #: Whether :meth:`view` predicts the target pose (feature sets that need it require so).
     predicts_pose: bool = False
@@ -234,13 +107,33 @@ class PredictionModel(ABC):
     @abstractmethod
     def view(self, x: ca.SX, theta: ca.SX, sym: ModelSymbols) -> View:
         """The predicted :class:`~mpcvs.features.base.View`: normalized coordinates and depths of
-        the N points, and the target pose (NaN when the model does not predict it)."""
+        the N points, and the target pose (NaN when the model does not predict it).
+
+        Parameters
+        ----------
+        x, theta : casadi.SX
+            The state and the parameters of :meth:`initial`.
+        sym : ModelSymbols
+        """
 
     @abstractmethod
     def position(self, x: ca.SX, theta: ca.SX, sym: ModelSymbols) -> ca.SX:
-        """Predicted camera position in the world frame."""
+        """Predicted camera position in the world frame.
+
+        Parameters
+        ----------
+        x, theta : casadi.SX
+            The state and the parameters of :meth:`initial`.
+        sym : ModelSymbols
+        """
 
     def settings(self) -> dict[str, Any]:
+        """The model's settings (its kind and options), as a controller's settings record them.
+
+        Returns
+        -------
+        dict
+        """
         return {"model": self.kind}
 
     #: Size of the control the model is commanded with (the camera twist), and of the joint
@@ -249,37 +142,105 @@ class PredictionModel(ABC):
     n_joints: int = 0
 
     def for_rig(self, rig: Any) -> "PredictionModel":
-        """The model for this rig (itself; the global model binds to the rig)."""
+        """The model for this rig (itself; the global model binds to the rig).
+
+        Parameters
+        ----------
+        rig : Rig
+
+        Returns
+        -------
+        PredictionModel
+        """
         return self
 
     def for_task(self, task: ServoTask) -> "PredictionModel":
-        """The model for this task's rig (:meth:`for_rig`)."""
+        """The model for this task's rig (:meth:`for_rig`).
+
+        Parameters
+        ----------
+        task : ServoTask
+
+        Returns
+        -------
+        PredictionModel
+        """
         return self.for_rig(task.rig)
 
     def serves(self, rig: Any) -> str:
         """Why this model cannot predict ``rig`` (``""`` when it can): by default it is commanded
-        with the camera twist."""
+        with the camera twist.
+
+        Parameters
+        ----------
+        rig : Rig
+
+        Returns
+        -------
+        str
+        """
         return "" if rig.twist_control else f"the {self.kind} model is commanded with the camera twist"
 
     def control_jacobian(self, theta: ca.SX, sym: ModelSymbols) -> ca.SX | None:
-        """The camera twist per unit of control at the current state (6 x n_controls), for the
-        price on the feature motion (:mod:`mpcvs.mpc.ocp`); None: the control is the twist."""
+        r"""The camera twist per unit of control at the current state, :math:`J(x_0)` (6 x n_controls), for
+        the price on the feature motion :math:`L^*\,J(x_0)\,u_k` (:mod:`mpcvs.mpc.ocp`).
+
+        Parameters
+        ----------
+        theta : casadi.SX
+            The parameters of :meth:`initial`.
+        sym : ModelSymbols
+
+        Returns
+        -------
+        casadi.SX or None
+            None: the control is the twist.
+        """
         return None
 
     def control_residuals(self, u: ca.SX, weights: dict[str, ca.SX]) -> list[tuple[str, ca.SX]]:
-        """Cost residuals on the control: the linear and the angular speed (the square-rooted
-        weights by name, :data:`~mpcvs.mpc.weights.WEIGHT_ORDER`)."""
+        """Cost residuals on the control: the linear and the angular speed.
+
+        Parameters
+        ----------
+        u : casadi.SX
+        weights : dict of str to casadi.SX
+            The square-rooted weights by name (:data:`~mpcvs.mpc.weights.WEIGHT_ORDER`).
+
+        Returns
+        -------
+        list of (str, casadi.SX)
+            Each residual's name and its expression (a weight times control components).
+        """
         return [("linear_speed", weights["linear"] * u[:3]), ("angular_speed", weights["angular"] * u[3:])]
 
     def declare(self, ocp: Any, x: ca.SX) -> None:
-        """Constraints of the model's own, added to the declaration (none)."""
+        """Constraints of the model's own, added to the declaration (none here; the global model's joints).
+
+        Parameters
+        ----------
+        ocp : OptimalControlProblem
+            The declaration (:class:`~mpcvs.mpc.declaration.OptimalControlProblem`).
+        x : casadi.SX
+            The state of a stage.
+        """
 
     def set_bounds(self, ocp: Any, task: ServoTask) -> None:
-        """Bounds of the constraints of :meth:`declare` for this task (none)."""
+        """Bounds of the constraints of :meth:`declare` for this task (none here).
+
+        Parameters
+        ----------
+        ocp : OptimalControlProblem
+        task : ServoTask
+        """
 
 
 class LocalModel(PredictionModel):
     r"""The local (image) model: features move by :math:`\Delta t\,\widehat L u` (module docstring).
+
+    :meth:`for_rig` is itself on a rig commanded by the twist. The image motion under a twist means
+    nothing to a rig with its own control: there the local model is the rig's global model
+    (linearized at each step by the QP-MPC, a Gauss-Newton real-time iteration).
 
     Parameters
     ----------
@@ -315,9 +276,6 @@ class LocalModel(PredictionModel):
         return l_hat, depth_interaction_matrix(xs, ys, z)
 
     def for_rig(self, rig: Any) -> "PredictionModel":
-        """Itself on a rig commanded by the twist. The image motion under a twist means nothing
-        to a rig with its own control: there the local model is the rig's global model
-        (linearized at each step by the QP-MPC, a Gauss-Newton real-time iteration)."""
         return self if rig.twist_control else GlobalModel(rig=rig)
 
     def initial(self, sym: ModelSymbols) -> tuple[ca.SX, ca.SX]:
@@ -358,6 +316,11 @@ class GlobalModel(PredictionModel):
     """The global (3D) model over a rig: the rig's state propagated exactly, the points moved by
     the rig's kinematics and projected (module docstring); bound to the task's rig by
     :meth:`for_task` when a controller is reset (the free camera until then).
+
+    Its :meth:`control_jacobian` is the rig's camera Jacobian at the measured state
+    (:meth:`~mpcvs.rigs.base.Rig.camera_jacobian`), its :meth:`control_residuals` one per control group of
+    the rig (:meth:`~mpcvs.rigs.base.Rig.control_groups`), and it declares the joint position constraint
+    on the rig's limited positions.
 
     Parameters
     ----------
@@ -416,15 +379,12 @@ class GlobalModel(PredictionModel):
         return self.rig.model_position(x, theta[: self.rig.state_dimension])
 
     def control_jacobian(self, theta: ca.SX, sym: ModelSymbols) -> ca.SX:
-        """The rig's camera Jacobian at the measured state."""
         return self.rig.camera_jacobian(theta[: self.rig.state_dimension])
 
     def control_residuals(self, u: ca.SX, weights: dict[str, ca.SX]) -> list[tuple[str, ca.SX]]:
-        """One residual per control group of the rig (:meth:`~mpcvs.rigs.base.Rig.control_groups`)."""
         return [(name, weights[weight] * u[list(index)]) for name, weight, index in self.rig.control_groups()]
 
     def declare(self, ocp: Any, x: ca.SX) -> None:
-        """The joint position constraint, on the rig's limited positions."""
         limits = self.rig.joint_range
         if limits is not None:
             ocp.add_constraint("joints", x[list(limits.state)], stages="states")
