@@ -34,14 +34,7 @@ PROPERTY_CODES = frozenset({"GL08", "SS01"})
 # Modules other helpers are editing at the same time: skipped until their work is merged; the lead
 # empties this list after the merge. A name ending in ".*" covers the package and its submodules.
 PENDING_MODULES = (
-    "mpcvs.mpc.base",
-    "mpcvs.mpc.condensing",
     "mpcvs.mpc.models",
-    "mpcvs.mpc.nmpc",
-    "mpcvs.mpc.qp",
-    "mpcvs.mpc.qp_solvers",
-    "mpcvs.mpc.sparse_qp",
-    "mpcvs.mpc.structured_qp",
     "mpcvs.sim.harness",
     "mpcvs.sim.metrics",
     "mpcvs.sim.settings",

@@ -38,8 +38,18 @@ MAX_HORIZON = 100
 
 
 def problem_for(structure: ProblemStructure) -> PredictiveProblem:
-    """The :class:`PredictiveProblem` of this structure, declared once per process (keyed by the
-    fingerprint of the structure: everything the declaration reads)."""
+    """The :class:`PredictiveProblem` of this structure, declared once per process.
+
+    Parameters
+    ----------
+    structure : ProblemStructure
+        What the declaration reads; the cache is keyed by its fingerprint.
+
+    Returns
+    -------
+    PredictiveProblem
+        The problem declared from ``structure`` (the same object on every later call).
+    """
     probe = fingerprint(structure)
     if probe not in _PROBLEMS:
         _PROBLEMS[probe] = PredictiveProblem(structure)
@@ -54,9 +64,23 @@ def problem_function(structure: ProblemStructure, which: str, *args: Any) -> ca.
 
 @dataclass
 class SolveResult:
-    """What a solver back end returns for one step."""
+    """What a solver back end returns for one step.
 
-    plan: np.ndarray | None  #: (N, nw) controls, when the solve produced a usable plan
+    Attributes
+    ----------
+    plan : numpy.ndarray or None
+        (N, nw) controls, when the solve produced a usable plan.
+    status : str
+        A :class:`~mpcvs.controller.Status` value.
+    iterations : int
+        Solver iterations.
+    solve_time : float
+        Solve time (s); 0 lets the controller use its own measurement.
+    message : str
+        The solver's explanation (empty when OK).
+    """
+
+    plan: np.ndarray | None
     status: str
     iterations: int = 0
     solve_time: float = 0.0
@@ -64,7 +88,14 @@ class SolveResult:
 
 
 class FallbackChain:
-    """Previous plan, then the saturated classical law, then a zero twist."""
+    """Previous plan, then the saturated classical law, then a zero twist.
+
+    Parameters
+    ----------
+    task : ServoTask
+        The task; the classical law is IBVS with the current interaction matrix, saturated at the
+        task's twist bounds (on a rig with its own control space, the joint-space law).
+    """
 
     def __init__(self, task: ServoTask):
         self.size = task.control.dimension
@@ -77,11 +108,38 @@ class FallbackChain:
         self.law.reset(task)
 
     def needs(self, task: ServoTask) -> frozenset[str]:
-        """What the classical fallback reads."""
+        """What the classical fallback reads.
+
+        Parameters
+        ----------
+        task : ServoTask
+            The task the law was reset on.
+
+        Returns
+        -------
+        frozenset of str
+            The :data:`~mpcvs.controller.NEEDS` names the classical law reads.
+        """
         return self.law.needs(task)
 
     def command(self, observation: Observation, previous_plan: np.ndarray | None) -> tuple[np.ndarray, str]:
-        """``(twist, which fallback)``."""
+        """The fallback control for this observation.
+
+        Parameters
+        ----------
+        observation : Observation
+            The current observation (read by the classical law).
+        previous_plan : numpy.ndarray or None
+            The rest of the previous plan, its first row the control for now.
+
+        Returns
+        -------
+        control : numpy.ndarray
+            The previous plan's first control if there is one, else the classical law's finite
+            control, else zeros.
+        fallback : {"previous_plan", "classical", "zero"}
+            Which one it is.
+        """
         if previous_plan is not None and len(previous_plan):
             return previous_plan[0, : self.size].copy(), "previous_plan"
         cmd = self.law.step(observation)
@@ -114,6 +172,25 @@ class PredictiveController(Controller):
     """Base of the QP-MPC and NMPC controllers (module docstring).
 
     Subclasses implement :meth:`_setup` (build their solver once per task) and :meth:`_solve`.
+
+    Parameters
+    ----------
+    model : PredictionModel
+        The prediction model.
+    horizon : int
+        Prediction horizon N, 1 to :data:`MAX_HORIZON`.
+    weights : MpcWeights or None
+        Cost weights (None: the defaults, which follow ``gain``).
+    gain : float
+        The convergence rate :math:`\\lambda` (1/s, > 0).
+    backend : {"auto", "c", "casadi"}
+        Evaluation of the compiled Functions.
+    name : str
+        Name in tables and figures.
+    features : Task, FeatureSet, str, list of them, or None
+        What to servo; None servoes the scenario's task.
+    extensions : sequence of callable
+        User terms ``(OptimalControlProblem) -> None`` added to the declaration.
     """
 
     def __init__(self, *, model: PredictionModel, horizon: int, weights: MpcWeights | None, gain: float,
@@ -142,8 +219,19 @@ class PredictiveController(Controller):
 
     # -- set-up ---------------------------------------------------------------------------
     def serves_rig(self, rig: Any) -> str:
-        """What the prediction model says (:meth:`PredictionModel.serves` of the model bound to
-        the rig)."""
+        """Whether the prediction model serves this rig.
+
+        Parameters
+        ----------
+        rig : Rig
+            The rig of a scenario.
+
+        Returns
+        -------
+        str
+            :meth:`PredictionModel.serves` of the model bound to the rig: empty when served, else
+            the reason.
+        """
         return self.model.for_rig(rig).serves(rig)
 
     def reset(self, task: ServoTask) -> None:
@@ -182,7 +270,20 @@ class PredictiveController(Controller):
         """Solve for a plan from this observation."""
 
     def initial_state(self, observation_vec: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """``(z0, theta)`` of the OCP from the observation vector (compiled)."""
+        """The initial state and the parameters of the OCP (compiled Function).
+
+        Parameters
+        ----------
+        observation_vec : numpy.ndarray
+            The packed observation (:class:`~mpcvs.mpc.models.ObservationPacker`).
+
+        Returns
+        -------
+        z0 : numpy.ndarray
+            The initial state :math:`z_0`.
+        theta : numpy.ndarray
+            The model parameters measured with it.
+        """
         f: CompiledFunction = self._initial
         f.input("observation")[:] = observation_vec
         f.evaluate()
@@ -194,10 +295,23 @@ class PredictiveController(Controller):
                       "previous_control": "previous_control", "joints": "joints"}
 
     def needs(self, task: ServoTask) -> frozenset[str]:
-        """Exactly what a step reads: the observation fields the problem depends on (found on its
-        symbols, :meth:`PredictiveProblem.observation_fields`), the depths and the joints the
-        usability check reads, the previous control of the rate projection, and what the
-        classical fallback reads."""
+        """Exactly what a step reads.
+
+        The observation fields the problem depends on (found on its symbols,
+        :meth:`PredictiveProblem.observation_fields`), the depths and the joints the usability
+        check reads, the previous control of the rate projection, and what the classical fallback
+        reads.
+
+        Parameters
+        ----------
+        task : ServoTask
+            The task (the controller is reset on it if it is not its current one).
+
+        Returns
+        -------
+        frozenset of str
+            :data:`~mpcvs.controller.NEEDS` names.
+        """
         if getattr(self, "task", None) is not task:
             self.reset(task)
         read = {self._NEED_OF_FIELD[f] for f in self.problem.observation_fields() if f in self._NEED_OF_FIELD}
@@ -207,8 +321,21 @@ class PredictiveController(Controller):
         return frozenset(read) | self._fallback.needs(task)
 
     def fallback(self, observation: Observation, reason: str) -> Command:
-        """The late step's plan is dropped: the previous plan's next control (else the classical
-        law, else zero), projected on the bounds, with status ``"deadline"``."""
+        """The command of a late step, whose plan is dropped.
+
+        Parameters
+        ----------
+        observation : Observation
+            The step's observation (read by the classical law).
+        reason : str
+            Why the step is late (the command's message).
+
+        Returns
+        -------
+        Command
+            The previous plan's next control (else the classical law's, else zero), projected on
+            the bounds, with status ``"deadline"``.
+        """
         before = self._plan_before
         previous = before[1:] if before is not None else None
         twist, fallback = self._fallback.command(observation, previous)
@@ -217,10 +344,25 @@ class PredictiveController(Controller):
                        fallback=fallback, message=reason)
 
     def predict_lost(self, observation: Observation) -> tuple[Observation, str]:
-        """The observation with each point not visible replaced by its prediction from the last
-        observation solved from, stepped with the control applied since (the previous plan's
-        prediction, as applied): the lost points stay in the state, with their field-of-view and
-        depth constraints. Unchanged (and "") when every point is visible or nothing was solved yet."""
+        """The observation with each point not visible replaced by its prediction.
+
+        A lost point is predicted from the last observation solved from, stepped with the control
+        applied since (the previous plan's prediction, as applied): the lost points stay in the
+        state, with their field-of-view and depth constraints.
+
+        Parameters
+        ----------
+        observation : Observation
+            The current observation.
+
+        Returns
+        -------
+        observation : Observation
+            The filled observation (every point visible), or ``observation`` unchanged when every
+            point is visible or nothing was solved yet.
+        message : str
+            What was predicted ("" when nothing was).
+        """
         lost = ~np.asarray(observation.visible, bool)
         if not lost.any() or self._last_observation is None:
             return observation, ""
@@ -278,7 +420,14 @@ class PredictiveController(Controller):
         return np.minimum(np.maximum(out, -self._bound), self._bound)
 
     def shifted_plan(self) -> np.ndarray:
-        """The previous plan shifted by one period (its last control repeated), or zeros."""
+        """The previous plan shifted by one period.
+
+        Returns
+        -------
+        numpy.ndarray
+            (N, nw) controls: the previous plan without its first control and its last repeated,
+            or zeros when there is none.
+        """
         p = self.problem
         if self._plan is None or len(self._plan) == 0:
             return np.zeros((p.horizon, p.nw))

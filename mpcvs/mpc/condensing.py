@@ -47,13 +47,41 @@ class SingleShooting:
         return int(m)
 
     def expand_controls(self, plan: ca.SX, control_horizon: int) -> list[ca.SX]:
-        """N controls from ``control_horizon`` distinct ones stacked in ``plan`` (the last held)."""
+        """N controls from ``control_horizon`` distinct ones (the last held).
+
+        Parameters
+        ----------
+        plan : casadi.SX
+            The distinct controls stacked, ``control_horizon * nw`` entries.
+        control_horizon : int
+            Number of distinct controls, 1 to N.
+
+        Returns
+        -------
+        list of casadi.SX
+            N controls :math:`w_k = W_{\\min(k, m - 1)}`, with :math:`m` = ``control_horizon``.
+        """
         nw = self.w.numel()
         distinct = [plan[i * nw:(i + 1) * nw] for i in range(control_horizon)]
         return [distinct[min(k, control_horizon - 1)] for k in range(self.horizon)]
 
     def rollout(self, z0: ca.SX, controls: list[ca.SX], p: ca.SX | None = None) -> list[ca.SX]:
-        """States :math:`z_0..z_N` obtained by applying ``controls`` from ``z0``."""
+        """The states obtained by applying ``controls`` from ``z0``.
+
+        Parameters
+        ----------
+        z0 : casadi.SX
+            The initial state.
+        controls : list of casadi.SX
+            The controls :math:`w_0, \\dots, w_{N-1}`.
+        p : casadi.SX or None
+            The problem's parameters (None: its symbol ``p``).
+
+        Returns
+        -------
+        list of casadi.SX
+            :math:`z_0, \\dots, z_N` with :math:`z_{k+1} = F(z_k, w_k, p)`.
+        """
         dynamics = self._build()["dynamics"]
         p = self.p if p is None else p
         states = [z0]
@@ -62,7 +90,19 @@ class SingleShooting:
         return states
 
     def rollout_function(self, name: str = "rollout") -> ca.Function:
-        """``(z0, plan (N controls), p) -> states (nz x (N+1))``."""
+        """The rollout as a Function.
+
+        Parameters
+        ----------
+        name : str
+            The Function's name.
+
+        Returns
+        -------
+        casadi.Function
+            ``(z0, plan, p) -> states``: ``plan`` the N controls stacked, ``states`` the
+            nz x (N+1) matrix of :math:`z_0, \\dots, z_N` (:meth:`rollout`).
+        """
         z0 = ca.SX.sym("z0", self.z.numel())
         plan = ca.SX.sym("plan", self.w.numel() * self.horizon)
         states = self.rollout(z0, self.expand_controls(plan, self.horizon))
@@ -104,7 +144,24 @@ class SingleShooting:
         upper triangle, ``A`` and ``offset`` those of :meth:`condensed_qp`. Unrolled as one
         expression (:meth:`condensed_qp_expressions`), :math:`S^T S` is most of the code (about
         195,000 instructions on the reference problem at N = 10); left out, the generated code is
-        the rollout, its first derivatives and the sparse :math:`P_l` (76,000)."""
+        the rollout, its first derivatives and the sparse :math:`P_l` (76,000).
+
+        Parameters
+        ----------
+        z0 : casadi.SX
+            The initial state (an expression of the caller's symbols).
+        p : casadi.SX
+            The parameters (an expression of the caller's symbols).
+        control_horizon : int or None
+            Number of distinct controls in the plan (None: N).
+
+        Returns
+        -------
+        plan : casadi.SX
+            The symbol of the reference plan :math:`W_r`.
+        expressions : list of casadi.SX
+            ``[P_l, q_l, A, offset, R]`` as above.
+        """
         plan, r, g, linear = self._condensed_terms(control_horizon)
         j_r = ca.jacobian(r, plan)
         per_row = np.bincount(np.array(j_r.sparsity().row(), dtype=np.int64), minlength=r.numel())
@@ -126,7 +183,24 @@ class SingleShooting:
         """``(plan, [P, q, A, offset])``: the condensed QP (:meth:`condensed_qp`) as CSE'd
         expressions of the symbol ``plan`` and of ``z0`` and ``p`` (any expressions of the
         caller's symbols, substituted into the problem): :meth:`condensed_split_expressions` with
-        its dense part multiplied out."""
+        its dense part multiplied out.
+
+        Parameters
+        ----------
+        z0 : casadi.SX
+            The initial state (an expression of the caller's symbols).
+        p : casadi.SX
+            The parameters (an expression of the caller's symbols).
+        control_horizon : int or None
+            Number of distinct controls in the plan (None: N).
+
+        Returns
+        -------
+        plan : casadi.SX
+            The symbol of the reference plan :math:`W_r`.
+        expressions : list of casadi.SX
+            ``[P, q, A, offset]``, ``P`` the upper triangle.
+        """
         plan, (hess_l, grad_l, a, offset, dense_rows) = self.condensed_split_expressions(z0, p, control_horizon)
         n = plan.numel()
         s_jac, s = dense_rows[:, :n], dense_rows[:, n]
@@ -143,6 +217,18 @@ class SingleShooting:
         identity (control bounds), ``offset`` :math:`= c(W_r) - J_c W_r` (zero on the identity
         rows), to subtract from :meth:`qp_row_bounds`. The plan holds ``control_horizon``
         distinct controls (default N), the last one held to the end of the horizon.
+
+        Parameters
+        ----------
+        control_horizon : int or None
+            Number of distinct controls in the plan (None: N).
+        name : str
+            The Function's name.
+
+        Returns
+        -------
+        casadi.Function
+            ``(z0, plan, p) -> (P, q, A, offset)``.
         """
         z0 = ca.SX.sym("z0", self.z.numel())
         plan, (p_upper, grad, a, offset) = self.condensed_qp_expressions(z0, self.p, control_horizon)
@@ -150,7 +236,18 @@ class SingleShooting:
                            ["z0", "plan", "p"], ["P", "q", "A", "offset"])
 
     def qp_row_bounds(self, control_horizon: int | None = None) -> tuple[np.ndarray, np.ndarray]:
-        """Bounds of the rows of :meth:`condensed_qp` (before the offset), the controls' last."""
+        """Bounds of the rows of :meth:`condensed_qp` (before the offset), the controls' last.
+
+        Parameters
+        ----------
+        control_horizon : int or None
+            Number of distinct controls in the plan (None: N).
+
+        Returns
+        -------
+        lower, upper : numpy.ndarray
+            The stages' row bounds, then the control bounds once per distinct control.
+        """
         m = self._control_horizon(control_horizon)
         w_lo, w_hi = self.control_bounds()
         stages = [self.row_bounds(k) for k in range(self.horizon + 1)]

@@ -139,6 +139,11 @@ class Nmpc(PredictiveController):
         Plan of the first solve (module docstring).
     backend : {"auto", "c", "casadi"}
         Evaluation of the small helper Functions (initial state, rollout).
+    features : Task, FeatureSet, str, list of them, or None
+        What to servo; None servoes the scenario's task (image points unless it names others).
+    extensions : sequence of callable
+        User terms ``(OptimalControlProblem) -> None`` added to the declared problem
+        (:mod:`mpcvs.mpc.ocp`).
     name : str or None
         Name in tables and figures (default ``"nmpc-<solver>"``).
     """

@@ -66,7 +66,13 @@ def _auto_transcription(solver: str, full_control_horizon: bool) -> tuple[str, s
 
 def qp_backends() -> tuple[str, ...]:
     """The QP back ends available here: ``"osqp"`` and ``"daqp"`` (persistent workspaces) and
-    qpsolvers' solvers (OSQP's and DAQP's through qpsolvers as ``"qpsolvers:<name>"``)."""
+    qpsolvers' solvers (OSQP's and DAQP's through qpsolvers as ``"qpsolvers:<name>"``).
+
+    Returns
+    -------
+    tuple of str
+        The names ``solver`` of :class:`QpMpc` accepts, the persistent workspaces first.
+    """
     import qpsolvers
 
     own = ("osqp", "daqp")
@@ -128,6 +134,11 @@ class QpMpc(PredictiveController):
         The SQP stops when no control of the plan moves by more than this.
     backend : {"auto", "c", "casadi"}
         Evaluation of the QP-building Function.
+    features : Task, FeatureSet, str, list of them, or None
+        What to servo; None servoes the scenario's task (image points unless it names others).
+    extensions : sequence of callable
+        User terms ``(OptimalControlProblem) -> None`` added to the declared problem
+        (:mod:`mpcvs.mpc.ocp`).
     name : str or None
         Name in tables and figures (default ``"qp-mpc"`` or ``"qp-mpc-<solver>"``).
     """

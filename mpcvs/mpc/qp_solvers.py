@@ -34,9 +34,22 @@ _DAQP_INF = 1e30
 
 @dataclass(frozen=True)
 class QpLayout:
-    """The shape of a compiled QP: CSC patterns ``(shape, colind, row)`` of the upper triangle of
-    :math:`P` and of :math:`A`, the row bounds (before the offset), and ``bounded[i]``, the variable
-    bounded by the i-th of the last ``bounded.size`` rows of :math:`A` (identity rows)."""
+    """The shape of a compiled QP.
+
+    Attributes
+    ----------
+    p_pattern : tuple
+        CSC pattern ``(shape, colind, row)`` of the upper triangle of :math:`P`.
+    a_pattern : tuple
+        CSC pattern ``(shape, colind, row)`` of :math:`A`.
+    lower : numpy.ndarray
+        Lower bounds of the rows of :math:`A` (before the offset).
+    upper : numpy.ndarray
+        Upper bounds of the rows of :math:`A` (before the offset).
+    bounded : numpy.ndarray
+        ``bounded[i]`` is the variable bounded by the i-th of the last ``bounded.size`` rows of
+        :math:`A` (identity rows).
+    """
 
     p_pattern: tuple
     a_pattern: tuple
@@ -46,6 +59,7 @@ class QpLayout:
 
     @property
     def n_variables(self) -> int:
+        """Number of variables (columns of :math:`P`)."""
         return int(self.p_pattern[0][1])
 
     @property
@@ -56,7 +70,21 @@ class QpLayout:
 
 @dataclass
 class QpOutcome:
-    """A back end's answer: the primal solution (None when unusable) and how it went."""
+    """A back end's answer: the primal solution and how it went.
+
+    Attributes
+    ----------
+    x : numpy.ndarray or None
+        The primal solution (None when unusable).
+    status : str
+        A :class:`~mpcvs.controller.Status` value.
+    iterations : int
+        Solver iterations (0 when the solver does not report them).
+    solve_time : float
+        Wall time of the solve (s).
+    message : str
+        The solver's own status when not OK.
+    """
 
     x: np.ndarray | None
     status: str
@@ -108,6 +136,21 @@ class OsqpWorkspace:
     ``tolerance`` is OSQP's absolute and relative tolerance; termination is checked every
     ``check_termination`` iterations; ``rho`` adapts (OSQP's default); ``polishing`` is OSQP's
     active-set refinement; OSQP's other settings are its defaults.
+
+    Parameters
+    ----------
+    layout : QpLayout
+        The shape of the QPs.
+    tolerance : float
+        OSQP's ``eps_abs`` and ``eps_rel``.
+    max_iterations : int
+        OSQP's ``max_iter``.
+    polishing : bool
+        OSQP's ``polishing``.
+    time_limit : float or None
+        OSQP's ``time_limit`` (s); None: none.
+    check_termination : int
+        OSQP's ``check_termination`` (iterations between termination checks).
     """
 
     def __init__(self, layout: QpLayout, tolerance: float, max_iterations: int, polishing: bool,
@@ -123,6 +166,26 @@ class OsqpWorkspace:
 
     def solve(self, p_nz: np.ndarray, q: np.ndarray, a_nz: np.ndarray, lower: np.ndarray, upper: np.ndarray,
               x_ref: np.ndarray) -> QpOutcome:
+        """Solve :math:`\\min \\tfrac12 x^T P x + q^T x` s.t. :math:`l \\le A x \\le u`.
+
+        Parameters
+        ----------
+        p_nz : numpy.ndarray
+            Nonzeros of the upper triangle of :math:`P` in ``layout.p_pattern``.
+        q : numpy.ndarray
+            The linear term.
+        a_nz : numpy.ndarray
+            Nonzeros of :math:`A` in ``layout.a_pattern``.
+        lower, upper : numpy.ndarray
+            The row bounds :math:`l, u` (the offset subtracted).
+        x_ref : numpy.ndarray
+            The reference point (the warm start).
+
+        Returns
+        -------
+        QpOutcome
+            The solution, or None with the status when there is no usable one.
+        """
         import osqp
 
         start = time.perf_counter()  # the solver's time includes the update (KKT refactorization)
@@ -167,6 +230,15 @@ class DaqpWorkspace:
     every row at every step -- 0.08 ms instead of 0.46 ms per free-camera QP-MPC step (60
     variables, 210 rows, rarely a constraint active), where the Panda task's QPs (rate limits
     active) take 0.73 ms updated and 0.76 ms afresh.
+
+    Parameters
+    ----------
+    layout : QpLayout
+        The shape of the QPs.
+    max_iterations : int
+        DAQP's ``iter_limit``.
+    time_limit : float or None
+        DAQP's ``time_limit`` (s); None: none.
     """
 
     #: DAQP's exit flags that are not a solution (DAQP's ``daqp.h``, "EXIT FLAGS").
@@ -227,6 +299,26 @@ class DaqpWorkspace:
 
     def solve(self, p_nz: np.ndarray, q: np.ndarray, a_nz: np.ndarray, lower: np.ndarray, upper: np.ndarray,
               x_ref: np.ndarray) -> QpOutcome:
+        """Solve :math:`\\min \\tfrac12 x^T P x + q^T x` s.t. :math:`l \\le A x \\le u`.
+
+        Parameters
+        ----------
+        p_nz : numpy.ndarray
+            Nonzeros of the upper triangle of :math:`P` in ``layout.p_pattern``.
+        q : numpy.ndarray
+            The linear term.
+        a_nz : numpy.ndarray
+            Nonzeros of :math:`A` in ``layout.a_pattern``.
+        lower, upper : numpy.ndarray
+            The row bounds :math:`l, u` (the offset subtracted).
+        x_ref : numpy.ndarray
+            The reference point (unused: DAQP starts from the previous active set).
+
+        Returns
+        -------
+        QpOutcome
+            The solution, or None with the status when there is no usable one.
+        """
         import daqp
 
         start = time.perf_counter()
@@ -274,7 +366,21 @@ def _qpsolvers_status(solution: Any) -> tuple[str, str]:
 class QpsolversBackend:
     """A qpsolvers back end, set up afresh at each step (module docstring): the two-sided rows are
     split into qpsolvers' one-sided form, the identity rows are its variable bounds; the iteration
-    limit is passed as each solver's own option (:data:`_ITERATION_OPTION`)."""
+    limit is passed as each solver's own option (:data:`_ITERATION_OPTION`).
+
+    Parameters
+    ----------
+    layout : QpLayout
+        The shape of the QPs.
+    name : str
+        The qpsolvers solver name.
+    tolerance : float
+        Absolute and relative tolerance (passed to OSQP only; the others keep their defaults).
+    max_iterations : int
+        Iteration limit, for the solvers that take one.
+    polishing : bool
+        OSQP's ``polishing``.
+    """
 
     def __init__(self, layout: QpLayout, name: str, tolerance: float, max_iterations: int, polishing: bool):
         k = layout.n_general
@@ -293,6 +399,26 @@ class QpsolversBackend:
 
     def solve(self, p_nz: np.ndarray, q: np.ndarray, a_nz: np.ndarray, lower: np.ndarray, upper: np.ndarray,
               x_ref: np.ndarray) -> QpOutcome:
+        """Solve :math:`\\min \\tfrac12 x^T P x + q^T x` s.t. :math:`l \\le A x \\le u`.
+
+        Parameters
+        ----------
+        p_nz : numpy.ndarray
+            Nonzeros of the upper triangle of :math:`P` in ``layout.p_pattern``.
+        q : numpy.ndarray
+            The linear term.
+        a_nz : numpy.ndarray
+            Nonzeros of :math:`A` in ``layout.a_pattern``.
+        lower, upper : numpy.ndarray
+            The row bounds :math:`l, u` (the offset subtracted).
+        x_ref : numpy.ndarray
+            The reference point (qpsolvers' ``initvals``).
+
+        Returns
+        -------
+        QpOutcome
+            The solution, or None with the status when there is no usable one.
+        """
         import qpsolvers
 
         layout, k = self.layout, self.layout.n_general
@@ -323,7 +449,29 @@ class QpsolversBackend:
 
 def make_backend(solver: str, layout: QpLayout, *, tolerance: float, max_iterations: int, polishing: bool,
                  time_limit: float | None) -> OsqpWorkspace | DaqpWorkspace | QpsolversBackend:
-    """The back end called ``solver`` (:func:`mpcvs.mpc.qp.qp_backends`) for QPs of ``layout``."""
+    """The back end called ``solver`` for QPs of ``layout``.
+
+    Parameters
+    ----------
+    solver : str
+        ``"osqp"``, ``"daqp"`` or ``"qpsolvers:<name>"`` / a qpsolvers name
+        (:func:`mpcvs.mpc.qp.qp_backends`).
+    layout : QpLayout
+        The shape of the QPs.
+    tolerance : float
+        Absolute and relative tolerance (OSQP).
+    max_iterations : int
+        Iteration limit.
+    polishing : bool
+        OSQP's active-set refinement.
+    time_limit : float or None
+        Time limit of a solve (s), for OSQP and DAQP.
+
+    Returns
+    -------
+    OsqpWorkspace or DaqpWorkspace or QpsolversBackend
+        The back end, its ``solve`` returning a :class:`QpOutcome`.
+    """
     if solver == "osqp":
         return OsqpWorkspace(layout, tolerance, max_iterations, polishing, time_limit)
     if solver == "daqp":

@@ -36,9 +36,29 @@ __all__ = ["SparseQp", "gauss_newton_qp"]
 
 
 def gauss_newton_qp(r: ca.SX, g: ca.SX, linear: ca.SX, y: ca.SX, plan: np.ndarray) -> list[ca.SX]:
-    """``[triu(P), q, A, offset]`` of the Gauss-Newton QP in the variables ``y`` (module
-    docstring) of the residuals ``r``, the rows ``g`` and the linear cost, the controls at
-    positions ``plan`` of ``y`` bounded by the last rows of ``A``."""
+    """The Gauss-Newton QP in the variables ``y`` (module docstring).
+
+    :math:`P = 2 J_r^T J_r`, :math:`q = 2 J_r^T (r - J_r y) + \\nabla \\ell`,
+    :math:`A = (J_g;\\ S_w)`, :math:`o = (g - J_g y;\\ 0)`, all at the point ``y``.
+
+    Parameters
+    ----------
+    r : casadi.SX
+        The stacked residuals.
+    g : casadi.SX
+        The constraint rows.
+    linear : casadi.SX
+        The linear cost :math:`\\ell` (a scalar).
+    y : casadi.SX
+        The QP's variables (symbols).
+    plan : numpy.ndarray
+        Positions of the controls in ``y``, bounded by the last rows of ``A``.
+
+    Returns
+    -------
+    list of casadi.SX
+        ``[triu(P), q, A, offset]``.
+    """
     j_r = ca.jacobian(r, y)
     j_g = ca.jacobian(g, y)
     hess = 2 * (j_r.T @ j_r)
@@ -87,7 +107,22 @@ class SparseQp:
     def sparse_qp_expressions(self, z0: ca.SX, p: ca.SX) -> tuple[ca.SX, list[ca.SX]]:
         """``(plan, [P, q, A, offset, point])``: the QP (module docstring) as CSE'd expressions of
         the symbol ``plan`` (N controls) and of ``z0`` and ``p`` (any expressions of the caller's
-        symbols); ``point`` is :math:`\\bar y`, the reference in the QP's variables."""
+        symbols); ``point`` is :math:`\\bar y`, the reference in the QP's variables.
+
+        Parameters
+        ----------
+        z0 : casadi.SX
+            The measured initial state (an expression of the caller's symbols).
+        p : casadi.SX
+            The parameters (an expression of the caller's symbols).
+
+        Returns
+        -------
+        plan : casadi.SX
+            The symbol of the reference plan :math:`W_r` (N controls).
+        expressions : list of casadi.SX
+            ``[P, q, A, offset, point]``.
+        """
         nlp = self.nlp()  # type: ignore[attr-defined]
         st = self._sparse_qp_structure()
         x = nlp["x"]
@@ -101,7 +136,26 @@ class SparseQp:
     def qp_at_rollout(self, at: ca.Function, kept: np.ndarray, z0: ca.SX, p: ca.SX) -> tuple[ca.SX, list[ca.SX]]:
         """``(plan, [*at(point, p), point[kept]])`` as CSE'd expressions of the symbol ``plan``:
         the QP ``at(x, p)`` of the NLP's variables evaluated at the reference point -- z_0, then
-        the plan and the states it gives, in stage order."""
+        the plan and the states it gives, in stage order.
+
+        Parameters
+        ----------
+        at : casadi.Function
+            ``(x, p) -> QP matrices`` of the NLP's variables ``x``.
+        kept : numpy.ndarray
+            Positions in ``x`` of the QP's variables.
+        z0 : casadi.SX
+            The measured initial state (an expression of the caller's symbols).
+        p : casadi.SX
+            The parameters (an expression of the caller's symbols).
+
+        Returns
+        -------
+        plan : casadi.SX
+            The symbol of the reference plan (N controls).
+        expressions : list of casadi.SX
+            The outputs of ``at`` at the rolled-out point, then that point's ``kept`` entries.
+        """
         z0_sym = ca.SX.sym("z0", self.z.numel())
         plan = ca.SX.sym("plan", self.w.numel() * self.horizon)
         controls = self.expand_controls(plan, self.horizon)  # type: ignore[attr-defined]
@@ -111,11 +165,23 @@ class SparseQp:
         return plan, list(ca.cse(built(z0, p, plan)))
 
     def sparse_qp_plan_index(self) -> np.ndarray:
-        """Positions of the controls (stage order) in the QP's variables :math:`y`."""
+        """Positions of the controls in the QP's variables.
+
+        Returns
+        -------
+        numpy.ndarray
+            The index in :math:`y` of each control entry, in stage order.
+        """
         return self._sparse_qp_structure()["plan"]
 
     def sparse_qp_row_bounds(self) -> tuple[np.ndarray, np.ndarray]:
-        """Bounds of the rows of the QP (before the offset): the NLP's rows kept, then the controls'."""
+        """Bounds of the rows of the QP (before the offset).
+
+        Returns
+        -------
+        lower, upper : numpy.ndarray
+            The bounds of the NLP's rows kept, then the control bounds of each stage.
+        """
         bounds = self.nlp_bounds(np.zeros(self.z.numel()))  # type: ignore[attr-defined]
         rows = self._sparse_qp_structure()["rows"]
         w_lo, w_hi = self.control_bounds()  # type: ignore[attr-defined]

@@ -59,8 +59,18 @@ class StructuredQp(dict):
 
 
 def structured_qp_structure(ocp: Any) -> StructuredQp:
-    """The stage sizes and index maps of the structured QP of the declaration ``ocp`` (cached in
-    the declaration's build cache)."""
+    """The stage sizes and index maps of the structured QP of a declaration.
+
+    Parameters
+    ----------
+    ocp : OptimalControlProblem
+        The declaration; the result is cached in its build cache.
+
+    Returns
+    -------
+    StructuredQp
+        ``nx``, ``nu``, ``ng`` per stage, ``kept``, ``sign`` and ``plan`` (:class:`StructuredQp`).
+    """
     cache = ocp._build()
     if "structured_qp" in cache:
         return cache["structured_qp"]
@@ -84,7 +94,24 @@ def structured_qp_expressions(ocp: Any, z0: ca.SX, p: ca.SX) -> tuple[ca.SX, lis
     """``(plan, [P, q, A, offset, point])``: the structured QP (module docstring) of the
     declaration ``ocp`` as CSE'd expressions of the symbol ``plan`` (N controls) and of ``z0`` and
     ``p`` (expressions of the caller's symbols). ``P`` is the upper triangle of the Hessian,
-    ``point`` :math:`\\bar y`."""
+    ``point`` :math:`\\bar y`.
+
+    Parameters
+    ----------
+    ocp : OptimalControlProblem
+        The declaration.
+    z0 : casadi.SX
+        The measured initial state (an expression of the caller's symbols).
+    p : casadi.SX
+        The parameters (an expression of the caller's symbols).
+
+    Returns
+    -------
+    plan : casadi.SX
+        The symbol of the reference plan :math:`W_r` (N controls).
+    expressions : list of casadi.SX
+        ``[P, q, A, offset, point]``.
+    """
     nlp = ocp.nlp()
     st = structured_qp_structure(ocp)
     x = nlp["x"]
@@ -96,8 +123,18 @@ def structured_qp_expressions(ocp: Any, z0: ca.SX, p: ca.SX) -> tuple[ca.SX, lis
 
 
 def structured_qp_row_bounds(ocp: Any) -> tuple[np.ndarray, np.ndarray]:
-    """Bounds of the rows of the structured QP (before the offset): the NLP's rows (dynamics
-    zero), then the controls'."""
+    """Bounds of the rows of the structured QP (before the offset).
+
+    Parameters
+    ----------
+    ocp : OptimalControlProblem
+        The declaration.
+
+    Returns
+    -------
+    lower, upper : numpy.ndarray
+        The NLP's row bounds (zero on the dynamics rows), then the control bounds of each stage.
+    """
     bounds = ocp.nlp_bounds(np.zeros(ocp.z.numel()))
     w_lo, w_hi = ocp.control_bounds()
     return (np.concatenate([bounds["lbg"]] + [w_lo] * ocp.horizon),
