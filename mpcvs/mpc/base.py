@@ -282,7 +282,8 @@ class PredictiveController(Controller):
         z0 : numpy.ndarray
             The initial state :math:`z_0`.
         theta : numpy.ndarray
-            The model parameters measured with it.
+            The OCP's parameters ``theta``: the prediction model's parameters measured with it,
+            then the measured feature error.
         """
         f: CompiledFunction = self._initial
         f.input("observation")[:] = observation_vec

@@ -184,7 +184,7 @@ class OsqpWorkspace:
         Returns
         -------
         QpOutcome
-            The solution, or None with the status when there is no usable one.
+            The solution (``x`` None when there is no usable one) and its status.
         """
         import osqp
 
@@ -317,7 +317,7 @@ class DaqpWorkspace:
         Returns
         -------
         QpOutcome
-            The solution, or None with the status when there is no usable one.
+            The solution (``x`` None when there is no usable one) and its status.
         """
         import daqp
 
@@ -417,7 +417,7 @@ class QpsolversBackend:
         Returns
         -------
         QpOutcome
-            The solution, or None with the status when there is no usable one.
+            The solution (``x`` None when there is no usable one) and its status.
         """
         import qpsolvers
 
