@@ -31,30 +31,6 @@ import mpcvs  # noqa: E402
 CODES = frozenset({"GL08", "SS01", "PR01", "PR02", "PR03", "RT01"})
 PROPERTY_CODES = frozenset({"GL08", "SS01"})
 
-# Modules other helpers are editing at the same time: skipped until their work is merged; the lead
-# empties this list after the merge. A name ending in ".*" covers the package and its submodules.
-PENDING_MODULES = (
-    "mpcvs.mpc.base",
-    "mpcvs.mpc.condensing",
-    "mpcvs.mpc.nmpc",
-    "mpcvs.mpc.qp",
-    "mpcvs.mpc.qp_solvers",
-    "mpcvs.mpc.sparse_qp",
-    "mpcvs.mpc.structured_qp",
-)
-
-
-def _pending(module: str) -> bool:
-    for entry in PENDING_MODULES:
-        if entry.endswith(".*"):
-            package = entry[:-2]
-            if module == package or module.startswith(package + "."):
-                return True
-        elif module == entry:
-            return True
-    return False
-
-
 def module_names() -> list[str]:
     """Every module of the mpcvs package, the package itself included, sorted."""
     names = ["mpcvs"]
@@ -99,14 +75,8 @@ def public_definitions(module_name: str) -> list[tuple[str, frozenset[str]]]:
 
 
 def all_definitions() -> list[tuple[str, frozenset[str]]]:
-    """The public definitions of every module, pending ones included."""
+    """The public definitions of every module."""
     return [item for module in module_names() for item in public_definitions(module)]
-
-
-def checked_definitions() -> list[tuple[str, frozenset[str]]]:
-    """The public definitions of the modules that are not pending."""
-    return [item for module in module_names() if not _pending(module)
-            for item in public_definitions(module)]
 
 
 def _load(dotted: str) -> object:
@@ -151,20 +121,12 @@ def docstring_errors(dotted: str, codes: frozenset[str]) -> list[str]:
     return [f"{code} {message}" for code, message in errors]
 
 
-DEFINITIONS = checked_definitions()
+DEFINITIONS = all_definitions()
 
 
 def test_there_are_public_definitions_to_check():
     assert len(DEFINITIONS) > 100
     assert any(name == "mpcvs.geometry.skew" for name, _ in DEFINITIONS)
-
-
-def test_pending_modules_exist():
-    """A pending entry that names no module is a typo that would hide nothing (or everything)."""
-    names = module_names()
-    for entry in PENDING_MODULES:
-        target = entry[:-2] if entry.endswith(".*") else entry
-        assert target in names, f"PENDING_MODULES names {entry!r}, which is not a module of mpcvs"
 
 
 def test_validator_catches_a_bad_docstring():
@@ -198,12 +160,12 @@ def test_public_definition_has_a_numpydoc_docstring(dotted, codes):
     assert not errors, f"{dotted}:\n  " + "\n  ".join(errors)
 
 
-if __name__ == "__main__":  # python tests/test_docstrings.py: the failing definitions, pending ones too
+if __name__ == "__main__":  # python tests/test_docstrings.py: the failing definitions
     failing = 0
     for module in module_names():
         for dotted, codes in public_definitions(module):
             errors = docstring_errors(dotted, codes)
             if errors:
                 failing += 1
-                print(f"{dotted}{' (pending)' if _pending(module) else ''}: {'; '.join(errors)}")
-    print(f"{failing} of {len(all_definitions())} public definitions fail ({len(DEFINITIONS)} checked now)")
+                print(f"{dotted}: {'; '.join(errors)}")
+    print(f"{failing} of {len(DEFINITIONS)} public definitions fail")
