@@ -101,15 +101,7 @@ def main_configs(codegen: bool) -> list[dict[str, Any]]:
     return rows
 
 
-#: Substrings of the labels to measure (``--only``; empty: every configuration).
-ONLY: list[str] = []
-
-
 def scaling_configs(codegen: bool, horizon: int = 10, points: int = 4) -> list[dict[str, Any]]:
-    return [c for c in _scaling_configs(codegen, horizon, points) if not ONLY or any(s in c["label"] for s in ONLY)]
-
-
-def _scaling_configs(codegen: bool, horizon: int, points: int) -> list[dict[str, Any]]:
     tag = " (codegen)" if codegen else ""
     return [config("qp-mpc osqp (persistent)", "qp-osqp", "QpMpc", horizon, points, solver="osqp"),
             config("qp-mpc daqp", "qp-solvers", "QpMpc", horizon, points, solver="daqp"),
@@ -385,21 +377,8 @@ def main() -> None:
                         help="skip a configuration whose set-up takes longer, s (default 240)")
     parser.add_argument("--run-timeout", type=float, default=240.0,
                         help="skip a configuration whose runs take longer, s (default 240)")
-    parser.add_argument("--only", action="append", default=[], metavar="TEXT",
-                        help="scaling sections: only the configurations whose label contains TEXT (repeatable), "
-                             "e.g. --only 'nmpc-rti (condensed' --only 'nmpc-sqp (condensed'")
-    parser.add_argument("--horizons", default=",".join(map(str, HORIZONS)),
-                        help=f"horizons of the horizon section (default {','.join(map(str, HORIZONS))})")
-    parser.add_argument("--point-counts", default=",".join(map(str, POINT_COUNTS)),
-                        help=f"point counts of the points section (default {','.join(map(str, POINT_COUNTS))})")
     parser.add_argument("--worker", help=argparse.SUPPRESS)
     args = parser.parse_args()
-    ONLY.extend(args.only)
-    try:
-        horizons = tuple(int(v) for v in args.horizons.split(","))
-        point_counts = tuple(int(v) for v in args.point_counts.split(","))
-    except ValueError:
-        parser.error(f"--horizons {args.horizons!r} / --point-counts {args.point_counts!r}: comma-separated integers")
     if args.repeat < 1:
         parser.error("--repeat must be >= 1")
     if args.worker:
@@ -416,9 +395,9 @@ def main() -> None:
         if section == "main":
             main_section(m, codegen)
         elif section == "horizon":
-            scaling_section(m, codegen, "horizon", horizons)
+            scaling_section(m, codegen, "horizon", HORIZONS)
         else:
-            scaling_section(m, codegen, "points", point_counts)
+            scaling_section(m, codegen, "points", POINT_COUNTS)
 
 
 if __name__ == "__main__":

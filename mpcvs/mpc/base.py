@@ -435,10 +435,7 @@ class PredictiveController(Controller):
             return np.zeros((p.horizon, p.nw))
         plan = self._plan[1:] if len(self._plan) > 1 else self._plan
         if len(plan) < p.horizon:
-            shifted = np.empty((p.horizon, p.nw))
-            shifted[: len(plan)] = plan
-            shifted[len(plan):] = plan[-1]
-            return shifted
+            plan = np.vstack([plan, np.repeat(plan[-1:], p.horizon - len(plan), axis=0)])
         return plan
 
     def settings(self) -> dict[str, Any]:

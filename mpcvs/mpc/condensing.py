@@ -15,7 +15,6 @@ rows, all of the one declaration (the identity rows bound the plan itself).
 
 from __future__ import annotations
 
-import math
 from typing import Any
 
 import casadi as ca
@@ -23,11 +22,7 @@ import numpy as np
 
 from ..errors import ConfigurationError
 
-__all__ = ["LOCAL_ROW_NONZEROS", "SingleShooting"]
-
-#: A residual row with at most this many nonzeros per control in its Jacobian is *local*: its part
-#: of the condensed Hessian is generated as sparse code (:meth:`SingleShooting.condensed_split_expressions`).
-LOCAL_ROW_NONZEROS = 2
+__all__ = ["SingleShooting"]
 
 
 class SingleShooting:
@@ -108,82 +103,11 @@ class SingleShooting:
         states = self.rollout(z0, self.expand_controls(plan, self.horizon))
         return ca.Function(name, [z0, plan, self.p], [ca.horzcat(*states)], ["z0", "plan", "p"], ["states"])
 
-    def _condensed_terms(self, control_horizon: int | None) -> tuple[ca.SX, ca.SX, ca.SX, ca.SX]:
-        """``(plan, r, g, linear)``: the stacked residuals, the constraint rows and the linear cost
-        of the rollout from the symbol ``z`` over the symbol ``plan`` (``control_horizon`` distinct
-        controls), with the problem's parameters ``p``."""
-        m = self._control_horizon(control_horizon)
-        plan = ca.SX.sym("plan", self.w.numel() * m)
-        controls = self.expand_controls(plan, m)
-        states = self.rollout(self.z, controls)
-        residuals, rows, linear = [], [], ca.SX(0)
-        for k in range(self.horizon + 1):
-            residual, cost, constraint_rows = self._stage(k, states[k], controls[k] if k < self.horizon else None,
-                                                          self.p)
-            residuals.append(residual)
-            if k < self.horizon:
-                linear += cost
-            rows += [expr for _, expr in constraint_rows]
-        return plan, ca.vertcat(*residuals), ca.vertcat(*rows), linear
-
-    def condensed_split_expressions(self, z0: ca.SX, p: ca.SX,
-                                    control_horizon: int | None = None) -> tuple[ca.SX, list[ca.SX]]:
-        """``(plan, [P_l, q_l, A, offset, R])``: the condensed QP with the Gram matrix of its
-        dense residual rows left to BLAS, as CSE'd expressions of the symbol ``plan`` and of ``z0``
-        and ``p``. The residual rows :math:`r` split by their number of nonzeros in
-        :math:`J_r`: the *local* ones (at most :data:`LOCAL_ROW_NONZEROS` per control, e.g. the
-        control effort and rate terms), whose part of the Hessian is sparse, and the *dense* ones
-        (the predicted features depend on every earlier control):
-
-        .. math::
-            P = \\underbrace{2 J_l^T J_l}_{P_l} + S^T S,\\quad
-            q = \\underbrace{2 J_l^T (r_l - J_l W_r) + \\nabla\\ell}_{q_l} + S^T s - S^T S\\, W_r,\\quad
-            R = (S \\;\\; s) = \\sqrt2\\, (J_d \\;\\; r_d)
-
-        (``R`` dense; :math:`R^T R` holds both :math:`S^T S` and :math:`S^T s`); ``P_l`` is the
-        upper triangle, ``A`` and ``offset`` those of :meth:`condensed_qp`. Unrolled as one
-        expression (:meth:`condensed_qp_expressions`), :math:`S^T S` is most of the code (about
-        195,000 instructions on the reference problem at N = 10); left out, the generated code is
-        the rollout, its first derivatives and the sparse :math:`P_l` (76,000).
-
-        Parameters
-        ----------
-        z0 : casadi.SX
-            The initial state (an expression of the caller's symbols).
-        p : casadi.SX
-            The parameters (an expression of the caller's symbols).
-        control_horizon : int or None
-            Number of distinct controls in the plan (None: N).
-
-        Returns
-        -------
-        plan : casadi.SX
-            The symbol of the reference plan :math:`W_r`.
-        expressions : list of casadi.SX
-            ``[P_l, q_l, A, offset, R]`` as above.
-        """
-        plan, r, g, linear = self._condensed_terms(control_horizon)
-        j_r = ca.jacobian(r, plan)
-        per_row = np.bincount(np.array(j_r.sparsity().row(), dtype=np.int64), minlength=r.numel())
-        dense = np.flatnonzero(per_row > LOCAL_ROW_NONZEROS * self.w.numel()).tolist()
-        local = np.flatnonzero(per_row <= LOCAL_ROW_NONZEROS * self.w.numel()).tolist()
-        j_l, r_l = j_r[local, :], r[local]
-        j_c = ca.jacobian(g, plan)
-        hess_l = 2 * (j_l.T @ j_l)
-        grad_l = 2 * (j_l.T @ (r_l - j_l @ plan)) + ca.gradient(linear, plan)
-        # the identity rows bound the plan itself: no offset there
-        offset = ca.vertcat(g - j_c @ plan, ca.SX.zeros(plan.numel()))
-        dense_rows = math.sqrt(2.0) * ca.horzcat(j_r[dense, :], r[dense])
-        outputs = [ca.triu(hess_l), grad_l, ca.vertcat(j_c, ca.SX.eye(plan.numel())), offset, dense_rows]
-        at = ca.Function("split_qp_at_z", [self.z, self.p, plan], outputs)
-        return plan, list(ca.cse(at(z0, p, plan)))
-
     def condensed_qp_expressions(self, z0: ca.SX, p: ca.SX,
                                  control_horizon: int | None = None) -> tuple[ca.SX, list[ca.SX]]:
         """``(plan, [P, q, A, offset])``: the condensed QP (:meth:`condensed_qp`) as CSE'd
         expressions of the symbol ``plan`` and of ``z0`` and ``p`` (any expressions of the
-        caller's symbols, substituted into the problem): :meth:`condensed_split_expressions` with
-        its dense part multiplied out.
+        caller's symbols, substituted into the problem).
 
         Parameters
         ----------
@@ -201,12 +125,29 @@ class SingleShooting:
         expressions : list of casadi.SX
             ``[P, q, A, offset]``, ``P`` the upper triangle.
         """
-        plan, (hess_l, grad_l, a, offset, dense_rows) = self.condensed_split_expressions(z0, p, control_horizon)
-        n = plan.numel()
-        s_jac, s = dense_rows[:, :n], dense_rows[:, n]
-        hess = hess_l + ca.triu(s_jac.T @ s_jac)
-        grad = grad_l + s_jac.T @ (s - s_jac @ plan)
-        return plan, list(ca.cse([hess, grad, a, offset]))
+        m = self._control_horizon(control_horizon)
+        z, params = self.z, self.p
+        plan = ca.SX.sym("plan", self.w.numel() * m)
+        controls = self.expand_controls(plan, m)
+        states = self.rollout(z, controls)
+        residuals, rows, linear = [], [], ca.SX(0)
+        for k in range(self.horizon + 1):
+            residual, cost, constraint_rows = self._stage(k, states[k], controls[k] if k < self.horizon else None,
+                                                          params)
+            residuals.append(residual)
+            if k < self.horizon:
+                linear += cost
+            rows += [expr for _, expr in constraint_rows]
+        r, g = ca.vertcat(*residuals), ca.vertcat(*rows)
+        j_r = ca.jacobian(r, plan)
+        j_c = ca.jacobian(g, plan)
+        j_g = ca.vertcat(j_c, ca.SX.eye(plan.numel()))
+        hess = 2 * (j_r.T @ j_r)
+        grad = 2 * (j_r.T @ (r - j_r @ plan)) + ca.gradient(linear, plan)
+        # the identity rows bound the plan itself: no offset there
+        offset = ca.vertcat(g - j_c @ plan, ca.SX.zeros(plan.numel()))
+        at = ca.Function("qp_at_z", [z, params, plan], [ca.triu(hess), grad, j_g, offset])
+        return plan, list(ca.cse(at(z0, p, plan)))
 
     def condensed_qp(self, control_horizon: int | None = None, name: str = "condensed_qp") -> ca.Function:
         """The single-shooting QP linearized at a reference plan :math:`W_r`.

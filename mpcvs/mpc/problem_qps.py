@@ -2,8 +2,7 @@ r"""The QP transcriptions of a predictive problem (:class:`~mpcvs.mpc.ocp.Predic
 
 Each is the one declaration (:mod:`mpcvs.mpc.declaration`) linearized at a reference plan and
 wrapped as a compiled Function of the observation, the plan, the task and the weights: the
-condensed single-shooting QP (:mod:`mpcvs.mpc.condensing`, also split for the BLAS assembly of
-:mod:`mpcvs.mpc.condensed_assembly`), the sparse QP with the predicted states kept
+condensed single-shooting QP (:mod:`mpcvs.mpc.condensing`), the sparse QP with the predicted states kept
 (:mod:`mpcvs.mpc.sparse_qp`) and HPIPM's stage-structured form (:mod:`mpcvs.mpc.structured_qp`),
 with the bounds of their rows for a task.
 """
@@ -71,34 +70,6 @@ class QpTranscriptions:
         return ca.Function("mpc_condensed_qp", [sym.observation, plan, sym.task, self.weights],
                            [p_upper, ca.densify(grad), a, ca.densify(offset), ca.densify(z0), ca.densify(theta)],
                            ["observation", "plan", "task", "weights"], ["P", "q", "A", "offset", "z0", "theta"])
-
-    def condensed_split_qp(self, control_horizon: int | None = None) -> ca.Function:
-        """The QP of :meth:`condensed_qp` with the Gram matrix of its dense residual rows left to BLAS.
-
-        See :meth:`OptimalControlProblem.condensed_split_expressions` and
-        :class:`~mpcvs.mpc.condensed_assembly.CondensedAssembly`.
-
-        Parameters
-        ----------
-        control_horizon : int or None, optional
-            The number of free controls, 1..N (None: N).
-
-        Returns
-        -------
-        casadi.Function
-            ``(observation, plan_ref, task, weights) -> (P_l, q_l, A, offset, R)``: the local
-            part of the Hessian and gradient, the rows, their offsets and the dense residual rows
-            ``R`` with their values.
-        """
-        m = control_horizon or self.horizon
-        require(1 <= m <= self.horizon, "control_horizon", m, f"must be in 1..{self.horizon}")
-        sym = self.sym
-        z0, theta = self.initial_function()(sym.observation, sym.task)
-        plan, (hess_l, grad_l, a, offset, dense_rows) = self.ocp.condensed_split_expressions(
-            z0, ca.vertcat(sym.task, theta, self.weights), m)
-        return ca.Function("mpc_condensed_split_qp", [sym.observation, plan, sym.task, self.weights],
-                           [hess_l, ca.densify(grad_l), a, ca.densify(offset), ca.densify(dense_rows)],
-                           ["observation", "plan", "task", "weights"], ["P_l", "q_l", "A", "offset", "R"])
 
     def qp_row_bounds(self, task: ServoTask, control_horizon: int | None = None) -> tuple[np.ndarray, np.ndarray]:
         """Lower and upper bounds of the rows of :meth:`condensed_qp` (before the offset).

@@ -8,9 +8,7 @@ is linear and the QP is the problem itself; otherwise (the local model re-evalua
 :math:`\widehat L`, or the global model) it is one Gauss-Newton real-time iteration.
 
 The QP is built in one of two equivalent forms (``transcription``): ``"condensed"``, over the
-plan only (:meth:`~mpcvs.mpc.ocp.PredictiveProblem.condensed_qp`: small and dense; evaluated as
-:meth:`~mpcvs.mpc.ocp.PredictiveProblem.condensed_split_qp`, the Gram matrix of its dense residual
-rows formed by BLAS, :mod:`mpcvs.mpc.condensed_assembly`), or
+plan only (:meth:`~mpcvs.mpc.ocp.PredictiveProblem.condensed_qp`: small and dense), or
 ``"sparse"``, the predicted states kept as variables
 (:meth:`~mpcvs.mpc.ocp.PredictiveProblem.sparse_qp`: larger, sparse, stage-wise), or
 ``"structured"``, every predicted state kept (the copy states too) so that each row involves one
@@ -37,7 +35,6 @@ from ..compiled import Backend, compiled
 from ..controller import Observation, ServoTask, Status, require
 from ..validation import (check_bool, check_choice, check_integer, check_number, check_optional_integer,
                           check_optional_positive)
-from .condensed_assembly import CondensedAssembly
 from .base import PredictiveController, SolveResult, problem_function
 from .models import INTERACTION_CHOICES, GlobalModel, LocalModel, PredictionModel
 from .ocp import Extension
@@ -189,7 +186,6 @@ class QpMpc(PredictiveController):
     def _setup(self, task: ServoTask) -> None:
         p = self.problem
         m = self.control_horizon
-        self._assembly: CondensedAssembly | None = None
         if self.transcription == "sparse":
             qp = compiled(problem_function, self._structure, "sparse_qp", backend=self.backend, sparse_outputs=True)
             lower, upper = p.sparse_qp_row_bounds(task)
@@ -200,24 +196,15 @@ class QpMpc(PredictiveController):
             lower, upper = p.structured_qp_row_bounds(task)
             self._plan_index = structured_qp_structure(p.ocp)["plan"]
         else:
-            qp = compiled(problem_function, self._structure, "condensed_split_qp", m, backend=self.backend,
+            qp = compiled(problem_function, self._structure, "condensed_qp", m, backend=self.backend,
                           sparse_outputs=True)
             lower, upper = p.qp_row_bounds(task, m)
             self._plan_index = np.arange(m * p.nw)
-            self._assembly = CondensedAssembly(qp.output_sparsity("P_l"), qp.output_sparsity("R")[0][0])
         qp.set("task", self.task_params)
         qp.set("weights", self.weight_vector)
         self._qp = qp
-        self._rows = (qp.output("A"), qp.output("offset"))
-        self._point = None if self._assembly is not None else qp.output("point")
-        if self._assembly is None:
-            self._hessian = (qp.output("P"), qp.output("q"))
-        else:
-            self._parts = [qp.output(name) for name in ("P_l", "q_l", "R")]
         # the last rows of A bound the controls of the plan
-        p_pattern = qp.output_sparsity("P") if self._assembly is None else self._assembly.p_pattern
-        self._layout = QpLayout(p_pattern, qp.output_sparsity("A"), lower, upper, self._plan_index)
-        self._row_bounds = (np.empty_like(lower), np.empty_like(upper))  # the bounds less the offset
+        self._layout = QpLayout(qp.output_sparsity("P"), qp.output_sparsity("A"), lower, upper, self._plan_index)
         self._backend = make_backend(self.solver, self._layout, tolerance=self.tolerance,
                                      max_iterations=self.max_iterations, polishing=self.polishing,
                                      time_limit=self.time_limit)
@@ -225,16 +212,13 @@ class QpMpc(PredictiveController):
     # -- solving ----------------------------------------------------------------------------
     def _matrices(self, observation_vec: np.ndarray, reference: np.ndarray) -> list[np.ndarray]:
         """``(P, q, A, offset, point)``: the nonzeros of the QP linearized at the plan
-        ``reference`` and the reference in the QP's variables (one compiled call; the condensed
-        QP then formed by :class:`~mpcvs.mpc.condensed_assembly.CondensedAssembly`)."""
+        ``reference`` and the reference in the QP's variables (one compiled call)."""
         qp = self._qp
         qp.input("observation")[:] = observation_vec
-        point = reference.ravel()
-        qp.input("plan")[:] = point
+        qp.input("plan")[:] = reference.ravel()
         qp.evaluate()
-        if self._assembly is None:
-            return [*self._hessian, *self._rows, self._point]
-        return [*self._assembly(*self._parts, point), *self._rows, point]
+        point = reference.ravel() if self.transcription == "condensed" else qp.output("point")
+        return [qp.output(name) for name in ("P", "q", "A", "offset")] + [point]
 
     def _solve(self, observation_vec: np.ndarray, observation: Observation) -> SolveResult:
         p = self.problem
@@ -242,24 +226,20 @@ class QpMpc(PredictiveController):
         reference = self.shifted_plan()[:m]
         total_iterations, total_time, status, message = 0, 0.0, Status.OK, ""
         layout = self._layout
-        lower, upper = self._row_bounds
-        for iteration in range(self.iterations):
+        for _ in range(self.iterations):
             p_nz, q, a_nz, offset, point = self._matrices(observation_vec, reference)
-            np.subtract(layout.lower, offset, out=lower)
-            np.subtract(layout.upper, offset, out=upper)
-            outcome = self._backend.solve(p_nz, q, a_nz, lower, upper, point)
+            outcome = self._backend.solve(p_nz, q, a_nz, layout.lower - offset, layout.upper - offset, point)
             total_iterations += outcome.iterations or 1
             total_time += outcome.solve_time
             status, message = outcome.status, outcome.message
             if outcome.x is None:
                 return SolveResult(None, status, total_iterations, total_time, message)
             x = outcome.x[self._plan_index].reshape(m, p.nw)
-            last = iteration + 1 == self.iterations
-            moved = 0.0 if last else float(np.abs(x - reference).max())
+            moved = float(np.abs(x - reference).max())
             reference = x
-            if last or moved < self.step_tolerance:
+            if moved < self.step_tolerance:
                 break
-        plan = reference if m == p.horizon else reference[np.minimum(np.arange(p.horizon), m - 1)]
+        plan = reference[np.minimum(np.arange(p.horizon), m - 1)]
         return SolveResult(plan, status, total_iterations, total_time, message)
 
     def settings(self) -> dict[str, Any]:

@@ -6,9 +6,8 @@ the form the compiled QP Functions return (:class:`QpLayout`): the nonzeros of t
 some variables (their bounds).
 
 * :class:`OsqpWorkspace` -- one OSQP workspace kept alive through OSQP's own interface: the
-  matrices keep their pattern and are updated in place (``update(Px=, Ax=, q=, l=, u=)``; the
-  vectors only, without refactoring the KKT matrix, when the matrices are unchanged, as for the
-  desired-L QP-MPC), each solve is warm-started from the reference point (and OSQP's own duals);
+  matrices keep their pattern and are updated in place (``update(Px=, Ax=, q=, l=, u=)``), each
+  solve is warm-started from the reference point (and OSQP's own duals);
 * :class:`DaqpWorkspace` -- DAQP on preallocated dense matrices: the identity rows are passed as
   DAQP's simple bounds and the other rows with both their bounds (one row each, where qpsolvers'
   form doubles the two-sided rows), and each solve starts from the previous step's active set;
@@ -98,7 +97,7 @@ def _csc(pattern: tuple, data: np.ndarray) -> sparse.csc_matrix:
     return sparse.csc_matrix((data.copy(), row, colind), shape=shape)
 
 
-def dense_index(pattern: tuple) -> np.ndarray:
+def _dense_index(pattern: tuple) -> np.ndarray:
     """Flat (row-major) positions in the dense matrix of the nonzeros of a CSC pattern."""
     (_, cols), colind, row = pattern
     column = np.repeat(np.arange(cols), np.diff(colind))
@@ -111,10 +110,10 @@ class _DenseScatter:
 
     def __init__(self, layout: QpLayout):
         n, k = layout.n_variables, layout.n_general
-        self._upper = dense_index(layout.p_pattern)
+        self._upper = _dense_index(layout.p_pattern)
         row, column = np.divmod(self._upper, n)
         self._lower = column * n + row  # the mirror (the diagonal twice: same value)
-        a_index = dense_index(layout.a_pattern)
+        a_index = _dense_index(layout.a_pattern)
         a_row = layout.a_pattern[2]
         self._a_take = np.flatnonzero(a_row < k)
         self._a_index = a_index[self._a_take]
@@ -162,7 +161,6 @@ class OsqpWorkspace:
         if time_limit is not None:
             self.settings["time_limit"] = time_limit
         self._solver: Any = None
-        self._matrices: tuple[np.ndarray, np.ndarray] | None = None  # the nonzeros OSQP has factored
 
     def solve(self, p_nz: np.ndarray, q: np.ndarray, a_nz: np.ndarray, lower: np.ndarray, upper: np.ndarray,
               x_ref: np.ndarray) -> QpOutcome:
@@ -194,13 +192,8 @@ class OsqpWorkspace:
             solver.setup(P=_csc(self.layout.p_pattern, p_nz), q=q.copy(), A=_csc(self.layout.a_pattern, a_nz),
                          l=lower, u=upper, **self.settings)
             self._solver = solver
-            self._matrices = (p_nz.copy(), a_nz.copy())
-        elif np.array_equal(p_nz, self._matrices[0]) and np.array_equal(a_nz, self._matrices[1]):
-            self._solver.update(q=q, l=lower, u=upper)  # the same matrices: no refactorization
         else:
             self._solver.update(Px=p_nz, Ax=a_nz, q=q, l=lower, u=upper)
-            self._matrices[0][:] = p_nz
-            self._matrices[1][:] = a_nz
         self._solver.warm_start(x=x_ref)
         result = self._solver.solve(raise_error=False)
         elapsed = time.perf_counter() - start
