@@ -56,14 +56,9 @@ def _fields(n_points: int, n_controls: int = 6, n_joints: int = 0) -> dict[str, 
 
 def _joint_fields(n_joints: int) -> dict[str, tuple[tuple[int, ...], Any]]:
     """The fields of a run of a plant with joints (:class:`~mpcvs.world.plant.Plant`)."""
-    return {
-        "joints": ((n_joints,), float),
-        "joint_velocity": ((n_joints,), float),
-        "joint_limit_contact": ((n_joints,), bool),
-        "velocity_clipped": ((), bool),
-        "acceleration_clipped": ((), bool),
-        "stability": ((), float),
-    }
+    return {"joints": ((n_joints,), float), "joint_velocity": ((n_joints,), float),
+            "joint_limit_contact": ((n_joints,), bool), "velocity_clipped": ((), bool),
+            "acceleration_clipped": ((), bool), "stability": ((), float)}
 
 
 def _base_fields(n_points: int, n_controls: int) -> dict[str, tuple[tuple[int, ...], Any]]:
