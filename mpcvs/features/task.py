@@ -183,7 +183,7 @@ class Task:
 def _sized(feature: FeatureSet, block: Any, n_points: int, what: str, columns: int | None = None) -> Any:
     """``block`` (a feature set's value or interaction matrix, numbers or symbols), checked against
     the dimension the set declares; the error names the set and both sizes."""
-    shape = tuple(getattr(block, "shape", np.shape(block)))
+    shape = tuple(block.shape) if hasattr(block, "shape") else np.shape(block)  # np.shape warns on casadi values
     rows = int(shape[0]) if shape else 1
     if columns is None:  # a vector: a column, a row or a flat array of k entries
         rows = int(np.prod(shape)) if shape else 1
