@@ -24,6 +24,7 @@ import numpy as np
 
 from ..features.points import interaction_estimate, point_interaction_matrix
 from ..geometry import transform_points
+from ..laws.common import DEFAULT_LAW_GAIN
 from ..sim.scenario import Scenario
 from ..sim.settings import noise_streams
 
@@ -167,7 +168,7 @@ def goal_interactions(scenario: Scenario, interaction: str = "current",
     return true, estimate
 
 
-def local_stability(scenario: Scenario, interaction: str = "current", gain: float = 0.5,
+def local_stability(scenario: Scenario, interaction: str = "current", gain: float = DEFAULT_LAW_GAIN,
                     seed: int | None = None) -> LocalStability:
     r"""Local stability at the goal of IBVS with ``interaction`` on ``scenario``.
 
