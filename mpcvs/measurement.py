@@ -34,7 +34,7 @@ def _array(name: str, value: object, shape: tuple[int, ...] | None, *, allow_nan
 
 @dataclass(frozen=True)
 class Measurement:
-    """One frame's features and the robot's readings (module docstring).
+    r"""One frame's features and the robot's readings (module docstring).
 
     Attributes
     ----------

@@ -4,6 +4,8 @@ inside the bound it gives, and the robust law converges inside the stated calibr
 
 from __future__ import annotations
 
+from dataclasses import replace
+
 import numpy as np
 import pytest
 
@@ -21,7 +23,10 @@ from mpcvs.sim.scenario import Estimation
 
 @pytest.fixture(scope="module")
 def scenario(problems_dir):
-    return mpcvs.load_scenario(problems_dir / "adaptive-depth.toml")
+    """adaptive-depth.toml, a feature leaving the image ending the run (the seeds' proofs assume the
+    points stay visible: the tests count a loss as the law's failure)."""
+    loaded = mpcvs.load_scenario(problems_dir / "adaptive-depth.toml")
+    return loaded.with_changes(simulation=replace(loaded.simulation, stop_on_lost=True))
 
 
 def _truth(scenario, run):

@@ -132,10 +132,23 @@ def test_outcome_time_limit(square_scenario):
 
 
 def test_outcome_left_image(square_scenario):
-    run = mpcvs.simulate(square_scenario(duration=10.0), ConstantTwist([0.5, 0, 0, 0, 0, 0]))
+    run = mpcvs.simulate(square_scenario(duration=10.0, stop_on_lost=True), ConstantTwist([0.5, 0, 0, 0, 0, 0]))
     assert run.outcome == "left_image"
     border = mpcvs.PinholeCamera.from_physical(0.008, (102400, 102400), (512, 512), 1024, 1024).border_distance
     assert border(run.pixels[-1]).min() < 0 <= border(run.pixels[-2]).min()
+
+
+def test_a_feature_leaving_the_image_does_not_end_the_run_by_default(square_scenario):
+    """stop_on_lost defaults to false: the camera drifting sideways loses the points one after the
+    other, the run goes on to its time limit, the points out of the image recorded not visible and
+    their measured pixels NaN, the others still measured."""
+    run = mpcvs.simulate(square_scenario(duration=3.0), ConstantTwist([0.5, 0, 0, 0, 0, 0]))
+    assert run.outcome == "time_limit" and len(run) == 61
+    border = mpcvs.PinholeCamera.from_physical(0.008, (102400, 102400), (512, 512), 1024, 1024).border_distance
+    inside = np.array([border(p) >= 0 for p in run.pixels])
+    assert (~inside).any() and inside[0].all()
+    np.testing.assert_array_equal(run.visible.astype(bool), inside)
+    assert np.isnan(run.measured[~inside]).all() and np.isfinite(run.measured[inside]).all()
 
 
 def test_outcome_retreated(square_scenario):

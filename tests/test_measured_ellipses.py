@@ -99,7 +99,14 @@ def test_the_servo_passes_the_moments_the_features_declare_and_the_law_servoes_o
     assert np.allclose(law.last_error, true.reshape(-1) - goal, rtol=0, atol=1e-8)  # PnP on exact pixels
     lost = servo.step(Measurement(0.2, np.where([[True], [False], [True], [True]], pixels, np.nan), moments=moments))
     assert np.isnan(lost.observation.moments[1]).all() and np.isfinite(lost.observation.moments[[0, 2, 3]]).all()
-    # PnP on the three dots left gives no pose, so no plane (A, B, C) for any row: reported, finite
+    # the pose tracked on the three dots left (P3P nearest the last PnP pose, exact here) gives the
+    # plane of every row and the lost dot's ellipse; the others are the measured ones
+    assert lost.status == "ok" and np.isfinite(lost.control).all()
+    expected = measured.reshape(-1) - goal
+    expected[5:10] = true[1] - goal[5:10]
+    assert np.allclose(law.last_error, expected, rtol=0, atol=1e-8)
+    servo.reset()  # no earlier pose: three dots give none, so no plane (A, B, C) for any row
+    lost = servo.step(Measurement(0.3, np.where([[True], [False], [True], [True]], pixels, np.nan), moments=moments))
     assert lost.status == "insufficient_features" and np.isfinite(lost.control).all()
 
     on_points = scenario_servo(mpcvs.load_scenario(problems_dir / "seed002-four-points.toml"),

@@ -239,7 +239,8 @@ def test_potential_keeps_the_features_in_view_on_most_generated_turns(seed002_ca
         scenario = mpcvs.Scenario(name="turn", camera=seed002_camera, target_points=mpcvs.square_target(side),
                                   initial_pose=mpcvs.pose([0, 0, z], rpy_deg=[0, 0, turn]),
                                   desired_pose=mpcvs.pose([0, 0, z]),
-                                  constraints=mpcvs.Constraints(max_linear=0.5, max_angular=1.0))
+                                  constraints=mpcvs.Constraints(max_linear=0.5, max_angular=1.0),
+                                  simulation=mpcvs.SimulationSettings(stop_on_lost=True))
         assert mpcvs.simulate(scenario, make_controller("ibvs-desired")).meta["outcome"] == "left_image"
         run = mpcvs.simulate(scenario, make_controller("ibvs-potential-desired"))
         if run.converged:

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from dataclasses import replace
+
 import numpy as np
 import pytest
 
@@ -70,5 +72,6 @@ def test_coarse_depth_estimates_are_predicted_to_destabilize_the_goal(seed002_ca
 def test_too_large_a_gain_is_predicted_unstable_and_diverges(seed002_camera):
     sc = near_goal(seed002_camera)
     assert not local_stability(sc, gain=45.0).stable and local_stability(sc, gain=35.0).stable
-    run = mpcvs.simulate(sc, mpcvs.IBVS(gain=45.0), duration=2.0)
+    run = mpcvs.simulate(sc.with_changes(simulation=replace(sc.simulation, stop_on_lost=True)), mpcvs.IBVS(gain=45.0),
+                         duration=2.0)
     assert run.outcome == "left_image" and run.pixel_error.max() > 5 * run.pixel_error[0]

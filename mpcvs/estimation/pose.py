@@ -7,9 +7,13 @@
   (simulation only: it reads the pose from the simulated world it is bound to,
   :class:`mpcvs.measurement.Truth`).
 
-PnP uses the visible points while there are at least four of them. A pose that cannot be
-estimated (fewer than four visible points, degenerate pixels) is returned as NaN; the laws report
-``invalid_input`` with a zero command.
+PnP uses the visible points while there are at least four of them. With three, the pose is
+tracked: of the up to four solutions of the three-point problem (``cv2.solveP3P``; Gao et al.,
+"Complete solution classification for the perspective-three-point problem", 2003) the one nearest
+the last estimate is kept (rotation angle plus translation relative to the depth), as ViSP's trackers
+hold a pose through a partial occlusion; with no earlier estimate, three points give no pose. A pose
+that cannot be estimated (fewer than three visible points, three without an earlier pose, degenerate
+pixels) is returned as NaN; the laws report ``invalid_input`` with a zero command.
 """
 
 from __future__ import annotations
@@ -72,22 +76,33 @@ class PnpPose(PoseEstimator):
         self.target = np.asarray(target_points, dtype=float)
         self._planar = is_planar(self.target)
         self._failed = np.full((4, 4), np.nan)
+        self._last: np.ndarray | None = None
+
+    def reset(self) -> None:
+        """Forget the last estimate (the three-point tracking starts again from four points)."""
+        self._last = None
 
     def estimate(self, measured: np.ndarray, visible: np.ndarray) -> np.ndarray:
-        from ..vision import estimate_pose
+        from ..vision import estimate_pose, nearest_three_point_pose
 
         target = self.target
         if not visible.all():
-            if visible.sum() < 4:
-                return self._failed
             target, measured = target[visible], measured[visible]
-        if not np.isfinite(measured).all():
+        if len(target) < 3 or not np.isfinite(measured).all():
             return self._failed
         try:
-            cMo, _ = estimate_pose(target, measured, self.camera, planar=self._planar)
+            if len(target) == 3:
+                if self._last is None:
+                    return self._failed
+                cMo = nearest_three_point_pose(target, measured, self.camera, self._last)
+            else:
+                cMo, _ = estimate_pose(target, measured, self.camera, planar=self._planar)
         except GeometryError:
             return self._failed
-        return cMo if np.isfinite(cMo).all() else self._failed
+        if not np.isfinite(cMo).all():
+            return self._failed
+        self._last = cMo
+        return cMo
 
 
 class OraclePose(PoseEstimator):

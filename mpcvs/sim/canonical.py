@@ -20,7 +20,7 @@ One definition, two uses: :func:`canonical_scenario` builds a scenario in Python
 :func:`write_canonical_problems` writes the same tables as TOML files (``problems/canonical/``,
 one per task and magnitude, so that ``mpcvs run``/``compare``/``sweep`` take them); a test checks
 that the committed files are the generator's. The magnitudes keep every feature inside the image at
-the start.
+the start; as in the tests' paper, a feature leaving the image ends the run (``stop_on_lost``).
 
 :data:`ALLIBERT_CONTROLLERS` is the comparison of the pure-rotation table: IBVS with the current,
 desired and mean interaction matrices against the local-model QP-MPC at N = 1, 10 and 20, to run
@@ -108,7 +108,7 @@ def canonical_table(task: str, magnitude: float) -> dict[str, Any]:
         "initial": {"translation": [round(float(v), 12) + 0.0 for v in cMo[:3, 3]],
                     "thetau_deg": [round(float(v), 12) + 0.0 for v in thetau]},
         "desired": {"translation": [0.0, 0.0, _GOAL_DEPTH]},
-        "simulation": {"dt": 0.05, "duration": 20.0, "tolerance_px": 0.5},
+        "simulation": {"dt": 0.05, "duration": 20.0, "tolerance_px": 0.5, "stop_on_lost": True},
     }
 
 

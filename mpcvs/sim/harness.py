@@ -13,7 +13,7 @@ the same sensor, the same noise draws (one random stream per noise source) and t
 rules, so comparisons are fair.
 
 Outcomes: ``converged`` (every feature within ``tolerance_px`` of its goal), ``left_image`` (a
-feature left the image, with ``[simulation] stop_on_lost = true``, the default), ``camera_plane``
+feature left the image, only with ``[simulation] stop_on_lost = true``), ``camera_plane``
 (a point reached the camera plane), ``retreated`` (a point went farther than ``max_depth``: the
 camera ran away), ``non_finite`` (the controller returned a non-finite command, or the plant's
 state became non-finite), ``controller_error`` (the controller raised), ``stalled`` (the error

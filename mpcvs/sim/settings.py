@@ -155,11 +155,12 @@ class SimulationSettings:
     camera_plane : float
         The run stops as ``camera_plane`` when a point comes closer than this depth (m, > 0).
     stop_on_lost : bool
-        The run stops as ``left_image`` the moment a feature leaves the image (True, the default:
-        the papers' comparisons count a lost feature as a failure, and every recorded metric of
-        problems/ rests on it); False: the run goes on, the features out of view reported not
-        visible, the classical laws servoing on the visible ones and the predictive controllers
-        predicting the lost ones, until they come back.
+        False (the default): a feature leaving the image does not end the run; it is reported not
+        visible, the classical laws servo on the visible ones (``insufficient_features`` when they
+        do not fix the control) and the predictive controllers predict the lost ones, until they
+        come back. True: the run stops as ``left_image`` the moment a feature leaves the image, as
+        the published comparisons count a lost feature as a failure (the scenarios of problems/
+        that reproduce them say so).
     """
 
     dt: float = 0.05
@@ -167,7 +168,7 @@ class SimulationSettings:
     tolerance_px: float = 0.5
     max_depth: float | None = None
     camera_plane: float = 1e-3
-    stop_on_lost: bool = True
+    stop_on_lost: bool = False
 
     def __post_init__(self) -> None:
         require(isinstance(self.stop_on_lost, (bool, np.bool_)), "simulation.stop_on_lost", self.stop_on_lost,

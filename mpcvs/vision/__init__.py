@@ -17,10 +17,11 @@ from .homography import (
     estimate_homography,
     homography_from_pixels,
 )
-from .pose import estimate_pose
+from .pose import estimate_pose, nearest_three_point_pose
 
 __all__ = [
     "estimate_pose",
+    "nearest_three_point_pose",
     "Candidate",
     "HomographyFit",
     "HomographyDecomposition",

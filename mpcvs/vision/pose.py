@@ -4,6 +4,10 @@
 by Levenberg-Marquardt on the reprojection error. OpenCV's IPPE returns NaN for some exact
 configurations (a square turned by almost pi about the optical axis); SQPnP and the iterative
 solver are then tried, and the finite solution with the smallest reprojection error is kept.
+
+With three points the problem has up to four solutions (``cv2.solveP3P``, Gao et al. 2003);
+:func:`nearest_three_point_pose` keeps the one nearest a known earlier pose (tracking through an
+occlusion).
 """
 
 from __future__ import annotations
@@ -13,7 +17,7 @@ import numpy as np
 from ..camera import PinholeCamera
 from ..errors import GeometryError
 
-__all__ = ["estimate_pose", "is_planar"]
+__all__ = ["estimate_pose", "is_planar", "nearest_three_point_pose"]
 
 
 def is_planar(points: np.ndarray, tol: float = 1e-9) -> bool:
@@ -99,3 +103,65 @@ def estimate_pose(target_points: np.ndarray, pixels: np.ndarray, camera: Pinhole
     if best is None:
         raise GeometryError(f"OpenCV found no pose for these {obj.shape[0]} points (degenerate target or pixels?)")
     return best[1], best[0]
+
+
+def nearest_three_point_pose(target_points: np.ndarray, pixels: np.ndarray, camera: PinholeCamera,
+                             previous: np.ndarray) -> np.ndarray:
+    r"""The solution of the three-point pose problem nearest an earlier pose.
+
+    ``cv2.solveP3P`` gives up to four poses that put the three points at their pixels; the one with
+    the smallest :math:`\theta(R_{prev}^T R) + \|t - t_{prev}\| / \|t_{prev}\|` (rotation angle, rad,
+    plus the translation change relative to the distance) in front of the camera is returned.
+
+    Parameters
+    ----------
+    target_points : (3, 3) array
+        Three target points in the object frame (not collinear).
+    pixels : (3, 2) array
+        Where they are seen.
+    camera : PinholeCamera
+        The camera that sees them.
+    previous : (4, 4) array
+        The earlier pose ``cMo`` that picks the solution.
+
+    Returns
+    -------
+    numpy.ndarray
+        (4, 4) the pose ``cMo``.
+
+    Raises
+    ------
+    GeometryError
+        For collinear points, non-finite input or no solution in front of the camera.
+    """
+    import cv2
+
+    obj = np.ascontiguousarray(target_points, dtype=np.float64).reshape(-1, 3)
+    img = np.ascontiguousarray(pixels, dtype=np.float64).reshape(-1, 2)
+    if obj.shape[0] != 3 or img.shape[0] != 3:
+        raise GeometryError(f"the three-point pose needs 3 points, got {obj.shape[0]} and {img.shape[0]}")
+    if not (np.isfinite(obj).all() and np.isfinite(img).all() and np.isfinite(previous).all()):
+        raise GeometryError("the three-point pose needs finite points, pixels and earlier pose")
+    if np.linalg.norm(np.cross(obj[1] - obj[0], obj[2] - obj[0])) <= 1e-12 * max(np.ptp(obj), 1e-300) ** 2:
+        raise GeometryError("the 3 target points are collinear: no pose can be recovered from them")
+    try:
+        count, rvecs, tvecs = cv2.solveP3P(obj, img, camera.matrix, None, flags=cv2.SOLVEPNP_P3P)
+    except cv2.error as exc:
+        raise GeometryError(f"OpenCV's three-point solver failed: {exc}") from exc
+    scale = max(float(np.linalg.norm(previous[:3, 3])), 1e-9)
+    best: tuple[float, np.ndarray] | None = None
+    for rvec, tvec in zip(rvecs[:count], tvecs[:count]):
+        rotation, translation = cv2.Rodrigues(rvec)[0], tvec.ravel()
+        if not (np.isfinite(rotation).all() and np.isfinite(translation).all()):
+            continue
+        if ((obj @ rotation.T + translation)[:, 2] <= 0).any():
+            continue
+        turn = np.arccos(np.clip((np.trace(previous[:3, :3].T @ rotation) - 1.0) / 2.0, -1.0, 1.0))
+        distance = float(turn + np.linalg.norm(translation - previous[:3, 3]) / scale)
+        if best is None or distance < best[0]:
+            cMo = np.eye(4)
+            cMo[:3, :3], cMo[:3, 3] = rotation, translation
+            best = (distance, cMo)
+    if best is None:
+        raise GeometryError("the three-point problem has no solution in front of the camera for these pixels")
+    return best[1]
