@@ -34,6 +34,7 @@ import tempfile
 import types
 import warnings
 import weakref
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Callable, Hashable, Literal, Sequence
@@ -85,13 +86,18 @@ def c_compiler() -> str | None:
     return None
 
 
-def compile_library(source: str, name: str, optimization: str = "-O2") -> Path:
+def compile_library(source: str | Sequence[str], name: str, optimization: str = "-O2") -> Path:
     """Compile C source into a shared library in the cache folder, once per source and flags.
+
+    Several sources (each a whole translation unit, e.g. one :func:`generated_source` per Function
+    with its own ``name``) are compiled into objects in parallel, one compiler process per core,
+    the largest first, and linked into one library: the compile time of generated code grows
+    faster than its size, and the parts use both cores.
 
     Parameters
     ----------
-    source : str
-        C source.
+    source : str or sequence of str
+        C source, or the sources of the library's objects.
     name : str
         Base name of the library.
     optimization : str, optional
@@ -110,26 +116,43 @@ def compile_library(source: str, name: str, optimization: str = "-O2") -> Path:
     compiler = c_compiler()
     if compiler is None:
         raise CompilationError("no C compiler found (set CC)")
+    sources = [source] if isinstance(source, str) else list(source)
     flags = (optimization, *_C_FLAGS)
-    digest = hashlib.sha256((source + compiler + " ".join(flags)).encode()).hexdigest()[:20]
+    digest = hashlib.sha256(("\0".join(sources) + compiler + " ".join(flags)).encode()).hexdigest()[:20]
     folder = cache_dir()
     library = folder / f"{name}_{digest}.so"
     if library.exists():
         return library
     folder.mkdir(parents=True, exist_ok=True)
     with tempfile.TemporaryDirectory(dir=folder) as tmp:
-        c_file = Path(tmp) / f"{name}.c"
-        c_file.write_text(source)
         out = Path(tmp) / "lib.so"
-        proc = subprocess.run([compiler, *flags, str(c_file), "-o", str(out), "-lm"],
-                              capture_output=True, text=True)
-        if proc.returncode != 0:
-            raise CompilationError(f"compiling {name} failed: {proc.stderr.strip()[:2000]}")
+        if len(sources) == 1:
+            c_file = Path(tmp) / f"{name}.c"
+            c_file.write_text(sources[0])
+            _run_compiler(name, [compiler, *flags, str(c_file), "-o", str(out), "-lm"])
+        else:
+            objects = [Path(tmp) / f"{name}_{i}.o" for i in range(len(sources))]
+            jobs = []
+            for i in sorted(range(len(sources)), key=lambda i: -len(sources[i])):
+                c_file = Path(tmp) / f"{name}_{i}.c"
+                c_file.write_text(sources[i])
+                jobs.append([compiler, optimization, "-fPIC", "-c", str(c_file), "-o", str(objects[i])])
+            with ThreadPoolExecutor(max_workers=max(1, min(len(jobs), os.cpu_count() or 1))) as pool:
+                list(pool.map(lambda command: _run_compiler(name, command), jobs))
+            _run_compiler(name, [compiler, "-shared", *map(str, objects), "-o", str(out), "-lm"])
         os.replace(out, library)  # atomic: a concurrent reader sees the whole file or none
     return library
 
 
-def generated_source(functions: Sequence[ca.Function], options: dict[str, Any] | None = None) -> str:
+def _run_compiler(name: str, command: list[str]) -> None:
+    """Run one compiler command; :class:`CompilationError` with its message if it fails."""
+    proc = subprocess.run(command, capture_output=True, text=True)
+    if proc.returncode != 0:
+        raise CompilationError(f"compiling {name} failed: {proc.stderr.strip()[:2000]}")
+
+
+def generated_source(functions: Sequence[ca.Function], options: dict[str, Any] | None = None,
+                     name: str = "mpcvs_generated") -> str:
     """C source of ``functions`` (CasADi's ``CodeGenerator``), as a string: nothing is written to
     the working directory.
 
@@ -139,13 +162,16 @@ def generated_source(functions: Sequence[ca.Function], options: dict[str, Any] |
         The functions to generate.
     options : dict, optional
         Options of ``casadi.CodeGenerator``.
+    name : str, optional
+        The generator's name, the prefix of the helpers it defines (give the sources linked into
+        one library different names).
 
     Returns
     -------
     str
         The C source.
     """
-    generator = ca.CodeGenerator("mpcvs_generated.c", {"with_header": False, **(options or {})})
+    generator = ca.CodeGenerator(f"{name}.c", {"with_header": False, **(options or {})})
     for function in functions:
         generator.add(function)
     return generator.dump()

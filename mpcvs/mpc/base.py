@@ -433,10 +433,8 @@ class PredictiveController(Controller):
         p = self.problem
         if self._plan is None or len(self._plan) == 0:
             return np.zeros((p.horizon, p.nw))
-        plan = self._plan[1:] if len(self._plan) > 1 else self._plan
-        if len(plan) < p.horizon:
-            plan = np.vstack([plan, np.repeat(plan[-1:], p.horizon - len(plan), axis=0)])
-        return plan
+        # row k of the shifted plan is row min(k + 1, last) of the plan
+        return self._plan[np.minimum(np.arange(1, p.horizon + 1), len(self._plan) - 1)]
 
     def settings(self) -> dict[str, Any]:
         return {"horizon": self.horizon, "gain": self.gain, **self.model.settings(),

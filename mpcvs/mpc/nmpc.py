@@ -81,9 +81,10 @@ def nlp_solver(structure: ProblemStructure, solver: str, max_iterations: int, to
     solver let nmpc-fatrop:gain=3 leave the image of tight-margin-active, where a fresh one
     converges), so each call of this function gives a new Fatrop Function (its generated code is
     compiled once, in the cache folder). With ``codegen`` the functions the
-    solver evaluates are generated as C (in memory, not in the working directory), compiled once
-    into the cache folder and loaded from there; if that fails the solver evaluates them through
-    CasADi, with a warning."""
+    solver evaluates are generated as C (in memory, not in the working directory), one translation
+    unit per function compiled in parallel at ``-Og`` (measured on the reference problem: ``-O0``
+    compiles 25 % faster but makes Fatrop's step 40 % slower) and linked once into the cache folder,
+    and loaded from there; if that fails the solver evaluates them through CasADi, with a warning."""
     key = fingerprint((structure, solver, max_iterations, tolerance, time_limit, codegen))
     shared = solver != "fatrop"
     if shared and key in _SOLVERS:
@@ -99,7 +100,8 @@ def nlp_solver(structure: ProblemStructure, solver: str, max_iterations: int, to
         try:
             # what generate_dependencies writes: the NLP oracle and the functions derived from it
             dependencies = [built.oracle()] + [built.get_function(f) for f in built.get_function()]
-            library = compile_library(generated_source(dependencies), f"nlp_{solver}", "-Og")
+            sources = [generated_source([f], name=f"mpcvs_nlp_{i}") for i, f in enumerate(dependencies)]
+            library = compile_library(sources, f"nlp_{solver}", "-Og")  # one object per function, in parallel
             built = ca.nlpsol(name, plugin, str(library), options)
             _LIBRARIES[key] = str(library)
         except (OSError, RuntimeError, CompilationError) as exc:
