@@ -31,7 +31,8 @@ four pixel distances), when a point leaves the image, or after 10 s.
    classical law of gain 1/s, not as fast as the twist bounds allow as do-mpc's cost (the pixel
    error to the goal) does: compare the steps per second of computation (the step medians), not
    the step counts. ``nmpc-rti`` is one condensed Gauss-Newton QP of the global model per period,
-   ``nmpc-sqp`` the same iterated to convergence.
+   ``nmpc-sqp`` the same iterated to convergence; Fatrop runs twice, its functions evaluated by
+   CasADi and by generated C (``codegen=true``: compiled at the first run, cached on disk).
 3. **MVTB** (machinevision-toolbox-python): its ``IBVS`` class, and its ``visjac_p`` with
    ``np.linalg.pinv`` in the exact plant above, beside ``ibvs-current`` (gain 0.5 /s).
 
@@ -586,7 +587,17 @@ def main() -> None:
         gain, gain_steps = matched_gain(scenario, do.get("steps"))
     names = QUICK_NAMES if args.quick else MPCVS_NAMES
     specs = [f"{n}:horizon=10,gain={gain:g}" for n in names]
+    specs.insert(1, f"nmpc-fatrop:horizon=10,gain={gain:g},codegen=true")  # generated code: compiled once, cached
     rows = [guarded(s, lambda s=s: run_mpcvs(s, scenario, repeat), args.timeout) for s in specs]
+    # do-mpc again after the mpcvs rows: the machine's load moves while they run; the speed-ups are
+    # against the mean of the two step medians, and both are printed
+    progress("do-mpc again:")
+    after = guarded("do-mpc", lambda: run_dompc(repeat), args.timeout)
+    if ref_ms is not None and after.get("step_med_ms") is not None:
+        do_medians = (ref_ms, after["step_med_ms"])
+        ref_ms = float(np.mean(do_medians))
+    else:
+        do_medians = ()
 
     print(f"## Predictive controllers (N = {HORIZON}, dt = {DT} s, margin {MARGIN_PX:g} px, Z >= {Z_MIN} m, "
           f"|v| <= {MAX_V}, |w| <= {MAX_W})\n")
@@ -595,7 +606,9 @@ def main() -> None:
               f"({do.get('steps')}) within {GAIN_MATCH:.0%}: steps by gain {gain_steps}\n")
     print(mpc_table([do, *rows], ref_ms))
     print("\nmin border: smallest distance of a point to the image border over the run (the margin holds when "
-          f">= {MARGIN_PX:g} px). speed-up: do-mpc's step median / the row's.\n")
+          f">= {MARGIN_PX:g} px). speed-up: do-mpc's step median / the row's" + (
+              f"; do-mpc's step median before the mpcvs rows {do_medians[0]:.2f} ms, after them "
+              f"{do_medians[1]:.2f} ms, their mean {ref_ms:.2f} ms the reference" if do_medians else "") + ".\n")
     print(reproduction(do) + "\n")
 
     progress("IBVS:")
