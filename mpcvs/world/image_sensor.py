@@ -230,7 +230,7 @@ class ImageSource:
         target_points : (N, 3) array
             The target model in the target frame (:func:`target_texture`).
         streams : dict of str to numpy.random.Generator
-            The named random streams of the imaging noise (:func:`~mpcvs.world.render.expose`).
+            The named random streams of the imaging noise (:func:`~mpcvs.world.photometry.expose`).
 
         Returns
         -------

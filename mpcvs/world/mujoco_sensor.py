@@ -35,7 +35,7 @@ from ..errors import ConfigurationError
 from .plant import Plant
 from .image_sensor import ImageSource, SensorSettings, make_detector, target_texture
 from .mujoco_plant import MujocoPlant, MujocoSettings
-from .render import Imaging, check_streams, expose
+from .photometry import Imaging, check_streams, expose
 
 __all__ = ["MujocoFrames", "mujoco_image_source"]
 
@@ -79,7 +79,7 @@ class MujocoFrames:
                                      f"{self.world.camera.width} x {self.world.camera.height} frames")
 
     def render(self, cMo: np.ndarray) -> np.ndarray:
-        """The frame of the plant's state now: :func:`~mpcvs.world.render.expose` of the luma / 255.
+        """The frame of the plant's state now: :func:`~mpcvs.world.photometry.expose` of the luma / 255.
 
         Parameters
         ----------
@@ -98,7 +98,7 @@ class MujocoFrames:
         return expose(luma.astype(np.float32) * np.float32(1.0 / 255.0), self.imaging, self.streams)
 
 
-#: The fields of :class:`~mpcvs.world.render.Imaging` that only the planar renderer's geometry uses.
+#: The fields of :class:`~mpcvs.world.photometry.Imaging` that only the planar renderer's geometry uses.
 GEOMETRY_FIELDS = ("background", "supersample", "near")
 
 

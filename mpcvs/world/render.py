@@ -21,16 +21,9 @@ and several targets composite in order. Parts of a texture behind the plane :mat
 ``near`` are clipped away in 3-D before projection (the homography would fold them back into the
 image); parts outside the image are cut off by the warp.
 
-**Photometry.** A scene point of reflectance :math:`\rho \in [0, 1]` (texture grey level / 255,
-or ``background``) collects :math:`\bar e = \text{exposure}\cdot\rho` electrons; the optics blur the
-electron image with a Gaussian of ``blur_sigma`` pixels; the sensor counts :math:`e \sim
-\text{Poisson}(\bar e)` (shot noise, when ``shot_noise``; drawn exactly below
-:data:`SHOT_GAUSSIAN_FROM` electrons and as its normal approximation :math:`\mathcal N(\bar e,
-\bar e)` above, where the Poisson law's skewness :math:`\bar e^{-1/2}` is below 0.14: the same mean
-and variance at a third of the cost of a frame of Poisson draws) plus :math:`\mathcal N(0,
-\text{read\_noise}^2)` (read noise, electrons); the output is
-:math:`\mathrm{DN} = \mathrm{clip}(\mathrm{round}(\text{gain}\cdot e), 0, 255)` as ``uint8``. Each
-noise source draws from its own generator (:data:`RENDER_STREAMS`).
+**Photometry.** The reflectance image (texture grey level / 255, or ``background``) becomes the
+frame through :func:`mpcvs.world.photometry.expose` (exposure, optical blur, shot and read noise,
+gain); :class:`~mpcvs.world.photometry.Imaging` and the noise functions are re-exported here.
 """
 
 from __future__ import annotations
@@ -45,16 +38,12 @@ import numpy as np
 
 from ..camera import PinholeCamera
 from ..errors import ConfigurationError
-from ..validation import check_bool, check_integer, check_number
+from ..validation import check_integer, check_number
+from .photometry import RENDER_STREAMS, Imaging, check_streams, expose
 
 __all__ = ["Texture", "Imaging", "Renderer", "apriltag_texture", "dots_texture", "checkerboard_texture",
            "image_texture", "texture_homography", "expose", "check_streams", "RENDER_STREAMS"]
 
-#: The renderer's noise sources, each with its own generator.
-RENDER_STREAMS = ("shot", "read")
-#: Shot noise is drawn from the Poisson law below this many electrons, from its normal
-#: approximation above (module docstring).
-SHOT_GAUSSIAN_FROM = 50.0
 #: The 36h11 family's marker is 8 x 8 cells (6 x 6 data bits and a one-cell black border).
 APRILTAG_CELLS = 8
 
@@ -335,50 +324,6 @@ def texture_homography(camera: PinholeCamera, cMt: np.ndarray, texture: Texture,
     return to_cv @ camera.matrix @ plane @ texture.scale
 
 
-@dataclass(frozen=True)
-class Imaging:
-    """Optics and sensor of the rendered camera (module docstring).
-
-    Attributes
-    ----------
-    exposure : float
-        Electrons collected from a white surface (> 0).
-    gain : float
-        Grey levels per electron (> 0); white gives ``gain * exposure`` before clipping at 255.
-    background : float
-        Reflectance of the scene behind the targets, in [0, 1].
-    blur_sigma : float
-        Standard deviation (px) of the Gaussian optical blur (0: none).
-    read_noise : float
-        Standard deviation of the read noise (electrons, >= 0).
-    shot_noise : bool
-        Draw the electron counts from a Poisson law (photon shot noise).
-    supersample : int
-        Rendering resolution factor (1 to 8) before the box filter.
-    near : float
-        Texture parts closer than this depth (m) are clipped away.
-    """
-
-    exposure: float = 1000.0
-    gain: float = 0.2
-    background: float = 0.5
-    blur_sigma: float = 0.0
-    read_noise: float = 0.0
-    shot_noise: bool = False
-    supersample: int = 2
-    near: float = 1e-3
-
-    def __post_init__(self) -> None:
-        check_number("sensor.exposure", self.exposure, positive=True)
-        check_number("sensor.gain", self.gain, positive=True)
-        check_number("sensor.background", self.background, minimum=0.0, maximum=1.0)
-        check_number("sensor.blur_sigma", self.blur_sigma, minimum=0.0, maximum=50.0)
-        check_number("sensor.read_noise", self.read_noise, minimum=0.0)
-        check_bool("sensor.shot_noise", self.shot_noise)
-        check_integer("sensor.supersample", self.supersample, minimum=1, maximum=8)
-        check_number("sensor.near", self.near, positive=True)
-
-
 def _clip_near(points: np.ndarray, near: float) -> np.ndarray:
     """The polygon ``points`` (M, 3, camera frame) clipped to Z >= near (Sutherland-Hodgman)."""
     out = []
@@ -397,27 +342,20 @@ def _pyramid_level(warp: np.ndarray, texture: Texture) -> int:
     r"""The pyramid level whose pixels are no smaller than a frame pixel along the least minified
     direction where the texture's centre lands: :math:`\lfloor \log_2 (1/\sigma_{max}(J)) \rfloor`
     for the Jacobian J of the warp there (a prefilter against aliasing that does not blur the
-    texture along any direction more than the frame's pixels do)."""
+    texture along any direction more than the frame's pixels do); for :math:`J = (a\ b; c\ d)`,
+    :math:`\sigma_{max}^2 = (s + \sqrt{s^2 - 4\det(J)^2})/2`, :math:`s = a^2 + b^2 + c^2 + d^2`."""
     h, w = texture.image.shape
-    c = np.array([[w / 2, h / 2, 1.0], [w / 2 + 1, h / 2, 1.0], [w / 2, h / 2 + 1, 1.0]]) @ warp.T
-    p = c[:, :2] / c[:, 2:]
-    stretch = np.linalg.norm(np.column_stack([p[1] - p[0], p[2] - p[0]]), 2)  # frame px per texture px
-    if not stretch > 0:
+    (u0, u1, u2), (v0, v1, v2), (w0, w1, w2) = (warp @ np.array(
+        [[w / 2, w / 2 + 1, w / 2], [h / 2, h / 2, h / 2 + 1], [1.0, 1.0, 1.0]])).tolist()
+    if not (w0 and w1 and w2):
+        return 0  # the centre on the camera's plane: no finite stretch
+    a, b = u1 / w1 - u0 / w0, u2 / w2 - u0 / w0  # frame px per texture px
+    c, d = v1 / w1 - v0 / w0, v2 / w2 - v0 / w0
+    s = a * a + b * b + c * c + d * d
+    stretch_squared = (s + math.sqrt(max(s * s - 4.0 * (a * d - b * c) ** 2, 0.0))) / 2
+    if not stretch_squared > 0:
         return 0
-    return int(np.clip(np.floor(-np.log2(stretch)), 0, len(texture.levels) - 1))
-
-
-def shot_noise(electrons: np.ndarray, rng: np.random.Generator) -> np.ndarray:
-    r"""Electron counts :math:`e \sim \text{Poisson}(\bar e)` for the mean counts ``electrons``
-    (float32): exact below :data:`SHOT_GAUSSIAN_FROM`, :math:`\bar e + \sqrt{\bar e}\,\mathcal N(0,
-    1)` above (module docstring). A new float32 array."""
-    out = rng.standard_normal(electrons.shape, dtype=np.float32)
-    out *= np.sqrt(electrons)
-    out += electrons
-    dim = electrons < SHOT_GAUSSIAN_FROM
-    if dim.any():
-        out[dim] = rng.poisson(electrons[dim])
-    return out
+    return min(max(math.floor(-0.5 * math.log2(stretch_squared)), 0), len(texture.levels) - 1)
 
 
 def _overlap(a: tuple[int, int, int, int], b: tuple[int, int, int, int]) -> bool:
@@ -450,28 +388,20 @@ class Renderer:
         #: the background in grey levels (the 8-bit warps' border) and as the reflectance it stands for
         self._background_level = int(round(255 * self.imaging.background))
         self._radiance = np.full((camera.height, camera.width), self._background_level / 255.0, np.float32)
-        self._drawn: list[tuple[int, int, int, int]] = []  # the boxes the last frame drew into
+        self._drawn: list[tuple[int, int, int, int]] = []  # the boxes the last radiance drew into
+        # without blur and noise a frame is DN = round(gain * exposure * level / 255) of each 8-bit level:
+        # the same float32 arithmetic as radiance then expose, read from a table
+        self._direct = not (self.imaging.blur_sigma > 0 or self.imaging.noisy)
+        if self._direct:
+            levels = np.arange(256, dtype=np.float32) * np.float32(1.0 / 255.0)
+            self._dn_table = expose(levels.reshape(1, 256), self.imaging, self.streams)
+            self._background_dn = int(expose(self._radiance[:1, :1], self.imaging, self.streams)[0, 0])
 
-    def radiance(self, cMo: np.ndarray) -> np.ndarray:
-        """The noise-free, unblurred reflectance image of the targets at a pose (module docstring).
-
-        Parameters
-        ----------
-        cMo : (4, 4) array
-            The target's pose in the camera frame.
-
-        Returns
-        -------
-        numpy.ndarray
-            The (H, W) float32 reflectance in [0, 1]: the renderer's own buffer, reused (the next
-            call resets only where this one drew: do not write into it).
-        """
+    def _layers(self, cMo: np.ndarray) -> list[tuple[tuple[int, int, int, int], np.ndarray, np.ndarray | None]]:
+        """Each texture's box (x0, y0, x1, y1) in the frame, its 8-bit image there and, where it
+        overlaps an earlier one, its coverage (None alone: its image is over the background level)."""
         cam, k = self.camera, self.imaging.supersample
-        frame = self._radiance
-        for x0, y0, x1, y1 in self._drawn:  # back to the background where the last frame drew
-            frame[y0:y1, x0:x1] = self._background_level / 255.0
-        drawn_boxes: list[tuple[int, int, int, int]] = []
-        self._drawn = drawn_boxes
+        layers: list[tuple[tuple[int, int, int, int], np.ndarray, np.ndarray | None]] = []
         for texture in self.textures:
             cMt = cMo @ texture.oMt
             outline = texture.outline() @ cMt[:3, :3].T + cMt[:3, 3]
@@ -479,7 +409,7 @@ class Renderer:
                 continue  # behind the camera
             clipped = outline if outline[:, 2].min() >= self.imaging.near else _clip_near(outline, self.imaging.near)
             corners = cam.project(clipped)
-            lo, hi = np.floor(corners.min(axis=0)), np.ceil(corners.max(axis=0))
+            lo, hi = np.floor(corners.min(axis=0)).tolist(), np.ceil(corners.max(axis=0)).tolist()
             x0, y0 = int(max(lo[0], 0)), int(max(lo[1], 0))
             x1, y1 = int(min(hi[0], cam.width)), int(min(hi[1], cam.height))
             if x1 <= x0 or y1 <= y0:
@@ -488,11 +418,11 @@ class Renderer:
             warp = shift @ texture_homography(cam, cMt, texture, k)
             level = _pyramid_level(warp, texture)
             source = texture.levels[level]
-            warp = warp @ np.diag([2.0 ** level, 2.0 ** level, 1.0])
-            roi = frame[y0:y1, x0:x1]
+            if level:
+                warp[:, :2] *= 2.0 ** level
             size = (k * (x1 - x0), k * (y1 - y0))
             box = (x0, y0, x1, y1)
-            alone = not any(_overlap(box, other) for other in drawn_boxes)  # only background there
+            alone = not any(_overlap(box, other[0]) for other in layers)  # only background there
             # alone: the texture over the background level, in 8 bits; else the texture and its
             # coverage, composited over what is there
             drawn = cv2.warpPerspective(source, warp, size, flags=cv2.INTER_LINEAR, borderMode=cv2.BORDER_CONSTANT,
@@ -513,16 +443,45 @@ class Renderer:
                 drawn = cv2.resize(drawn, (x1 - x0, y1 - y0), interpolation=cv2.INTER_AREA)
                 if coverage is not None:
                     coverage = cv2.resize(coverage, (x1 - x0, y1 - y0), interpolation=cv2.INTER_AREA)
+            layers.append((box, drawn, coverage))
+        return layers
+
+    def _composite(self, layers: list[tuple[tuple[int, int, int, int], np.ndarray, np.ndarray | None]]) -> np.ndarray:
+        """The reflectance buffer with ``layers`` drawn in order over the background."""
+        frame = self._radiance
+        for x0, y0, x1, y1 in self._drawn:  # back to the background where the last frame drew
+            frame[y0:y1, x0:x1] = self._background_level / 255.0
+        for (x0, y0, x1, y1), drawn, coverage in layers:
+            roi = frame[y0:y1, x0:x1]
             if coverage is None:
                 np.multiply(drawn, np.float32(1.0 / 255.0), out=roi, casting="unsafe")
             else:
                 roi *= 1.0 - coverage * np.float32(1.0 / 255.0)
                 roi += drawn * np.float32(1.0 / 255.0)
-            drawn_boxes.append(box)
+        self._drawn = [layer[0] for layer in layers]
         return frame
+
+    def radiance(self, cMo: np.ndarray) -> np.ndarray:
+        """The noise-free, unblurred reflectance image of the targets at a pose (module docstring).
+
+        Parameters
+        ----------
+        cMo : (4, 4) array
+            The target's pose in the camera frame.
+
+        Returns
+        -------
+        numpy.ndarray
+            The (H, W) float32 reflectance in [0, 1]: the renderer's own buffer, reused (the next
+            call resets only where this one drew: do not write into it).
+        """
+        return self._composite(self._layers(cMo))
 
     def render(self, cMo: np.ndarray) -> np.ndarray:
         """The camera frame at a pose: :func:`expose` of :meth:`radiance`.
+
+        Without blur and noise, and with no two targets' boxes overlapping, the same frame is made
+        in 8 bits: each texture's levels through the table of :func:`expose` (no float image).
 
         Parameters
         ----------
@@ -534,67 +493,10 @@ class Renderer:
         numpy.ndarray
             The (H, W) uint8 grey frame.
         """
-        return expose(self.radiance(cMo), self.imaging, self.streams)
-
-
-def check_streams(imaging: Imaging, streams: dict[str, np.random.Generator] | None) -> dict[str, np.random.Generator]:
-    """Check that the noise the imaging draws has its generators.
-
-    Parameters
-    ----------
-    imaging : Imaging
-        Optics and sensor (noisy with ``shot_noise`` or ``read_noise > 0``).
-    streams : dict of str to numpy.random.Generator or None
-        The generators by name.
-
-    Returns
-    -------
-    dict of str to numpy.random.Generator
-        ``streams``, or ``{}`` for None.
-
-    Raises
-    ------
-    ConfigurationError
-        Naming ``streams`` when ``imaging`` has noise and a :data:`RENDER_STREAMS` generator is missing.
-    """
-    noisy = imaging.shot_noise or imaging.read_noise > 0
-    if noisy and (streams is None or any(name not in streams for name in RENDER_STREAMS)):
-        raise ConfigurationError(f"streams = {streams!r}: noise needs one generator for each of {RENDER_STREAMS}")
-    return streams or {}
-
-
-def expose(radiance: np.ndarray, imaging: Imaging, streams: dict[str, np.random.Generator]) -> np.ndarray:
-    r"""The frame of a reflectance image: electrons, optical blur, shot and read noise, gain.
-
-    :math:`\mathrm{DN} = \mathrm{clip}(\mathrm{round}(\text{gain}\cdot e), 0, 255)`, :math:`e` the blurred
-    electrons :math:`\text{exposure}\cdot\rho` plus noise: the planar and the MuJoCo frames' photometry.
-
-    Parameters
-    ----------
-    radiance : (H, W) float32 array
-        The reflectance :math:`\rho` in [0, 1] (not modified).
-    imaging : Imaging
-        Exposure, gain, blur and noise.
-    streams : dict of str to numpy.random.Generator
-        The generators of :data:`RENDER_STREAMS` (read only with noise; :func:`check_streams`).
-
-    Returns
-    -------
-    numpy.ndarray
-        The (H, W) uint8 frame.
-    """
-    im = imaging
-    if not (im.blur_sigma > 0 or im.shot_noise or im.read_noise > 0):  # one pass: DN = gain * exposure * rho
-        return cv2.convertScaleAbs(radiance, alpha=im.gain * im.exposure)
-    electrons = radiance * np.float32(im.exposure)
-    if im.blur_sigma > 0:
-        electrons = cv2.GaussianBlur(electrons, (0, 0), im.blur_sigma, borderType=cv2.BORDER_REPLICATE)
-    if im.shot_noise:
-        electrons = shot_noise(electrons, streams["shot"])
-    if im.read_noise > 0:
-        noise = streams["read"].standard_normal(electrons.shape, dtype=np.float32)
-        electrons = electrons + noise * np.float32(im.read_noise)
-    # saturating round to uint8 (absolute value: zero after clipping read-noise negatives)
-    if im.read_noise > 0:
-        np.maximum(electrons, 0.0, out=electrons)
-    return cv2.convertScaleAbs(electrons, alpha=im.gain)
+        layers = self._layers(cMo)
+        if not self._direct or any(coverage is not None for _, _, coverage in layers):
+            return expose(self._composite(layers), self.imaging, self.streams)
+        frame = np.full(self._radiance.shape, self._background_dn, np.uint8)
+        for (x0, y0, x1, y1), drawn, _ in layers:
+            cv2.LUT(drawn, self._dn_table, dst=frame[y0:y1, x0:x1])
+        return frame

@@ -40,9 +40,21 @@ import cv2
 import numpy as np
 
 from ..validation import check_integer, check_number
-from .detectors import FeatureDetector, from_opencv, to_opencv
+from .detectors import HALF_PIXEL, FeatureDetector, from_opencv, to_opencv
 
 __all__ = ["DotTracker", "KltTracker"]
+
+#: The 256 grey levels, float32: the coverage table's argument.
+_GREY_LEVELS = np.arange(256, dtype=np.float32)
+_SQUARES: dict[int, np.ndarray] = {}
+
+
+def _square(half: int) -> np.ndarray:
+    """The (2 half + 1)-square structuring element of ``cv2.dilate``, built once per size."""
+    kernel = _SQUARES.get(half)
+    if kernel is None:
+        kernel = _SQUARES[half] = np.ones((2 * half + 1, 2 * half + 1), np.uint8)
+    return kernel
 
 
 class DotTracker(FeatureDetector):
@@ -109,30 +121,38 @@ class DotTracker(FeatureDetector):
         return count, labels, stats, centroids, level
 
     @staticmethod
-    def _coverage(grey: np.ndarray, blob: np.ndarray, free: np.ndarray, pad: int,
+    def _coverage(grey: np.ndarray, blob: np.ndarray, free: np.ndarray | None, pad: int,
                   origin: tuple[int, int]) -> tuple[np.ndarray, np.ndarray, float, float, float] | None:
         """Coverage centroid (mpcvs pixels), moments, area, contrast and dark level of the dot
         ``blob`` (uint8 0/1 mask of the region ``grey`` whose top-left pixel is ``origin``; ``free``
-        marks the bright surround, not another dot), over the blob dilated by ``pad``."""
-        grown = cv2.dilate(blob, np.ones((2 * pad + 1, 2 * pad + 1), np.uint8))
-        ring = grown & free & ~cv2.dilate(blob, np.ones((3, 3), np.uint8))
-        if not ring.any():
+        marks the bright surround, not another dot, None: every pixel off the blob), over the blob
+        dilated by ``pad``.
+
+        The coverage of each grey level is read from a 256-entry table (one ``cv2.LUT``), the
+        pixels outside the dilated blob or on another dot given the level 255 (coverage 0)."""
+        grown = cv2.dilate(blob, _square(pad))
+        near = cv2.dilate(blob, _square(1))
+        if free is None:  # grown & ~blob & ~near and grown & (~blob | blob)
+            ring, keep = cv2.subtract(grown, near), grown
+        else:
+            ring, keep = cv2.subtract(grown & free, near), grown & (free | blob)
+        if not cv2.countNonZero(ring):  # the surround, off the dot's edge
             return None
         dark, bright = cv2.mean(grey, blob)[0], cv2.mean(grey, ring)[0]
         contrast = bright - dark
         if contrast <= 0:
             return None
-        weight = np.float32(bright) - grey.astype(np.float32)
-        weight *= np.float32(1.0 / contrast)
-        np.clip(weight, 0.0, 1.0, out=weight)
-        weight *= grown & (free | blob)
-        m = cv2.moments(weight)
+        table = np.float32(bright) - _GREY_LEVELS
+        table *= np.float32(1.0 / contrast)
+        np.minimum(np.maximum(table, 0.0, out=table), 1.0, out=table)  # clip to [0, 1]
+        keep -= 1  # 0 where kept, 255 elsewhere: the level of coverage 0
+        m = cv2.moments(cv2.LUT(grey | keep, table))
         area = m["m00"]
         if area <= 0:
             return None
-        u, v = m["m10"] / area, m["m01"] / area
+        centre = np.array([m["m10"] / area + origin[0] + HALF_PIXEL, m["m01"] / area + origin[1] + HALF_PIXEL])
         moments = np.array([m["mu20"], m["mu11"], m["mu02"]]) / area
-        return from_opencv(np.array([u + origin[0], v + origin[1]])), moments, area, contrast, dark
+        return centre, moments, area, contrast, dark
 
     def _measure(self, image: np.ndarray, labels: np.ndarray, label: int,
                  stats: np.ndarray) -> tuple[np.ndarray, np.ndarray, float, float, float] | None:
@@ -187,26 +207,31 @@ class DotTracker(FeatureDetector):
             self._accept(i, found[j])
         self._started = True
 
-    def _find(self, image: np.ndarray, i: int, taken: list[np.ndarray]
+    def _find(self, image: np.ndarray, i: int, taken: list[tuple[float, float]]
               ) -> tuple[np.ndarray, np.ndarray, float, float, float] | None:
         """Dot ``i`` in its window around its predicted position: the blobs below its threshold
         (``cv2.findContours`` of the window's binary image), the nearest of a consistent area that
-        neither the window nor the image cuts and no dot of this frame took, then its coverage."""
+        neither the window nor the image cuts and no dot of this frame took (``taken``: their
+        centres in OpenCV pixels), then its coverage."""
         h, w = image.shape
-        c = to_opencv(self._last[i] + self._velocity[i])
-        half = self._grow[i] * (self.window_scale * self._extent[i] + 4.0) + self._extent[i] / 2
-        x0, y0 = (int(max(math.floor(c[j] - half), 0)) for j in range(2))
-        x1, y1 = int(min(math.ceil(c[0] + half) + 1, w)), int(min(math.ceil(c[1] + half) + 1, h))
+        px, py = (self._last[i] + self._velocity[i]).tolist()
+        cx, cy = px - HALF_PIXEL, py - HALF_PIXEL  # the prediction, in OpenCV pixels
+        extent = float(self._extent[i])
+        half = float(self._grow[i]) * (self.window_scale * extent + 4.0) + extent / 2
+        x0, y0 = max(math.floor(cx - half), 0), max(math.floor(cy - half), 0)
+        x1, y1 = min(math.ceil(cx + half) + 1, w), min(math.ceil(cy + half) + 1, h)
         if x1 - x0 < 3 or y1 - y0 < 3:
             return None
-        level = self._level[i]
+        level = float(self._level[i])
         _, binary = cv2.threshold(image[y0:y1, x0:x1], level, 1, cv2.THRESH_BINARY_INV)
         # two levels: a dot inside a hole of a dark region (the background around a texture) is an
         # outer boundary too
         contours, hierarchy = cv2.findContours(binary, cv2.RETR_CCOMP, cv2.CHAIN_APPROX_SIMPLE)
+        if hierarchy is None:
+            return None
+        smallest, largest = self._area[i] / self.area_change, self._area[i] * self.area_change
         best, best_distance, rects = None, math.inf, []
-        previous = [to_opencv(t) for t in taken]
-        for contour, links in zip(contours, hierarchy[0] if hierarchy is not None else ()):
+        for contour, links in zip(contours, hierarchy[0].tolist()):
             if links[3] >= 0:
                 continue  # a hole's boundary
             bx, by, bw, bh = cv2.boundingRect(contour)
@@ -219,13 +244,13 @@ class DotTracker(FeatureDetector):
                 continue  # cut by the image
             m = cv2.moments(contour)
             area = m["m00"] + cv2.arcLength(contour, True) / 2 + 1  # the pixels inside the boundary pixels' polygon
-            if area < self.min_area or not self._area[i] / self.area_change <= area <= self._area[i] * self.area_change:
+            if area < self.min_area or not smallest <= area <= largest:
                 continue
-            centre = (m["m10"] / m["m00"] + x0, m["m01"] / m["m00"] + y0) if m["m00"] > 0 else \
+            ux, uy = (m["m10"] / m["m00"] + x0, m["m01"] / m["m00"] + y0) if m["m00"] > 0 else \
                 (gx + (bw - 1) / 2, gy + (bh - 1) / 2)
-            if any(math.hypot(centre[0] - t[0], centre[1] - t[1]) < max(bw, bh) / 2 for t in previous):
+            if any(math.hypot(ux - tx, uy - ty) < max(bw, bh) / 2 for tx, ty in taken):
                 continue  # a blob goes to one dot only
-            distance = math.hypot(centre[0] - c[0], centre[1] - c[1])
+            distance = math.hypot(ux - cx, uy - cy)
             if distance < best_distance:
                 best, best_distance = (bx, by, bw, bh, contour), distance
         if best is None:
@@ -242,24 +267,23 @@ class DotTracker(FeatureDetector):
         else:
             _, dark = cv2.threshold(grey, level, 1, cv2.THRESH_BINARY_INV)
         crowded = not inside or sum(r[0] < rx1 and rx0 < r[2] and r[1] < ry1 and ry0 < r[3] for r in rects) > 1
-        if crowded:  # another blob in the region: the dot's own pixels from its contour
-            blob = np.zeros_like(dark)
-            cv2.drawContours(blob, [contour], -1, 1, thickness=cv2.FILLED, offset=(-rx0, -ry0))
-        else:
-            blob = dark
+        if not crowded:  # the region's dark pixels are the dot's
+            return self._coverage(grey, dark, None, pad, (x0 + rx0, y0 + ry0))
+        blob = np.zeros_like(dark)  # another blob in the region: the dot's own pixels from its contour
+        cv2.drawContours(blob, [contour], -1, 1, thickness=cv2.FILLED, offset=(-rx0, -ry0))
         return self._coverage(grey, blob, 1 - dark, pad, (x0 + rx0, y0 + ry0))
 
     def _track(self, image: np.ndarray) -> None:
         """Every dot searched in its own window (:meth:`_find`); the dots seen last frame first."""
-        taken: list[np.ndarray] = []
-        for i in np.argsort(self._grow, kind="stable"):
-            result = self._find(image, int(i), taken) if self._area[i] > 0 else None
+        taken: list[tuple[float, float]] = []
+        for i in np.argsort(self._grow, kind="stable").tolist():
+            result = self._find(image, i, taken) if self._area[i] > 0 else None
             if result is None:
                 self._grow[i] = min(2.0 * self._grow[i], 1e4)  # lost: search wider next frame
                 self._velocity[i] = 0.0
                 continue
-            self._accept(int(i), result)
-            taken.append(result[0])
+            self._accept(i, result)
+            taken.append((result[0][0] - HALF_PIXEL, result[0][1] - HALF_PIXEL))
 
     def detect(self, image: np.ndarray) -> None:
         """Track (or first find) the dots in a frame and fill ``pixels``, ``visible``, ``confidence``, ``moments``.
