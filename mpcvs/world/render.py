@@ -40,6 +40,7 @@ from ..camera import PinholeCamera
 from ..errors import ConfigurationError
 from ..validation import check_integer, check_number
 from .photometry import RENDER_STREAMS, Imaging, check_streams, expose
+from .sparse_warp import SparseTexture, sparse_texture, warp_sparse
 
 __all__ = ["Texture", "Imaging", "Renderer", "apriltag_texture", "dots_texture", "checkerboard_texture",
            "image_texture", "texture_homography", "expose", "check_streams", "RENDER_STREAMS"]
@@ -103,6 +104,16 @@ class Texture:
             while min(cached[-1].shape) >= 32 and len(cached) < 6:
                 cached.append(cv2.pyrDown(cached[-1]))
             object.__setattr__(self, "_levels", cached)
+        return cached
+
+    @property
+    def sparse_levels(self) -> list[SparseTexture | None]:
+        """The content crops of each pyramid level (:func:`~mpcvs.world.sparse_warp.sparse_texture`:
+        None where the level is not mostly white); computed once."""
+        cached = self.__dict__.get("_sparse")
+        if cached is None:
+            cached = [sparse_texture(level) for level in self.levels]
+            object.__setattr__(self, "_sparse", cached)
         return cached
 
     @property
@@ -390,11 +401,15 @@ class Renderer:
         self._radiance = np.full((camera.height, camera.width), self._background_level / 255.0, np.float32)
         self._drawn: list[tuple[int, int, int, int]] = []  # the boxes the last radiance drew into
         # without blur and noise a frame is DN = round(gain * exposure * level / 255) of each 8-bit level:
-        # the same float32 arithmetic as radiance then expose, read from a table
+        # the table of radiance then expose (float32), applied as one scaling when that gives the same table
         self._direct = not (self.imaging.blur_sigma > 0 or self.imaging.noisy)
         if self._direct:
             levels = np.arange(256, dtype=np.float32) * np.float32(1.0 / 255.0)
             self._dn_table = expose(levels.reshape(1, 256), self.imaging, self.streams)
+            self._dn_scale = self.imaging.gain * self.imaging.exposure / 255.0
+            scaled = cv2.convertScaleAbs(np.arange(256, dtype=np.uint8).reshape(1, 256), alpha=self._dn_scale)
+            if not np.array_equal(scaled, self._dn_table):
+                self._dn_scale = None
             self._background_dn = int(expose(self._radiance[:1, :1], self.imaging, self.streams)[0, 0])
 
     def _layers(self, cMo: np.ndarray) -> list[tuple[tuple[int, int, int, int], np.ndarray, np.ndarray | None]]:
@@ -423,10 +438,15 @@ class Renderer:
             size = (k * (x1 - x0), k * (y1 - y0))
             box = (x0, y0, x1, y1)
             alone = not any(_overlap(box, other[0]) for other in layers)  # only background there
-            # alone: the texture over the background level, in 8 bits; else the texture and its
-            # coverage, composited over what is there
-            drawn = cv2.warpPerspective(source, warp, size, flags=cv2.INTER_LINEAR, borderMode=cv2.BORDER_CONSTANT,
-                                        borderValue=self._background_level if alone else 0)
+            # alone: the texture over the background level, in 8 bits (from its pieces when it is mostly
+            # white and wholly in front of the near plane); else the texture and its coverage,
+            # composited over what is there
+            sparse = texture.sparse_levels[level] if alone and clipped is outline else None
+            drawn = None if sparse is None else warp_sparse(sparse, warp, size, self._background_level)
+            if drawn is None:
+                drawn = cv2.warpPerspective(source, warp, size, flags=cv2.INTER_LINEAR,
+                                            borderMode=cv2.BORDER_CONSTANT,
+                                            borderValue=self._background_level if alone else 0)
             coverage = None if alone else cv2.warpPerspective(
                 np.full_like(source, 255), warp, size, flags=cv2.INTER_LINEAR, borderMode=cv2.BORDER_CONSTANT,
                 borderValue=0)
@@ -498,5 +518,8 @@ class Renderer:
             return expose(self._composite(layers), self.imaging, self.streams)
         frame = np.full(self._radiance.shape, self._background_dn, np.uint8)
         for (x0, y0, x1, y1), drawn, _ in layers:
-            cv2.LUT(drawn, self._dn_table, dst=frame[y0:y1, x0:x1])
+            if self._dn_scale is None:
+                cv2.LUT(drawn, self._dn_table, dst=frame[y0:y1, x0:x1])
+            else:
+                cv2.convertScaleAbs(drawn, dst=frame[y0:y1, x0:x1], alpha=self._dn_scale)
         return frame
