@@ -58,6 +58,20 @@ def frame_ms(renderer: Renderer, detector, poses: list[np.ndarray], repeats: int
     return statistics.median(both), statistics.median(alone), statistics.median(base)
 
 
+def renders_ms(first: Renderer, second: Renderer, poses: list[np.ndarray], repeats: int = 7
+               ) -> tuple[float, float, float]:
+    """Medians (ms) of one frame of each renderer and of the baseline warp, interleaved."""
+    samples: list[list[float]] = [[], [], []]
+    for _ in range(repeats):
+        samples[2].append(baseline_ms())
+        for renderer, times in zip((first, second), samples):
+            start = time.perf_counter()
+            for cMo in poses:
+                renderer.render(cMo)
+            times.append((time.perf_counter() - start) / len(poses) * 1e3)
+    return statistics.median(samples[0]), statistics.median(samples[1]), statistics.median(samples[2])
+
+
 def run_seconds(sensor: SensorSettings, repeats: int = 3) -> float:
     scenario = mpcvs.Scenario(
         name="tag", camera=CAMERA, target_points=mpcvs.square_target(0.1),
@@ -89,8 +103,9 @@ def main() -> None:
           f"(render {alone:.3f} ms, tracking {both - alone:.3f} ms; baseline {base:.3f} ms; target <= 1 ms)")
     noisy = Renderer(CAMERA, [tag], Imaging(read_noise=5.0, shot_noise=True),
                      {"shot": np.random.default_rng(0), "read": np.random.default_rng(1)})
-    _, alone, base = frame_ms(noisy, AprilTagDetector(4, {0: (0, 1, 2, 3)}), poses[:10], 3)
-    print(f"AprilTag render with shot + read noise      median {alone:7.3f} ms (baseline {base:.3f} ms)")
+    alone, clean, base = renders_ms(noisy, Renderer(CAMERA, [tag]), poses[:20])
+    print(f"AprilTag render with shot + read noise      median {alone:7.3f} ms ({alone / clean:.1f} x the "
+          f"noise-free {clean:.3f} ms; baseline {base:.3f} ms)")
     for detector in ("apriltag", "klt", "dots"):
         ideal, images = [], []
         for _ in range(3):  # interleaved: the ideal run beside each run from images

@@ -145,8 +145,8 @@ def normal_draws(rng: np.random.Generator, shape: tuple[int, ...], std: float = 
 def shot_noise(electrons: np.ndarray, rng: np.random.Generator) -> np.ndarray:
     r"""Electron counts :math:`e \sim \text{Poisson}(\bar e)` for the mean counts ``electrons``.
 
-    Exact (numpy's Poisson draws) below :data:`SHOT_GAUSSIAN_FROM`, :math:`\bar e + \sqrt{\bar
-    e}\,\mathcal N(0, 1)` above (:func:`normal_draws`; module docstring).
+    Exact (numpy's Poisson draws) below :data:`SHOT_GAUSSIAN_FROM` (0 where :math:`\bar e = 0`),
+    :math:`\bar e + \sqrt{\bar e}\,\mathcal N(0, 1)` above (:func:`normal_draws`; module docstring).
 
     Parameters
     ----------
@@ -162,8 +162,9 @@ def shot_noise(electrons: np.ndarray, rng: np.random.Generator) -> np.ndarray:
     """
     out = normal_draws(rng, electrons.shape)
     cv2.multiply(out, cv2.sqrt(electrons), dst=out)
-    cv2.add(out, electrons, dst=out)
+    cv2.add(out, electrons, dst=out)  # exact where the mean is 0: a count of mean 0 is 0
     dim = electrons < SHOT_GAUSSIAN_FROM
+    dim &= electrons > 0
     if dim.any():
         out[dim] = rng.poisson(electrons[dim])
     return out

@@ -44,8 +44,8 @@ from .detectors import HALF_PIXEL, FeatureDetector, from_opencv, to_opencv
 
 __all__ = ["DotTracker", "KltTracker"]
 
-#: The 256 grey levels, float32: the coverage table's argument.
-_GREY_LEVELS = np.arange(256, dtype=np.float32)
+#: The 256 grey levels: the coverage table's argument.
+_GREY_LEVELS = np.arange(256, dtype=float)
 _SQUARES: dict[int, np.ndarray] = {}
 
 
@@ -136,22 +136,19 @@ class DotTracker(FeatureDetector):
             ring, keep = cv2.subtract(grown, near), grown
         else:
             ring, keep = cv2.subtract(grown & free, near), grown & (free | blob)
-        if not cv2.countNonZero(ring):  # the surround, off the dot's edge
-            return None
+        # the surround (ring), off the dot's edge: an empty one has mean 0, no contrast
         dark, bright = cv2.mean(grey, blob)[0], cv2.mean(grey, ring)[0]
         contrast = bright - dark
         if contrast <= 0:
             return None
-        table = np.float32(bright) - _GREY_LEVELS
-        table *= np.float32(1.0 / contrast)
-        np.minimum(np.maximum(table, 0.0, out=table), 1.0, out=table)  # clip to [0, 1]
+        table = np.interp(_GREY_LEVELS, (dark, bright), (1.0, 0.0)).astype(np.float32)  # clip((b - I)/(b - d), 0, 1)
         keep -= 1  # 0 where kept, 255 elsewhere: the level of coverage 0
         m = cv2.moments(cv2.LUT(grey | keep, table))
         area = m["m00"]
         if area <= 0:
             return None
         centre = np.array([m["m10"] / area + origin[0] + HALF_PIXEL, m["m01"] / area + origin[1] + HALF_PIXEL])
-        moments = np.array([m["mu20"], m["mu11"], m["mu02"]]) / area
+        moments = np.array([m["mu20"] / area, m["mu11"] / area, m["mu02"] / area])
         return centre, moments, area, contrast, dark
 
     def _measure(self, image: np.ndarray, labels: np.ndarray, label: int,
