@@ -170,7 +170,7 @@ def test_what_mujoco_frames_cannot_honour_is_refused_by_name(change, field, scen
 
 
 def test_mujoco_frames_take_the_planar_photometry(scenario):
-    """Blur, exposure and read noise on MuJoCo's frames are :func:`mpcvs.world.render.expose` of
+    """Blur, exposure and read noise on MuJoCo's frames are :func:`mpcvs.world.photometry.expose` of
     the luma: the noise-free blurred frame is the Gaussian blur of gain * exposure * Y / 255 (to a
     grey level), two noisy frames of one state differ by sqrt(2) gain * read_noise (plus the
     rounding), and the tag is still found to 0.3 px through them."""
@@ -187,9 +187,10 @@ def test_mujoco_frames_take_the_planar_photometry(scenario):
     streams = {"shot": np.random.default_rng(0), "read": np.random.default_rng(1)}
     noisy = mujoco_image_source(dataclasses.replace(MUJOCO_FRAMES, imaging=Imaging(read_noise=20.0)), plant,
                                 scenario.camera, scenario.target_points, streams=streams)
-    a, b = (noisy.renderer.render(np.eye(4)).astype(float) for _ in range(2))
-    lit = (luma > 20) & (luma < 235)  # away from the clipping at 0 and 255
-    spread = np.std((a - b)[lit])
+    lit = (luma > 20) & (luma < 235)  # away from the clipping at 0 and 255 (about 1100 pixels)
+    # six pairs of frames: the spread's standard error 1 / sqrt(2 n) is then 0.8 % (one pair: 2 %)
+    pairs = [[noisy.renderer.render(np.eye(4)).astype(float) for _ in range(2)] for _ in range(6)]
+    spread = np.std(np.concatenate([(a - b)[lit] for a, b in pairs]))
     assert abs(spread - np.sqrt(2 * (0.2 * 20.0) ** 2 + 2 / 12)) < 0.15, spread
     errors = _corner_errors(scenario, plant, noisy, np.random.default_rng(2), frames=4)
     assert np.linalg.norm(errors, axis=-1).max() < 0.3
