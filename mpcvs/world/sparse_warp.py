@@ -17,12 +17,14 @@ warp at every pixel, and it is exact at the pixels whose four source pixels all 
 upper bound too: white inside :math:`Q^+`, ``border`` outside it, where :math:`Q^+` contains every
 pixel whose sample lies within one pixel of the texture (the only ones whose exact value can
 differ from ``border``), grown by :data:`FILL_MARGIN` destination pixels against the rasterisation
-of ``cv2.fillConvexPoly`` (its overshoot of up to one more pixel is in the strips' padding). So the minimum equals the exact warp wherever some piece is exact, and
-elsewhere both are white (inside, away from any content) or ``border`` (outside): the strips'
-padding reaches over the whole margin :math:`Q^+` adds. The pieces' homographies are the full
-one composed with integer shifts, so their samples can differ from the full warp's in the last
-bit and round to the other neighbouring 1/32 pixel of OpenCV's fixed-point interpolation (a grey
-level at a rare pixel).
+of ``cv2.fillConvexPoly`` (its overshoot of up to one more pixel is in the strips' padding). So
+the minimum equals the exact warp wherever some piece is exact, and elsewhere the exact value is
+white (inside, away from any content) or ``border`` (outside :math:`Q^+`): the strips' padding
+reaches over the whole margin :math:`Q^+` adds. (OpenCV's bilinear weights are non-negative
+integers on a 1/32-pixel grid, so the bound holds after its rounding too.) The pieces'
+homographies are the full one composed with integer shifts, so their samples can differ from the
+full warp's in the last bit and round to the other neighbouring 1/32 pixel (a grey level at a
+rare pixel: about one in 10^5 in the tests).
 """
 
 from __future__ import annotations
@@ -132,20 +134,25 @@ def sparse_texture(image: np.ndarray) -> SparseTexture | None:
     return SparseTexture(image, tuple(crops))
 
 
-def _grown_quad(quad: list[list[float]], margin: float) -> list[list[float]]:
-    """The convex quadrilateral ``quad`` (4 points) with each side moved outwards by ``margin``."""
+def _grown_quad(quad: list[list[float]], margin: float) -> list[list[float]] | None:
+    """The convex quadrilateral ``quad`` (4 points) with each side moved outwards by ``margin``
+    (None for a degenerate one)."""
     signed = sum(quad[i][0] * quad[i - 3][1] - quad[i - 3][0] * quad[i][1] for i in range(4))  # twice the area
     turn = 1.0 if signed > 0 else -1.0  # the outward normal of side (dx, dy) is turn * (dy, -dx)
     sides = []
     for i in range(4):  # side i from vertex i to vertex i + 1: n . x = offset
         (x, y), (x1, y1) = quad[i], quad[i - 3]
         length = math.hypot(x1 - x, y1 - y)
+        if not length > 0:
+            return None
         nx, ny = turn * (y1 - y) / length, turn * (x - x1) / length
         sides.append((nx, ny, nx * x + ny * y + margin))
     grown = []
     for i in range(4):  # vertex i on sides i - 1 and i (Cramer's rule)
         (a1, b1, c1), (a2, b2, c2) = sides[i - 1], sides[i]
         det = a1 * b2 - a2 * b1
+        if not abs(det) > 1e-12:
+            return None  # two sides parallel: not a proper quadrilateral
         grown.append([(c1 * b2 - c2 * b1) / det, (a1 * c2 - a2 * c1) / det])
     return grown
 
@@ -173,16 +180,24 @@ def warp_sparse(texture: SparseTexture, warp: np.ndarray, size: tuple[int, int],
     """
     h, w = texture.image.shape
     width, height = size
-    halo = np.array([[-1.0, -1.0, 1.0], [w, -1.0, 1.0], [w, h, 1.0], [-1.0, h, 1.0]]) @ warp.T
-    if not (halo[:, 2] > 0).all():
+    (a0, a1, a2), (b0, b1, b2), (c0, c1, c2) = warp.tolist()
+    quad = []
+    for x, y in ((-1.0, -1.0), (w, -1.0), (w, h), (-1.0, h)):  # samples beyond it: the border alone
+        z = c0 * x + c1 * y + c2
+        if not z > 0:
+            return None
+        quad.append([(a0 * x + a1 * y + a2) / z, (b0 * x + b1 * y + b2) / z])
+    grown, overshoot = _grown_quad(quad, FILL_MARGIN), _grown_quad(quad, FILL_MARGIN + 1.0)
+    if grown is None or overshoot is None:
         return None
-    quad = (halo[:, :2] / halo[:, 2:]).tolist()  # samples beyond it: the border alone
-    grown = _grown_quad(quad, FILL_MARGIN)
-    back = np.column_stack([_grown_quad(quad, FILL_MARGIN + 1.0), np.ones(4)]) @ np.linalg.inv(warp).T
-    if not (back[:, 2] > 0).all():
-        return None
-    u, v = back[:, 0] / back[:, 2], back[:, 1] / back[:, 2]  # and the fill's overshoot, in the source
-    reach = max(-1.0 - u.min(), u.max() - w, -1.0 - v.min(), v.max() - h, 0.0)  # beyond the halo (source px)
+    (a0, a1, a2), (b0, b1, b2), (c0, c1, c2) = cv2.invert(warp)[1].tolist()
+    reach = 0.0  # how far Q+ and the fill's overshoot reach beyond the halo (source px)
+    for x, y in overshoot:
+        z = c0 * x + c1 * y + c2
+        if not z > 0:
+            return None
+        u, v = (a0 * x + a1 * y + a2) / z, (b0 * x + b1 * y + b2) / z
+        reach = max(reach, -1.0 - u, u - w, -1.0 - v, v - h)
     pad = math.ceil(reach) + 2
     if pad > MAX_PAD:
         return None
