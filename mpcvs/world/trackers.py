@@ -164,14 +164,19 @@ class DotTracker(FeatureDetector):
 
     def _accept(self, i: int, result: tuple[np.ndarray, np.ndarray, float, float, float]) -> None:
         centre, moments, area, contrast, dark = result
-        self._velocity[i] = centre - self._last[i] if self._grow[i] == 1.0 and self._area[i] > 0 else 0.0
+        previous = float(self._area[i])
+        if self._grow[i] == 1.0 and previous > 0:
+            np.subtract(centre, self._last[i], out=self._velocity[i])
+        else:
+            self._velocity[i] = 0.0
         self.pixels[i] = centre
         self.moments[i] = moments
         self.visible[i] = True
-        change = abs(math.log(area / self._area[i])) if self._area[i] > 0 else 0.0
+        change = abs(math.log(area / previous)) if previous > 0 else 0.0
         self.confidence[i] = min(1.0, contrast / self.min_contrast) * math.exp(-change)
         self._area[i] = area
-        self._extent[i] = 2.0 * math.sqrt(max(moments[0], moments[2]) * 4.0)  # the ellipse's larger axis
+        n20, _, n02 = moments.tolist()
+        self._extent[i] = 2.0 * math.sqrt(max(n20, n02) * 4.0)  # the ellipse's larger axis
         self._level[i] = dark + contrast / 2  # the next frame's threshold: midway between dot and surround
         self._grow[i] = 1.0
         self._last[i] = centre
