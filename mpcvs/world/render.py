@@ -19,7 +19,9 @@ only inside the bounding box of each target (the rest of the frame is the backgr
 texture is warped with a coverage channel, so edges against the background are anti-aliased too
 and several targets composite in order. Parts of a texture behind the plane :math:`Z =`
 ``near`` are clipped away in 3-D before projection (the homography would fold them back into the
-image); parts outside the image are cut off by the warp.
+image); parts outside the image are cut off by the warp. A mostly white texture (the dots) alone in
+its box and wholly in front of ``near`` is warped from its pieces (:mod:`mpcvs.world.sparse_warp`:
+the same image within one grey level at a rare pixel, at the cost of its dark parts and edges).
 
 **Photometry.** The reflectance image (texture grey level / 255, or ``background``) becomes the
 frame through :func:`mpcvs.world.photometry.expose` (exposure, optical blur, shot and read noise,
