@@ -202,7 +202,8 @@ def test_activated_avoidance_turns_a_joint_back_at_its_limit() -> None:
     desired = np.array([300.0, 400, 500, 400, 500, 600, 300, 600])  # move the image left
     args = dict(gain=[1, 1, 0], bound=np.full(7, np.inf), pixels=pixels, depths=np.full(4, 0.5), cMo=ca.DM.nan(4, 4),
                 desired_pixels=desired, desired_depths=np.full(4, 0.5), cdMo=ca.DM.nan(4, 4),
-                intrinsics=[800.0, 800, 512, 512, 0], q=q, lower=limits.lower, upper=limits.upper)
+                intrinsics=[800.0, 800, 512, 512, 0], q=q, lower=limits.lower, upper=limits.upper,
+                camera_mount=rig.mount())
     primary = joint_law_function(Task(["points"]), 4, rig, "current", "estimated", "none")
     q1 = np.asarray(primary(**args, secondary=[0, 0.1, 0.5])["qdot"]).ravel()
     q2 = np.asarray(law(**args, secondary=[0, 0.1, 0.5])["qdot"]).ravel()

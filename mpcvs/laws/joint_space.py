@@ -272,7 +272,8 @@ def joint_law_function(features: Task, n_points: int, rig: Rig, interaction: Int
     n_points : int
         The number of image points N.
     rig : Rig
-        The rig; n is the size of its control (the joint velocities of an arm).
+        The rig; n is the size of its control (the joint velocities of an arm). Its camera
+        mounting is the input ``camera_mount`` (:meth:`~mpcvs.rigs.base.Rig.with_mount`).
     interaction : {"current", "desired", "mean"}
         The choice of :math:`\widehat L_s`.
     depth : {"estimated", "desired"}
@@ -286,7 +287,7 @@ def joint_law_function(features: Task, n_points: int, rig: Rig, interaction: Int
     casadi.Function
         Inputs ``gain (3), bound (n), pixels (2N), depths (N), cMo (4x4), desired_pixels (2N),
         desired_depths (N), cdMo (4x4), intrinsics (5), q (the rig's state), lower (n), upper (n),
-        secondary (3)``; outputs ``qdot`` (n), ``error`` (k), ``jacobian`` (the law's
+        secondary (3), camera_mount (4x4)``; outputs ``qdot`` (n), ``error`` (k), ``jacobian`` (the law's
         :math:`\widehat J_s`, k x n), ``stability`` (:func:`stability_matrix`, with :math:`J_s` at
         the current features and estimated depths) and ``check = (min depth, rank bound,
         finite)``, the rank bound of :func:`~mpcvs.laws.rank.frobenius_ratio`.
@@ -296,10 +297,10 @@ def joint_law_function(features: Task, n_points: int, rig: Rig, interaction: Int
     gain, bound = ca.SX.sym("gain", 3), ca.SX.sym("bound", dof)
     q, lower, upper = ca.SX.sym("q", rig.state_dimension), ca.SX.sym("lower", dof), ca.SX.sym("upper", dof)
     positions = limited_positions(rig, q, dof)
-    params = ca.SX.sym("secondary", 3)
+    params, mount = ca.SX.sym("secondary", 3), ca.SX.sym("camera_mount", 4, 4)
     measured = MeasuredTask.of(features, n, interaction, depth)
     error, l_hat = measured.error, measured.l_hat
-    c_j = rig.camera_jacobian(q)
+    c_j = rig.with_mount(mount).camera_jacobian(q)
     j_hat = l_hat @ c_j
     pinv, ratio, basis = pseudo_inverse_factors(l_hat, c_j)
     primary = -gain_value(gain, ca.norm_2(error)) * (pinv @ error)
@@ -312,8 +313,8 @@ def joint_law_function(features: Task, n_points: int, rig: Rig, interaction: Int
     stability = stability_matrix(features.interaction(measured.view, measured.goal) @ c_j, pinv, basis)
     return ca.Function(
         f"joint_law_{interaction}_{depth}_{secondary}_{n}_{k}_{dof}",
-        [gain, bound, *measured.inputs, q, lower, upper, params], [qdot, error, j_hat, stability, check],
-        ["gain", "bound", *MeasuredTask.NAMES, "q", "lower", "upper", "secondary"],
+        [gain, bound, *measured.inputs, q, lower, upper, params, mount], [qdot, error, j_hat, stability, check],
+        ["gain", "bound", *MeasuredTask.NAMES, "q", "lower", "upper", "secondary", "camera_mount"],
         ["qdot", "error", "jacobian", "stability", "check"])
 
 
@@ -419,8 +420,10 @@ class JointSpaceLaw(Controller):
         rig: Rig = task.rig
         self._rig = rig
         features = self.task_features(task)
-        # keyed by the rig's structure: a new target placement builds nothing (Rig.structure)
-        f = self._function = compiled(joint_law_function, features, task.n_points, rig.structure()[0], self.interaction,
+        # keyed by the rig's structure at the identity mounting: a new target placement or camera
+        # mounting builds nothing (Rig.structure, Rig.with_mount)
+        f = self._function = compiled(joint_law_function, features, task.n_points,
+                                      rig.structure()[0].with_mount(np.eye(4)), self.interaction,
                                       self.depth, self.secondary, backend=self.backend)
         f.input("gain")[:] = self.gain_vector
         f.input("bound")[:] = task.control.bound if self.saturate else np.inf
@@ -430,6 +433,7 @@ class JointSpaceLaw(Controller):
         f.input("intrinsics")[:] = task.camera.intrinsics
         f.input("lower")[:], f.input("upper")[:] = control_limits(rig, task.control.dimension)
         f.input("secondary")[:] = self.secondary_params
+        f.set("camera_mount", rig.mount())
         self._pixels, self._depths, self._cMo, self._q = (f.input(k) for k in ("pixels", "depths", "cMo", "q"))
         self._moments, self._reads_moments = f.input("moments"), "moments" in self.task_features(task).needs
         self._moments[:] = np.nan  # not measured: the features fall back to the pose estimate

@@ -54,6 +54,7 @@ from abc import ABC, abstractmethod
 from typing import Any
 
 import casadi as ca
+import numpy as np
 
 from ..camera import project_normalized
 from ..controller import ServoTask, require
@@ -329,8 +330,10 @@ class GlobalModel(PredictionModel):
         simulator's ground truth (``cMo`` applied to the target model).
     rig : Rig, optional
         The rig it predicts (the task's, once bound); the model keeps its structure
-        (:meth:`~mpcvs.rigs.base.Rig.structure`), so every placement of the target shares one
-        compiled problem.
+        (:meth:`~mpcvs.rigs.base.Rig.structure`) at the identity mounting
+        (:meth:`~mpcvs.rigs.base.Rig.with_mount`) and predicts with the mounting of the task
+        parameters (:attr:`~mpcvs.mpc.symbols.ModelSymbols.camera_mount`), so every placement of
+        the target and every mounting of the camera share one compiled problem.
     """
 
     kind = "global"
@@ -340,8 +343,9 @@ class GlobalModel(PredictionModel):
         require(points in ("estimated", "true"), "points", points, "must be 'estimated' or 'true'")
         require(rig is None or isinstance(rig, Rig), "rig", rig, "must be a mpcvs Rig")
         self.points = points
-        # the rig's structure: its target placement is not part of the prediction (Rig.structure)
-        self.rig = FreeCamera() if rig is None else rig.structure()[0]
+        # the rig's structure: its target placement is not part of the prediction (Rig.structure),
+        # its mounting is a parameter (_bound)
+        self.rig = FreeCamera() if rig is None else rig.structure()[0].with_mount(np.eye(4))
         self.n_controls = self.rig.control_space(Constraints(), 1.0).dimension
         self.n_joints = self.rig.n_joints
 
@@ -354,32 +358,37 @@ class GlobalModel(PredictionModel):
     def key(self) -> tuple:
         return ("global", self.points, repr(self.rig.settings()))
 
+    def _bound(self, sym: ModelSymbols) -> Rig:
+        """The rig with the task's mounting symbol (the rig itself when it has no mounting)."""
+        return self.rig.with_mount(sym.camera_mount)
+
     def _start(self, sym: ModelSymbols) -> ca.SX:
         if self.points == "true":
             return sym.cMo[:3, :3] @ sym.target_points + ca.repmat(sym.cMo[:3, 3], 1, sym.n)
         return sym.points
 
     def initial(self, sym: ModelSymbols) -> tuple[ca.SX, ca.SX]:
-        x0, reference = self.rig.model_start(sym.wMc, sym.joints)
+        x0, reference = self._bound(sym).model_start(sym.wMc, sym.joints)
         return x0, ca.vertcat(reference, ca.vec(self._start(sym)), ca.vec(sym.cMo))
 
     def step(self, x: ca.SX, u: ca.SX, theta: ca.SX, sym: ModelSymbols) -> ca.SX:
-        return self.rig.step(x, u, sym.dt)
+        return self._bound(sym).step(x, u, sym.dt)
 
     def view(self, x: ca.SX, theta: ca.SX, sym: ModelSymbols) -> View:
         n, nx = sym.n, self.rig.state_dimension
         reference = theta[:nx]
-        points = self.rig.model_points(x, reference, ca.reshape(theta[nx: nx + 3 * n], 3, n))
+        rig = self._bound(sym)
+        points = rig.model_points(x, reference, ca.reshape(theta[nx: nx + 3 * n], 3, n))
         z = points[2, :].T
         xs, ys = project_normalized(points[0, :].T, points[1, :].T, z)
         c0Mo = ca.reshape(theta[nx + 3 * n: nx + 3 * n + 16], 4, 4)
-        return View(xs, ys, z, self.rig.model_motion(x, reference) @ c0Mo)
+        return View(xs, ys, z, rig.model_motion(x, reference) @ c0Mo)
 
     def position(self, x: ca.SX, theta: ca.SX, sym: ModelSymbols) -> ca.SX:
-        return self.rig.model_position(x, theta[: self.rig.state_dimension])
+        return self._bound(sym).model_position(x, theta[: self.rig.state_dimension])
 
     def control_jacobian(self, theta: ca.SX, sym: ModelSymbols) -> ca.SX:
-        return self.rig.camera_jacobian(theta[: self.rig.state_dimension])
+        return self._bound(sym).camera_jacobian(theta[: self.rig.state_dimension])
 
     def control_residuals(self, u: ca.SX, weights: dict[str, ca.SX]) -> list[tuple[str, ca.SX]]:
         return [(name, weights[weight] * u[list(index)]) for name, weight, index in self.rig.control_groups()]

@@ -1,9 +1,9 @@
 r"""The symbols a predictive model is written in, and the numbers packed into them each step.
 
 :class:`ModelSymbols` holds the task parameters (desired pixels and depths, the controller's
-intrinsics, :math:`\Delta t`, the target points, the goal pose) and the observation (pixels, depth
-estimates, point estimates, pose estimate, camera pose, previous control, joints) as CasADi
-symbols, in the orders :data:`TASK_FIELDS` and :data:`OBSERVATION_FIELDS`; :func:`pack`,
+intrinsics, :math:`\Delta t`, the target points, the goal pose, the camera's mounting on the rig)
+and the observation (pixels, depth estimates, point estimates, pose estimate, camera pose, previous
+control, joints) as CasADi symbols, in the orders :data:`TASK_FIELDS` and :data:`OBSERVATION_FIELDS`; :func:`pack`,
 :func:`task_vector`, :func:`observation_vector` and :class:`ObservationPacker` put a task's or an
 observation's numbers in the same order (:mod:`mpcvs.mpc.models` predicts with the symbols).
 """
@@ -29,7 +29,7 @@ __all__ = ["ModelSymbols", "ObservationPacker", "observation_vector", "task_vect
 #: The observation's fields the predictive controllers read, in the order of the parameter vector.
 OBSERVATION_FIELDS = ("pixels", "depths", "points", "cMo", "wMc", "previous_control", "joints")
 #: The task's fields, likewise (``intrinsics`` are the controller camera's).
-TASK_FIELDS = ("desired_pixels", "desired_depths", "intrinsics", "dt", "target_points", "cdMo")
+TASK_FIELDS = ("desired_pixels", "desired_depths", "intrinsics", "dt", "target_points", "cdMo", "camera_mount")
 
 
 @dataclass(frozen=True)
@@ -42,9 +42,10 @@ class ModelSymbols:
     ----------
     n : int
         The number of points N.
-    desired_pixels, desired_depths, intrinsics, dt, target_points, cdMo : casadi.SX
+    desired_pixels, desired_depths, intrinsics, dt, target_points, cdMo, camera_mount : casadi.SX
         The task's: goal pixels (2N) and depths (N), ``(fx, fy, u0, v0, skew)``, period, target
-        points (3 x N), goal pose (4 x 4).
+        points (3 x N), goal pose (4 x 4), the camera's mounting on the rig (4 x 4,
+        :meth:`~mpcvs.rigs.base.Rig.mount`: an arm's ``eMc`` or ``bMc``).
     pixels, depths, points, cMo, wMc, previous_control, joints : casadi.SX
         The observation's: pixels (2N), depths (N), points (3 x N), poses (4 x 4), previous control,
         the arm's joints (empty without an arm).
@@ -57,6 +58,7 @@ class ModelSymbols:
     dt: ca.SX
     target_points: ca.SX
     cdMo: ca.SX
+    camera_mount: ca.SX
     pixels: ca.SX
     depths: ca.SX
     points: ca.SX
@@ -80,6 +82,7 @@ class ModelSymbols:
         return cls(n=n, desired_pixels=ca.SX.sym("desired_pixels", 2 * n), desired_depths=ca.SX.sym("desired_depths", n),
                    intrinsics=ca.SX.sym("intrinsics", 5), dt=ca.SX.sym("dt"),
                    target_points=ca.SX.sym("target_points", 3, n), cdMo=ca.SX.sym("cdMo", 4, 4),
+                   camera_mount=ca.SX.sym("camera_mount", 4, 4),
                    pixels=ca.SX.sym("pixels", 2 * n), depths=ca.SX.sym("depths", n),
                    points=ca.SX.sym("points", 3, n), cMo=ca.SX.sym("cMo", 4, 4), wMc=ca.SX.sym("wMc", 4, 4),
                    previous_control=ca.SX.sym("previous_control", n_controls),
@@ -164,7 +167,7 @@ class ModelSymbols:
 #: Fields stored as (4, 4) poses: flattened column by column, as CasADi stores a matrix symbol.
 #: Every other field is an array of points or a vector, flattened point by point (row by row):
 #: an (N, 3) array of points is the 3 x N symbol, an (N, 2) array of pixels the 2N vector.
-POSE_FIELDS = frozenset({"cMo", "wMc", "cdMo"})
+POSE_FIELDS = frozenset({"cMo", "wMc", "cdMo", "camera_mount"})
 
 
 def _flat(name: str, value: Any) -> np.ndarray:
@@ -210,7 +213,7 @@ def task_vector(task: ServoTask) -> np.ndarray:
     """
     values = {"desired_pixels": task.desired_pixels, "desired_depths": task.desired_depths,
               "intrinsics": task.camera.intrinsics, "dt": task.dt, "target_points": task.target_points,
-              "cdMo": task.cdMo}
+              "cdMo": task.cdMo, "camera_mount": task.rig.mount()}
     return pack(ModelSymbols.create(task.n_points, task.control.dimension), TASK_FIELDS, values)
 
 

@@ -57,6 +57,7 @@ class ArmRig(Rig):
     mounting = "arm"
     camera_name = target_name = ""
     placement_field = "target_mount"
+    mount_field = "camera_mount"
 
     def __post_init__(self) -> None:
         if not isinstance(self.arm, SerialArm):

@@ -122,6 +122,10 @@ class Rig(ABC):
     #: (:meth:`structure`); None: the rig's numbers are all structure. A subclass whose methods
     #: read the placement elsewhere sets it back to None.
     placement_field: str | None = None
+    #: The attribute holding the camera's mounting on the rig (a 4x4 pose: an arm's ``eMc`` or
+    #: ``bMc``), which the predictive problem takes as a parameter (:meth:`with_mount`); None: the
+    #: rig has none (:meth:`mount` is the identity).
+    mount_field: str | None = None
     #: Why the control does not move the camera by a twist :math:`\xi = J(x)u` (``""`` when it
     #: does); a rig that says so is served by no controller commanding the camera twist
     #: (:meth:`mpcvs.controller.Controller.serves`), e.g. a torque-driven arm (:mod:`mpcvs.rigs.torque_arm`).
@@ -308,6 +312,45 @@ class Rig(ABC):
             known = (rig, np.array(getattr(self, self.placement_field), dtype=float))
             object.__setattr__(self, "_structure", known)
         return known
+
+    def mount(self) -> np.ndarray:
+        """The camera's mounting, the pose named by :attr:`mount_field` (the identity without one).
+
+        Returns
+        -------
+        (4, 4) numpy.ndarray
+            A copy.
+        """
+        if self.mount_field is None:
+            return np.eye(4)
+        return np.array(getattr(self, self.mount_field), dtype=float)
+
+    def with_mount(self, mount: Any) -> "Rig":
+        """This rig with its camera mounting replaced by ``mount``, unchecked (no copy without
+        :attr:`mount_field`).
+
+        The predictive model (:class:`~mpcvs.mpc.models.GlobalModel`) keeps the rig at the identity
+        mounting -- the structure every mounting shares, its cache key -- and builds its functions
+        from ``with_mount(symbol)``, the mounting a task parameter: a new mounting is a new number,
+        not a new build. Every method reads the mounting only through :attr:`mount_field`, so the
+        rig of ``with_mount(M)`` with ``M`` a number equals the rig built with ``M``.
+
+        Parameters
+        ----------
+        mount : (4, 4) array_like or casadi.SX
+            The mounting, a pose or a CasADi symbol.
+
+        Returns
+        -------
+        Rig
+            The copy (this rig itself when it has no mounting).
+        """
+        if self.mount_field is None:
+            return self
+        rig = copy.copy(self)
+        rig.__dict__.pop("_structure", None)
+        object.__setattr__(rig, self.mount_field, mount)
+        return rig
 
     # -- the frame a prediction works in ------------------------------------------------------
     def model_start(self, wMc: Any, joints: Any) -> tuple[Any, Any]:
