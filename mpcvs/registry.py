@@ -336,8 +336,9 @@ register("joint-current-gradient", lambda **kw: JointSpaceLaw(interaction="curre
          "joint-space law with joint-limit avoidance by gradient projection in the null space of J_s")
 
 
-register("qp-mpc-joint", _predictive(QpMpc, model=JointSpaceModel()),
-         "QP-MPC in joint space for an arm (state q, features by the kinematics; joint limits), OSQP on the sparse QP")
+register("qp-mpc-joint", _predictive(QpMpc, model=JointSpaceModel(), solver="auto"),
+         "QP-MPC in joint space for an arm (state q, features by the kinematics; joint limits), the QP's form and "
+         "solver chosen by its size (DAQP condensed, OSQP sparse; the other as a spare)")
 register("nmpc-joint-ipopt", _predictive(Nmpc, model=JointSpaceModel(), solver="ipopt"),
          "NMPC in joint space for an arm, IPOPT")
 register("nmpc-joint-fatrop", _predictive(Nmpc, model=JointSpaceModel(), solver="fatrop"),

@@ -79,6 +79,9 @@ class SolveResult:
         Solve time (s); 0 lets the controller use its own measurement.
     message : str
         The solver's explanation (empty when OK).
+    fallback : str
+        ``""`` when the solver asked for produced the plan, else the spare that did (e.g.
+        ``"solver:osqp"``, :class:`~mpcvs.mpc.qp.QpMpc` with ``solver="auto"``).
     """
 
     plan: np.ndarray | None
@@ -86,6 +89,7 @@ class SolveResult:
     iterations: int = 0
     solve_time: float = 0.0
     message: str = ""
+    fallback: str = ""
 
 
 class FallbackChain:
@@ -406,7 +410,7 @@ class PredictiveController(Controller):
                                  f"the solve took {elapsed * 1e3:.1f} ms, over time_limit = {limit * 1e3:.1f} ms")
         if result.plan is not None and result.status == Status.OK and np.isfinite(result.plan).all():
             self._plan = result.plan
-            twist, fallback = result.plan[0, : self.task.control.dimension].copy(), ""
+            twist, fallback = result.plan[0, : self.task.control.dimension].copy(), result.fallback
         else:
             previous = self._plan[1:] if self._plan is not None else None
             twist, fallback = self._fallback.command(observation, previous)

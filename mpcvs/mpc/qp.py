@@ -16,6 +16,12 @@ stage and the next state (:mod:`mpcvs.mpc.structured_qp`: the form of a Riccati 
 default) gives OSQP, a sparse solver whose cost is the factorization of its KKT matrix, the sparse
 form, and the dense active-set solvers the condensed one.
 
+``solver="auto"`` (the joint-space ``qp-mpc-joint``) chooses the back end and the form at set-up
+from the problem's size, by a rule fitted to measurements (:func:`auto_solver`), records the choice
+and its reason in the settings, and keeps the other back end as a spare on the same QP: a step the
+chosen one fails (failure, infeasibility, iteration or time limit) is solved by the spare, reported
+as the command's ``fallback`` (``"solver:<name>"``) with the first one's message.
+
 ``solver="osqp"`` (the default) keeps one OSQP workspace alive through OSQP's own interface:
 the matrices keep their sparsity pattern and are updated in place, and each solve is warm-started
 from the reference point. ``solver="daqp"`` keeps one DAQP workspace alive, the control bounds as
@@ -42,7 +48,7 @@ from .weights import DEFAULT_GAIN, MpcWeights
 from .qp_solvers import QpLayout, make_backend
 from .structured_qp import structured_qp_structure
 
-__all__ = ["QpMpc", "qp_backends", "TRANSCRIPTIONS"]
+__all__ = ["QpMpc", "qp_backends", "auto_solver", "TRANSCRIPTIONS", "AUTO_DENSE_VARIABLES"]
 
 #: The forms of the QP (module docstring).
 TRANSCRIPTIONS = ("auto", "condensed", "sparse", "structured")
@@ -59,6 +65,59 @@ def _auto_transcription(solver: str, full_control_horizon: bool) -> tuple[str, s
         return "condensed", "auto: a control horizon shorter than N has no sparse QP"
     return "condensed", (f"auto: {solver} works on dense matrices, so the smallest QP, the condensed one "
                          "(DAQP on the structured QP: 70 times slower at N = 5, benchmarks/bench_mpc.py)")
+
+
+#: The largest condensed QP (``control_horizon * nw`` variables) ``solver="auto"`` gives DAQP
+#: (:func:`auto_solver`).
+AUTO_DENSE_VARIABLES = 100
+
+
+def auto_solver(horizon: int, control_horizon: int, n_controls: int, transcription: str) -> tuple[str, str, str]:
+    """``solver="auto"``: the back end, the form of the QP and the reason, recorded in the settings.
+
+    DAQP on the condensed QP while it has at most :data:`AUTO_DENSE_VARIABLES` variables, else
+    OSQP on the sparse QP (the condensed one when the control horizon is shorter than N); a form
+    given explicitly keeps its solver (``"sparse"``/``"structured"``: OSQP). The condensed QP is
+    dense: its evaluation and DAQP's factorizations grow as :math:`(N n_w)^2` to :math:`(N n_w)^3`,
+    the sparse QP and OSQP's KKT factorization about linearly in N. Medians of the whole step and
+    of the solve (ms) on the Panda eye-in-hand task (7 joints; benchmarks/bench_arm.py's setting,
+    80 steps, 2 shared cores, measured in one run beside the classical joint-space step, 0.025 ms):
+
+    ========  ======  ==========  ===================  ===================
+    N         points  variables   OSQP sparse          DAQP condensed
+    ========  ======  ==========  ===================  ===================
+    5         4       35          0.378 (solve 0.242)  0.216 (solve 0.068)
+    10        4       70          0.612 (solve 0.439)  0.336 (solve 0.140)
+    10        8       70          0.868 (solve 0.576)  0.533 (solve 0.227)
+    20        4       140         0.822 (solve 0.608)  1.179 (solve 0.541)
+    ========  ======  ==========  ===================  ===================
+
+    The number of points adds rows to both forms alike (their ratio at N = 10: 0.55 with 4
+    points, 0.61 with 8); the ratio crosses 1 between 70 and 140 variables (about 110 by a
+    log-linear interpolation): the threshold is 100.
+
+    Parameters
+    ----------
+    horizon, control_horizon : int
+        N and the number of distinct controls.
+    n_controls : int
+        :math:`n_w`, the size of a control.
+    transcription : str
+        The form asked for (:data:`TRANSCRIPTIONS`).
+
+    Returns
+    -------
+    solver, transcription, reason : str
+    """
+    variables = control_horizon * n_controls
+    if transcription in ("sparse", "structured"):
+        return "osqp", transcription, f"auto: the {transcription} QP is for a sparse solver, OSQP"
+    if variables <= AUTO_DENSE_VARIABLES:
+        return "daqp", "condensed", (f"auto: {variables} condensed variables <= {AUTO_DENSE_VARIABLES}: DAQP on the "
+                                     "condensed QP is the faster (measurements in mpcvs.mpc.qp.auto_solver)")
+    form = "sparse" if transcription == "auto" and control_horizon == horizon else "condensed"
+    return "osqp", form, (f"auto: {variables} condensed variables > {AUTO_DENSE_VARIABLES}: OSQP on the {form} QP "
+                          "is the faster (measurements in mpcvs.mpc.qp.auto_solver)")
 
 
 def qp_backends() -> tuple[str, ...]:
@@ -104,7 +163,9 @@ class QpMpc(PredictiveController):
     weights : MpcWeights or None
         Cost weights (None: the defaults, which follow ``gain``).
     solver : str
-        ``"osqp"``, ``"daqp"`` (persistent workspaces) or a qpsolvers back end (module docstring).
+        ``"osqp"``, ``"daqp"`` (persistent workspaces), a qpsolvers back end, or ``"auto"``: chosen
+        at set-up by :func:`auto_solver`, the other of OSQP and DAQP solving the steps the chosen
+        one fails (module docstring).
     transcription : {"auto", "condensed", "sparse", "structured"}
         The form of the QP (module docstring); ``"sparse"`` and ``"structured"`` need the full
         control horizon.
@@ -147,7 +208,7 @@ class QpMpc(PredictiveController):
                  polishing: bool = False, time_limit: float | None = None, iterations: int = 1,
                  step_tolerance: float = 1e-4, backend: Backend = "auto",
                  features: Any = None, extensions: Sequence[Extension] = (), name: str | None = None):
-        check_choice("solver", solver, qp_backends())
+        check_choice("solver", solver, ("auto", *qp_backends()))
         check_choice("transcription", transcription, TRANSCRIPTIONS)
         check_integer("horizon", horizon, minimum=1)
         check_optional_integer("control_horizon", control_horizon, minimum=1, maximum=horizon)
@@ -164,15 +225,20 @@ class QpMpc(PredictiveController):
             check_choice("model", model, ("local", "global"))
             model = LocalModel(interaction, depth, frozen) if model == "local" else GlobalModel()
         default_name = "qp-mpc" + ("" if model.kind == "local" else f"-{model.kind}") + \
-            ("" if solver == "osqp" else f"-{solver.replace('qpsolvers:', '')}")
+            ("" if solver in ("osqp", "auto") else f"-{solver.replace('qpsolvers:', '')}")
         super().__init__(model=model, horizon=horizon, weights=weights, gain=gain, backend=backend, name=name or default_name,
                          features=features, extensions=extensions)
         self.control_horizon = control_horizon or horizon
-        self.solver = solver
+        #: The solver asked for, and the one used (``"auto"``: resolved at set-up, with its reason).
+        self.solver_choice = self.solver = solver
+        self.solver_reason = "given"
         self.transcription_reason = "given"
-        if transcription == "auto":
+        self._transcription_choice = transcription
+        if solver == "auto":
+            self.solver_reason = "auto: chosen at set-up from the problem's size (auto_solver)"
+        elif transcription == "auto":
             transcription, self.transcription_reason = _auto_transcription(solver, self.control_horizon == horizon)
-        require(transcription == "condensed" or self.control_horizon == horizon, "transcription", transcription,
+        require(transcription in ("condensed", "auto") or self.control_horizon == horizon, "transcription", transcription,
                 f"the {transcription} QP has a control per step: control_horizon must be the horizon ({horizon})")
         self.transcription = transcription
         self.tolerance = tolerance
@@ -186,6 +252,10 @@ class QpMpc(PredictiveController):
     def _setup(self, task: ServoTask) -> None:
         p = self.problem
         m = self.control_horizon
+        if self.solver_choice == "auto":
+            self.solver, self.transcription, self.solver_reason = auto_solver(
+                self.horizon, m, p.nw, self._transcription_choice)
+            self.transcription_reason = self.solver_reason
         if self.transcription == "sparse":
             qp = compiled(problem_function, self._structure, "sparse_qp", backend=self.backend, sparse_outputs=True)
             lower, upper = p.sparse_qp_row_bounds(task)
@@ -205,9 +275,12 @@ class QpMpc(PredictiveController):
         self._qp = qp
         # the last rows of A bound the controls of the plan
         self._layout = QpLayout(qp.output_sparsity("P"), qp.output_sparsity("A"), lower, upper, self._plan_index)
-        self._backend = make_backend(self.solver, self._layout, tolerance=self.tolerance,
-                                     max_iterations=self.max_iterations, polishing=self.polishing,
-                                     time_limit=self.time_limit)
+        options = dict(tolerance=self.tolerance, max_iterations=self.max_iterations, polishing=self.polishing,
+                       time_limit=self.time_limit)
+        self._backend = make_backend(self.solver, self._layout, **options)
+        #: The spare back end of solver="auto" (module docstring), on the same QP.
+        self.spare_solver = None if self.solver_choice != "auto" else ("osqp" if self.solver == "daqp" else "daqp")
+        self._spare = None if self.spare_solver is None else make_backend(self.spare_solver, self._layout, **options)
 
     # -- solving ----------------------------------------------------------------------------
     def _matrices(self, observation_vec: np.ndarray, reference: np.ndarray) -> list[np.ndarray]:
@@ -224,14 +297,23 @@ class QpMpc(PredictiveController):
         p = self.problem
         m = self.control_horizon
         reference = self.shifted_plan()[:m]
-        total_iterations, total_time, status, message = 0, 0.0, Status.OK, ""
+        total_iterations, total_time, status, message, fallback = 0, 0.0, Status.OK, "", ""
         layout = self._layout
         for _ in range(self.iterations):
             p_nz, q, a_nz, offset, point = self._matrices(observation_vec, reference)
-            outcome = self._backend.solve(p_nz, q, a_nz, layout.lower - offset, layout.upper - offset, point)
+            lower, upper = layout.lower - offset, layout.upper - offset
+            outcome = self._backend.solve(p_nz, q, a_nz, lower, upper, point)
             total_iterations += outcome.iterations or 1
             total_time += outcome.solve_time
             status, message = outcome.status, outcome.message
+            if outcome.x is None and self._spare is not None:  # solver="auto": the spare solves this QP
+                spare = self._spare.solve(p_nz, q, a_nz, lower, upper, point)
+                total_iterations += spare.iterations or 1
+                total_time += spare.solve_time
+                status = spare.status
+                message = f"{message}; {self.spare_solver}: " + ("solved" if spare.x is not None else spare.message)
+                fallback = f"solver:{self.spare_solver}"
+                outcome = spare
             if outcome.x is None:
                 return SolveResult(None, status, total_iterations, total_time, message)
             x = outcome.x[self._plan_index].reshape(m, p.nw)
@@ -240,11 +322,12 @@ class QpMpc(PredictiveController):
             if moved < self.step_tolerance:
                 break
         plan = reference[np.minimum(np.arange(p.horizon), m - 1)]
-        return SolveResult(plan, status, total_iterations, total_time, message)
+        return SolveResult(plan, status, total_iterations, total_time, message, fallback)
 
     def settings(self) -> dict[str, Any]:
         return {**super().settings(), "controller": "QpMpc", "control_horizon": self.control_horizon,
-                "solver": self.solver, "transcription": self.transcription,
+                "solver": self.solver, "solver_choice": self.solver_choice, "solver_reason": self.solver_reason,
+                "spare_solver": getattr(self, "spare_solver", None), "transcription": self.transcription,
                 "transcription_reason": self.transcription_reason, "tolerance": self.tolerance,
                 "max_iterations": self.max_iterations,
                 "polishing": self.polishing, "time_limit": self.time_limit, "iterations": self.iterations,
