@@ -105,11 +105,13 @@ def test_joint_model_predicts_what_the_plant_does() -> None:
     for _ in range(5):
         x = model.step(x, u, theta, sym)
     view = model.view(x, theta, sym)
-    f = ca.Function("f", [sym.joints, sym.points, sym.cMo, sym.dt, u], [ca.vertcat(view.x, view.y, view.z)])
+    f = ca.Function("f", [sym.joints, sym.points, sym.cMo, sym.dt, u, sym.camera_mount],
+                    [ca.vertcat(view.x, view.y, view.z)])
     q0 = scenario.initial_state
     qdot = np.array([0.1, -0.2, 0.15, 0.3, -0.1, 0.2, 0.4])
     points0 = transform_points(rig.camera_target(q0), scenario.target_points)
-    predicted = np.asarray(f(q0, points0.T, rig.camera_target(q0), 0.05, qdot)).ravel()
+    assert not np.allclose(rig.mount(), np.eye(4))  # the mounting is a parameter, and it acts
+    predicted = np.asarray(f(q0, points0.T, rig.camera_target(q0), 0.05, qdot, rig.mount())).ravel()
     moved = transform_points(rig.camera_target(q0 + 5 * 0.05 * qdot), scenario.target_points)
     expected = np.concatenate([moved[:, 0] / moved[:, 2], moved[:, 1] / moved[:, 2], moved[:, 2]])
     np.testing.assert_allclose(predicted, expected, atol=1e-12)

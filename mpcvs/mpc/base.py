@@ -259,6 +259,7 @@ class PredictiveController(Controller):
         self._bound = task.control.bound
         self._change = task.control.rate
         self._plan = self._plan_before = None
+        self._shift = np.arange(1, self.horizon + 1)  # the rows shifted_plan reads
         self.latency_compensator = compensator_for(self._structure.model, task, self.latency_compensation,
                                                    self.backend)
         self._setup(task)
@@ -437,10 +438,8 @@ class PredictiveController(Controller):
         p = self.problem
         if self._plan is None or len(self._plan) == 0:
             return np.zeros((p.horizon, p.nw))
-        plan = self._plan[1:] if len(self._plan) > 1 else self._plan
-        if len(plan) < p.horizon:
-            plan = np.vstack([plan, np.repeat(plan[-1:], p.horizon - len(plan), axis=0)])
-        return plan
+        # rows 1..N of the plan, the last one repeated past its end (row 0 of a one-row plan)
+        return self._plan[np.minimum(self._shift, len(self._plan) - 1)]
 
     def settings(self) -> dict[str, Any]:
         return {"horizon": self.horizon, "gain": self.gain, **self.model.settings(),

@@ -281,17 +281,20 @@ class QpMpc(PredictiveController):
         #: The spare back end of solver="auto" (module docstring), on the same QP.
         self.spare_solver = None if self.solver_choice != "auto" else ("osqp" if self.solver == "daqp" else "daqp")
         self._spare = None if self.spare_solver is None else make_backend(self.spare_solver, self._layout, **options)
+        # the Function's buffers, read and written in place at every step
+        self._observation_in, self._plan_in = qp.input("observation"), qp.input("plan")
+        self._outputs = [qp.output(name) for name in ("P", "q", "A", "offset")]
+        self._point_out = None if self.transcription == "condensed" else qp.output("point")
+        self._row_lower, self._row_upper = np.empty_like(lower), np.empty_like(upper)
 
     # -- solving ----------------------------------------------------------------------------
     def _matrices(self, observation_vec: np.ndarray, reference: np.ndarray) -> list[np.ndarray]:
         """``(P, q, A, offset, point)``: the nonzeros of the QP linearized at the plan
         ``reference`` and the reference in the QP's variables (one compiled call)."""
-        qp = self._qp
-        qp.input("observation")[:] = observation_vec
-        qp.input("plan")[:] = reference.ravel()
-        qp.evaluate()
-        point = reference.ravel() if self.transcription == "condensed" else qp.output("point")
-        return [qp.output(name) for name in ("P", "q", "A", "offset")] + [point]
+        self._observation_in[:] = observation_vec
+        self._plan_in[:] = reference.ravel()
+        self._qp.evaluate()
+        return [*self._outputs, reference.ravel() if self._point_out is None else self._point_out]
 
     def _solve(self, observation_vec: np.ndarray, observation: Observation) -> SolveResult:
         p = self.problem
@@ -299,9 +302,10 @@ class QpMpc(PredictiveController):
         reference = self.shifted_plan()[:m]
         total_iterations, total_time, status, message, fallback = 0, 0.0, Status.OK, "", ""
         layout = self._layout
-        for _ in range(self.iterations):
+        for iteration in range(1, self.iterations + 1):
             p_nz, q, a_nz, offset, point = self._matrices(observation_vec, reference)
-            lower, upper = layout.lower - offset, layout.upper - offset
+            lower = np.subtract(layout.lower, offset, out=self._row_lower)
+            upper = np.subtract(layout.upper, offset, out=self._row_upper)
             outcome = self._backend.solve(p_nz, q, a_nz, lower, upper, point)
             total_iterations += outcome.iterations or 1
             total_time += outcome.solve_time
@@ -317,11 +321,11 @@ class QpMpc(PredictiveController):
             if outcome.x is None:
                 return SolveResult(None, status, total_iterations, total_time, message)
             x = outcome.x[self._plan_index].reshape(m, p.nw)
-            moved = float(np.abs(x - reference).max())
+            moved = 0.0 if iteration == self.iterations else float(np.abs(x - reference).max())
             reference = x
             if moved < self.step_tolerance:
                 break
-        plan = reference[np.minimum(np.arange(p.horizon), m - 1)]
+        plan = reference if m == p.horizon else reference[np.minimum(np.arange(p.horizon), m - 1)]
         return SolveResult(plan, status, total_iterations, total_time, message, fallback)
 
     def settings(self) -> dict[str, Any]:

@@ -248,6 +248,10 @@ class DaqpWorkspace:
         lo, hi = layout.lower[:k], layout.upper[:k]
         self._sense = np.zeros(n + k, dtype=np.intc)
         self._sense[n:][lo == hi] = 5  # equality rows (their offsets are equal too)
+        # the bounded variables as a slice when they are the first ones in order (the condensed QP)
+        bounded = layout.bounded
+        contiguous = bool(np.array_equal(bounded, np.arange(bounded.size)))
+        self._simple: slice | np.ndarray = slice(0, bounded.size) if contiguous else bounded
         self._settings: dict[str, Any] = {"iter_limit": max_iterations}
         if time_limit is not None:
             self._settings["time_limit"] = time_limit
@@ -256,9 +260,15 @@ class DaqpWorkspace:
         self._model_current = False  # the model's working set is the last solution's
 
     def _bounds(self, lower: np.ndarray, upper: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        n, k, bounded = self.layout.n_variables, self.layout.n_general, self.layout.bounded
-        self._upper[bounded] = upper[k:]
-        self._lower[bounded] = lower[k:]
+        n, k, simple = self.layout.n_variables, self.layout.n_general, self._simple
+        if isinstance(simple, slice):  # clipped while copied
+            np.clip(upper[k:], -_DAQP_INF, _DAQP_INF, out=self._upper[simple])
+            np.clip(lower[k:], -_DAQP_INF, _DAQP_INF, out=self._lower[simple])
+            np.clip(upper[:k], -_DAQP_INF, _DAQP_INF, out=self._upper[n:])
+            np.clip(lower[:k], -_DAQP_INF, _DAQP_INF, out=self._lower[n:])
+            return self._upper, self._lower
+        self._upper[simple] = upper[k:]
+        self._lower[simple] = lower[k:]
         self._upper[n:] = upper[:k]
         self._lower[n:] = lower[:k]
         np.clip(self._upper, -_DAQP_INF, _DAQP_INF, out=self._upper)
