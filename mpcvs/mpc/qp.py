@@ -81,7 +81,8 @@ def auto_solver(horizon: int, control_horizon: int, n_controls: int, transcripti
     dense: its evaluation and DAQP's factorizations grow as :math:`(N n_w)^2` to :math:`(N n_w)^3`,
     the sparse QP and OSQP's KKT factorization about linearly in N. Medians of the whole step and
     of the solve (ms) on the Panda eye-in-hand task (7 joints; benchmarks/bench_arm.py's setting,
-    80 steps, 2 shared cores, measured in one run beside the classical joint-space step, 0.025 ms):
+    80 steps, 2 shared cores, measured in one run beside the classical joint-space step, 0.025 ms
+    before and 0.028 ms after):
 
     ========  ======  ==========  ===================  ===================
     N         points  variables   OSQP sparse          DAQP condensed
@@ -90,11 +91,13 @@ def auto_solver(horizon: int, control_horizon: int, n_controls: int, transcripti
     10        4       70          0.612 (solve 0.439)  0.336 (solve 0.140)
     10        8       70          0.868 (solve 0.576)  0.533 (solve 0.227)
     20        4       140         0.822 (solve 0.608)  1.179 (solve 0.541)
+    20        8       140         1.597 (solve 1.064)  2.268 (solve 0.832)
+    30        4       210         0.989 (solve 0.792)  2.501 (solve 1.430)
     ========  ======  ==========  ===================  ===================
 
-    The number of points adds rows to both forms alike (their ratio at N = 10: 0.55 with 4
-    points, 0.61 with 8); the ratio crosses 1 between 70 and 140 variables (about 110 by a
-    log-linear interpolation): the threshold is 100.
+    The number of points adds rows to both forms alike (the ratio DAQP / OSQP: 0.55 with 4 points
+    and 0.61 with 8 at N = 10, 1.43 and 1.42 at N = 20); the ratio crosses 1 between 70 and 140
+    variables (about 110 by a log-linear interpolation): the threshold is 100.
 
     Parameters
     ----------
