@@ -261,11 +261,11 @@ class DaqpWorkspace:
 
     def _bounds(self, lower: np.ndarray, upper: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         n, k, simple = self.layout.n_variables, self.layout.n_general, self._simple
-        if isinstance(simple, slice):  # clipped while copied
-            np.clip(upper[k:], -_DAQP_INF, _DAQP_INF, out=self._upper[simple])
-            np.clip(lower[k:], -_DAQP_INF, _DAQP_INF, out=self._lower[simple])
-            np.clip(upper[:k], -_DAQP_INF, _DAQP_INF, out=self._upper[n:])
-            np.clip(lower[:k], -_DAQP_INF, _DAQP_INF, out=self._lower[n:])
+        if isinstance(simple, slice):  # clipped while copied (an upper bound is never -inf, a lower never +inf)
+            np.minimum(upper[k:], _DAQP_INF, out=self._upper[simple])
+            np.maximum(lower[k:], -_DAQP_INF, out=self._lower[simple])
+            np.minimum(upper[:k], _DAQP_INF, out=self._upper[n:])
+            np.maximum(lower[:k], -_DAQP_INF, out=self._lower[n:])
             return self._upper, self._lower
         self._upper[simple] = upper[k:]
         self._lower[simple] = lower[k:]
