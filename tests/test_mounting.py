@@ -96,7 +96,8 @@ def _clear_in_process_caches() -> None:
 def test_a_new_mounting_builds_nothing_and_equals_a_fresh_build(spec: str) -> None:
     """Mounting A then B through one controller: the reset on B builds nothing and takes under
     50 ms; B's run equals B's run through a fresh build with B's mounting compiled in
-    (:class:`BakedEyeInHand`, in-process caches cleared) to 1e-9; A's and B's runs differ."""
+    (:class:`BakedEyeInHand`, in-process caches cleared, CasADi's virtual machine) to 1e-9; A's
+    and B's runs differ."""
     base = mpcvs.load_scenario(PROBLEMS / "panda-eye-in-hand-joint-limit.toml")
     a, b = base, _mounted(base, NUDGE)
     duration = 6 * base.simulation.dt
@@ -113,7 +114,9 @@ def test_a_new_mounting_builds_nothing_and_equals_a_fresh_build(spec: str) -> No
     _clear_in_process_caches()
     baked = _mounted(base, NUDGE, BakedEyeInHand)
     assert np.array_equal(baked.rig.mount(), np.eye(4))  # B's mounting is in its structure
-    fresh = mpcvs.simulate(baked, make_controller(spec), duration=duration)
+    # evaluated by CasADi's virtual machine: no C to compile for the baked structure
+    fresh = mpcvs.simulate(baked, make_controller(spec + ("," if ":" in spec else ":") + "backend=casadi"),
+                           duration=duration)
     assert len(run_b) == len(fresh) > 1
     for field in ("control", "twist", "pixels", "wMc", "joints"):
         np.testing.assert_allclose(run_b.arrays[field], fresh.arrays[field], rtol=0, atol=1e-9, err_msg=field)
