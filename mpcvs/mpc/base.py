@@ -79,6 +79,9 @@ class SolveResult:
         Solve time (s); 0 lets the controller use its own measurement.
     message : str
         The solver's explanation (empty when OK).
+    fallback : str
+        ``""`` when the solver asked for produced the plan, else the spare that did (e.g.
+        ``"solver:osqp"``, :class:`~mpcvs.mpc.qp.QpMpc` with ``solver="auto"``).
     """
 
     plan: np.ndarray | None
@@ -86,6 +89,7 @@ class SolveResult:
     iterations: int = 0
     solve_time: float = 0.0
     message: str = ""
+    fallback: str = ""
 
 
 class FallbackChain:
@@ -255,6 +259,7 @@ class PredictiveController(Controller):
         self._bound = task.control.bound
         self._change = task.control.rate
         self._plan = self._plan_before = None
+        self._shift = np.arange(1, self.horizon + 1)  # the rows shifted_plan reads
         self.latency_compensator = compensator_for(self._structure.model, task, self.latency_compensation,
                                                    self.backend)
         self._setup(task)
@@ -406,7 +411,7 @@ class PredictiveController(Controller):
                                  f"the solve took {elapsed * 1e3:.1f} ms, over time_limit = {limit * 1e3:.1f} ms")
         if result.plan is not None and result.status == Status.OK and np.isfinite(result.plan).all():
             self._plan = result.plan
-            twist, fallback = result.plan[0, : self.task.control.dimension].copy(), ""
+            twist, fallback = result.plan[0, : self.task.control.dimension].copy(), result.fallback
         else:
             previous = self._plan[1:] if self._plan is not None else None
             twist, fallback = self._fallback.command(observation, previous)
@@ -433,8 +438,8 @@ class PredictiveController(Controller):
         p = self.problem
         if self._plan is None or len(self._plan) == 0:
             return np.zeros((p.horizon, p.nw))
-        # row k of the shifted plan is row min(k + 1, last) of the plan
-        return self._plan[np.minimum(np.arange(1, p.horizon + 1), len(self._plan) - 1)]
+        # rows 1..N of the plan, the last one repeated past its end (row 0 of a one-row plan)
+        return self._plan[np.minimum(self._shift, len(self._plan) - 1)]
 
     def settings(self) -> dict[str, Any]:
         return {"horizon": self.horizon, "gain": self.gain, **self.model.settings(),
