@@ -151,11 +151,11 @@ class Measurement:
             The measurement, built without validation.
         """
         m = object.__new__(cls)
-        for name, value in (("time", float(time)), ("pixels", pixels.copy()), ("visible", visible.copy()),
-                            ("confidence", visible.astype(float)), ("joints", joints), ("wMc", wMc),
-                            ("applied_control", applied_control), ("camera_twist", camera_twist),
-                            ("moments", None if moments is None else moments.copy())):
-            object.__setattr__(m, name, value)
+        # the fields set at once in the instance's dict (what the frozen dataclass's own
+        # object.__setattr__ calls do, one by one)
+        m.__dict__.update(time=float(time), pixels=pixels.copy(), visible=visible.copy(),
+                          confidence=visible.astype(float), joints=joints, wMc=wMc, applied_control=applied_control,
+                          camera_twist=camera_twist, moments=None if moments is None else moments.copy())
         return m
 
     @property

@@ -128,6 +128,10 @@ class Servo:
         require(not unknown, "needs", sorted(unknown), f"{self.controller.name} declares reading something a "
                 f"servo does not give (one of {NEEDS})")
         self.needs = needs
+        # what step() reads of the needs, decided once per reset
+        self._wants_depth = "depth" in needs or "points" in needs
+        self._flags = tuple(name in needs for name in ("depth", "pose", "points", "wMc", "previous_control",
+                                                        "joints", "moments"))
         for estimator in (self.depth, self.pose):
             getattr(estimator, "reset", lambda: None)()
         self._start: float | None = None
@@ -154,7 +158,7 @@ class Servo:
         """
         started = time.perf_counter()
         task, needs = self.task, self.needs
-        if not isinstance(measurement, Measurement) or measurement.pixels.shape[0] != task.n_points:
+        if not isinstance(measurement, Measurement) or measurement.pixels.shape[0] != self._nan_depths.shape[0]:
             raise ConfigurationError(f"measurement = {measurement!r}: must be a Measurement of the task's "
                                      f"{task.n_points} points")
         stamp = measurement.time
@@ -178,17 +182,18 @@ class Servo:
         else:
             twist = np.zeros(6)
         self.depth.observe(pixels, visible, twist, interval)
-        wants_depth = "depth" in needs or "points" in needs
+        wants_depth, (reads_depth, reads_pose, reads_points, reads_wMc, reads_previous, reads_joints,
+                      reads_moments) = self._wants_depth, self._flags
         depths = self.depth.measure(pixels, visible).copy() if wants_depth else self._nan_depths
-        pose = self.pose.estimate(pixels, visible).copy() if "pose" in needs else self._nan_pose
-        points = task.camera.back_project(pixels, depths) if "points" in needs else self._nan_points
+        pose = self.pose.estimate(pixels, visible).copy() if reads_pose else self._nan_pose
+        points = task.camera.back_project(pixels, depths) if reads_points else self._nan_points
         observation = Observation(
             time=stamp - self._start, stamp=stamp, pixels=pixels, visible=visible,
-            depths=depths if "depth" in needs else self._nan_depths, cMo=pose, points=points,
-            wMc=self._reading(measurement, "wMc", needs) if "wMc" in needs else self._nan_pose,
-            previous_control=np.array(previous, dtype=float) if "previous_control" in needs else self._nan_control,
-            joints=self._reading(measurement, "joints", needs) if "joints" in needs else None,
-            moments=self._nan_moments if "moments" not in needs or measurement.moments is None
+            depths=depths if reads_depth else self._nan_depths, cMo=pose, points=points,
+            wMc=self._reading(measurement, "wMc", needs) if reads_wMc else self._nan_pose,
+            previous_control=np.array(previous, dtype=float) if reads_previous else self._nan_control,
+            joints=self._reading(measurement, "joints", needs) if reads_joints else None,
+            moments=self._nan_moments if not reads_moments or measurement.moments is None
             else ellipse_from_pixels(measurement.moments, task.camera))
         stepped = time.perf_counter()
         command = self.controller.step(observation)
@@ -198,13 +203,13 @@ class Servo:
             reason = f"the step took {elapsed * 1e3:.2f} ms, over the deadline of {self.deadline * 1e3:.2f} ms"
             late = self.controller.fallback(observation, reason)
             command = late if late is not None else Command(
-                control=np.zeros(task.control.dimension), status=Status.DEADLINE, fallback="zero",
+                control=np.zeros(self._nan_control.shape[0]), status=Status.DEADLINE, fallback="zero",
                 message=f"{reason}; the controller has no fallback: stop")
         control = np.asarray(command.control, dtype=float)
-        if control.shape != (task.control.dimension,) or not np.isfinite(control).all():
-            command = Command(control=np.zeros(task.control.dimension), status=Status.NON_FINITE, fallback="zero",
-                              message=f"non-finite or misshaped command {control} from {self.controller.name}; "
-                                      "zero applied")
+        if control.shape != self._nan_control.shape or not finite(control):
+            command = Command(control=np.zeros(self._nan_control.shape[0]), status=Status.NON_FINITE,
+                              fallback="zero", message=f"non-finite or misshaped command {control} from "
+                                                       f"{self.controller.name}; zero applied")
         self._last_control = command.control
         return ServoStep(command, observation, time.perf_counter() - started, compute_time)
 
@@ -214,3 +219,13 @@ class Servo:
             raise ConfigurationError(f"measurement.{name} = None: {self.controller.name} reads it "
                                      f"(needs {sorted(needs)})")
         return value.copy()
+
+
+def finite(values: np.ndarray) -> bool:
+    """Whether every entry of the 1-D float array ``values`` is finite.
+
+    A sum of floats is finite only when every term is (a NaN or an infinity propagates), so a
+    finite Python sum of the entries decides at once -- several times cheaper than a NumPy
+    reduction on a vector of a few entries; a sum that overflowed is checked entry by entry.
+    """
+    return math.isfinite(sum(values.tolist())) or bool(np.isfinite(values).all())

@@ -283,6 +283,7 @@ class ProportionalLaw(TwistLaw):
         f.set("cdMo", task.cdMo)
         f.input("intrinsics")[:] = task.camera.intrinsics
         self._pixels, self._depths, self._cMo = f.input("pixels"), f.input("depths"), f.input_matrix("cMo")
+        self._pixel_rows = self._pixels.reshape(-1, 2)  # (N, 2) view: the pixels' row-major layout
         self._decay, self._e0 = f.input("decay"), f.input("e0")
         self._twist, self._error, self._check = f.output("twist"), f.output("error"), f.output("check")
         self._interaction = f.output_matrix("interaction")
@@ -313,7 +314,7 @@ class ProportionalLaw(TwistLaw):
         f = self._function
         if f is None:
             raise RuntimeError(f"{self.name}: call reset(task) before step()")
-        self._pixels[:] = observation.pixels.reshape(-1)
+        self._pixel_rows[:] = observation.pixels
         self._depths[:] = observation.depths
         if self._check_pose:
             self._cMo[:] = observation.cMo
@@ -328,7 +329,7 @@ class ProportionalLaw(TwistLaw):
         f.evaluate()
 
     def twist_step(self, observation: Observation) -> Command:
-        if lost_points(observation).any():
+        if not all(np.asarray(observation.visible, bool).tolist()):  # a lost point (lost_points), without a reduction
             return self._visible_rows_command(observation)
         self._evaluate(observation)
         min_depth, ratio, finite = self._check.tolist()

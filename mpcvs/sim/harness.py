@@ -197,12 +197,13 @@ def simulate(scenario: Scenario, controller: Controller, *, duration: float | No
 
     messages: dict[str, str] = {}
     run.meta["step_messages"] = messages
+    rec, capacity = run.arrays, len(run)
     k = 0
     for k in range(steps + 1):
         t = k * dt
-        if k >= len(run):
-            run.ensure(min(2 * len(run), steps + 1))
-        rec = run.arrays
+        if k >= capacity:
+            run.ensure(min(2 * capacity, steps + 1))
+            rec, capacity = run.arrays, len(run)
         wMc = plant.camera_pose()
         sensor.observe(wMc, plant.target_pose())
         rec["time"][k] = t

@@ -276,11 +276,14 @@ class RunProgress:
         if not self.enabled:
             return None
         saturated = bool(arrays["saturated"][k - 1]) if k > 0 else False
-        joints = arrays["joints"][k] if self.lower is not None else None
-        contact = arrays["joint_limit_contact"][k - 1] if (self.lower is not None and k > 0) else None
         status = str(arrays["status"][k - 1]) if k > 0 else "ok"
-        active = active_constraints(saturated, contact, joints, self.lower, self.upper, self.joint_margin,
-                                    min_border, self.margin_px, status)
+        if self.lower is None and not saturated and status == "ok" and min_border >= self.margin_px + 1.0:
+            active: tuple[str, ...] = ()  # what active_constraints returns here, without building it
+        else:
+            joints = arrays["joints"][k] if self.lower is not None else None
+            contact = arrays["joint_limit_contact"][k - 1] if (self.lower is not None and k > 0) else None
+            active = active_constraints(saturated, contact, joints, self.lower, self.upper, self.joint_margin,
+                                        min_border, self.margin_px, status)
         return self.monitor.update(t, pixel_error, active, arrays["pixels"][k])
 
     @staticmethod

@@ -40,7 +40,7 @@ from ..rigs.base import JointRange, Rig
 from ..rigs.free import FreeCamera, pose_state, state_pose
 from ..robots.joints import braking_speed
 
-__all__ = ["Plant", "stop_at_limits", "rig_step_function", "rig_view_function"]
+__all__ = ["Plant", "stop_at_limits", "rig_step_function", "rig_view_function", "rig_move_function"]
 
 
 def rig_step_function(rig: Rig) -> ca.Function:
@@ -83,6 +83,29 @@ def rig_view_function(rig: Rig) -> ca.Function:
     if ca.depends_on(ca.vec(wMo), x):
         outputs, names = [*outputs, wMo], [*names, "wMo"]
     return ca.Function("rig_view", [x], outputs, ["x"], names)
+
+
+def rig_move_function(rig: Rig) -> ca.Function:
+    """The rig's exact step and the view at the state it reaches, one CasADi Function
+    ``move(x, u, dt) -> (next, wMc, J[, wMo])``: :func:`rig_step_function` composed with
+    :func:`rig_view_function` (their expressions inlined, nothing written twice), so that a
+    plant's period costs one compiled call.
+
+    Parameters
+    ----------
+    rig : Rig
+        The rig.
+
+    Returns
+    -------
+    casadi.Function
+        Inputs ``x``, ``u``, ``dt``; outputs ``next`` and those of :func:`rig_view_function` at it.
+    """
+    step, view = rig_step_function(rig), rig_view_function(rig)
+    x, u, dt = step.sx_in()
+    reached = step(x, u, dt)
+    return ca.Function("rig_move", [x, u, dt], [reached, *view.call([reached])], ["x", "u", "dt"],
+                       ["next", *view.name_out()])
 
 
 def stop_at_limits(joints: JointRange | None, x: np.ndarray, moved: np.ndarray, control: np.ndarray,
@@ -152,7 +175,6 @@ class Plant:
         self._joint_index = (None, None) if self._range is None else \
             (np.array(self._range.state), np.array(self._range.control))
         self._braking: tuple[float, np.ndarray, np.ndarray] = (np.nan, np.zeros(0), np.zeros(0))
-        self._step = _Step(rig)
         self._view = _View(rig, np.array(x0, dtype=float).reshape(-1))
         twist = np.zeros(6) if target_twist is None else np.asarray(target_twist, dtype=float)
         self._target_twist = twist if twist.any() else None
@@ -165,7 +187,7 @@ class Plant:
 
     def _moved_to(self, x: np.ndarray) -> None:
         self.x = x
-        self._wMc, self._jacobian, wMo = self._view(x)
+        self._wMc, self._jacobian, wMo = self._view(x)  # the move's own view when x is the state it reached
         self._wMo = wMo if self._target_step is None else wMo @ self._target_offset
 
     @property
@@ -303,7 +325,7 @@ class Plant:
     def _advance(self, x: np.ndarray, control: np.ndarray, dt: float) -> np.ndarray:
         """The state after the period with ``control`` held, before the joint-limit stop: the
         rig's exact step (a physics plant steps its simulation here, :mod:`mpcvs.world`)."""
-        return self._step(x, control, dt)
+        return self._view.move(x, control, dt)
 
     def recorded_fields(self) -> dict[str, tuple[tuple[int, ...], type]]:
         """The fields the plant records beyond the run's own.
@@ -377,21 +399,45 @@ class _Step:
 
 
 class _View:
-    """The compiled :func:`rig_view_function` of the rig's structure
-    (:meth:`~mpcvs.rigs.base.Rig.structure`, so that a new target placement builds nothing):
-    ``(wMc, J, wMo)`` at a state, fresh arrays; a moving target's ``wMo`` is :math:`T(x)\\,P`, a
-    fixed target's, evaluated once at ``x0``, is shared."""
+    """The compiled :func:`rig_view_function` and :func:`rig_move_function` of the rig's structure
+    (:meth:`~mpcvs.rigs.base.Rig.structure`, so that a new target placement builds nothing).
+
+    :meth:`move` steps the rig and evaluates the view at the state reached in the same call;
+    calling the view with that state (the array :meth:`move` returned, not changed by a joint stop)
+    reads it from the move, any other state evaluates the view: ``(wMc, J, wMo)``, fresh arrays; a
+    moving target's ``wMo`` is :math:`T(x)\\,P`, a fixed target's, evaluated once at ``x0``, is
+    shared."""
 
     def __init__(self, rig: Rig, x0: np.ndarray):
         self._placement = rig.structure()[1]
         f = self._f = _compiled_for(rig_view_function, rig)
-        self._x, self._wMc, self._J = f.input("x"), f.output_matrix("wMc"), f.output_matrix("J")
+        self._x = f.input("x")
         moving = "wMo" in f.function.name_out()
-        self._wMo = f.output_matrix("wMo") if moving else None
+        self._outputs = self._views(f, moving)
         self._fixed = None if moving else np.array(rig.target_pose(x0), dtype=float)  # the same at every state
+        m = self._move = _compiled_for(rig_move_function, rig)
+        self._move_inputs, self._next = (m.input("x"), m.input("u"), m.input("dt")), m.output("next")
+        self._moved = self._views(m, moving)
+        self._reached: np.ndarray | None = None  # the state the last move returned
+
+    @staticmethod
+    def _views(f: CompiledFunction, moving: bool) -> tuple[np.ndarray, np.ndarray, np.ndarray | None]:
+        return f.output_matrix("wMc"), f.output_matrix("J"), f.output_matrix("wMo") if moving else None
+
+    def move(self, x: np.ndarray, u: np.ndarray, dt: float) -> np.ndarray:
+        """The rig's exact step from ``x`` with ``u`` held over ``dt`` (a fresh array)."""
+        state, control, period = self._move_inputs
+        state[:], control[:], period[0] = x, u, dt
+        self._move.evaluate()
+        self._reached = reached = self._next.copy()
+        return reached
 
     def __call__(self, x: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        self._x[:] = x
-        self._f.evaluate()
-        wMo = self._fixed if self._wMo is None else self._wMo @ self._placement
-        return self._wMc.copy(), self._J.copy(), wMo
+        if x is self._reached:
+            wMc, J, moving = self._moved
+        else:
+            self._x[:] = x
+            self._f.evaluate()
+            wMc, J, moving = self._outputs
+        wMo = self._fixed if moving is None else moving @ self._placement
+        return wMc.copy(), J.copy(), wMo
