@@ -178,6 +178,12 @@ def known_rank_solve(l_hat: ca.SX, combine: np.ndarray, e: ca.SX) -> tuple[ca.SX
     return direction, ca.if_else(mismatch, 0.0, ratio)
 
 
+def _same_structure(built: tuple[Any, ...], wanted: tuple[Any, ...]) -> bool:
+    """Whether a step built for ``built`` = (task, n, interaction, inversion, depth, backend)
+    serves ``wanted``: the same task object and equal settings."""
+    return len(built) == len(wanted) and built[0] is wanted[0] and built[1:] == wanted[1:]
+
+
 class ProportionalLaw(TwistLaw):
     """The proportional law on a feature task (module docstring).
 
@@ -228,6 +234,7 @@ class ProportionalLaw(TwistLaw):
         self.backend = backend
         self.name = name or f"law-{interaction}"
         self._function = None
+        self._structure: tuple[Any, ...] = ()
         self._through: Controller | None = None
         self._needs_e0 = False
 
@@ -273,8 +280,13 @@ class ProportionalLaw(TwistLaw):
         k = features.dimension(task.n_points)
         require(self.inversion != "inverse" or k == 6, "inversion", self.inversion,
                 f"'inverse' needs a square L (6 rows), the task has {k}")
-        f = self._function = compiled(law_step_function, features, task.n_points, self.interaction,
-                                      self.inversion, self.depth, backend=self.backend)
+        structure = (features, task.n_points, self.interaction, self.inversion, self.depth, self.backend)
+        if self._function is None or not _same_structure(self._structure, structure):
+            # the step of this structure; a reset on the same task object (the samples of a sweep
+            # share theirs) keeps its function and rewrites every input below
+            self._function = compiled(law_step_function, *structure[:5], backend=self.backend)
+            self._structure = structure
+        f = self._function
         f.input("gain")[:] = self.options.gain_vector
         f.input("bound")[:] = self.options.bound
         f.input("e0")[:] = 0.0

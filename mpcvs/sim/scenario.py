@@ -276,6 +276,7 @@ class Scenario:
     sensor: SensorSettings = field(default_factory=SensorSettings)
 
     def __post_init__(self) -> None:
+        object.__setattr__(self, "_memo", {})  # _derived's values (a validated scenario's own)
         for name, kind in (("camera", PinholeCamera), ("simulation", SimulationSettings), ("noise", Noise),
                            ("constraints", Constraints), ("estimation", Estimation), ("sensor", SensorSettings)):
             if not isinstance(getattr(self, name), kind):
@@ -334,6 +335,38 @@ class Scenario:
                 raise ScenarioError("simulation.max_depth", self.simulation.max_depth,
                                     f"must exceed the largest initial depth ({z0:.3g} m)", self.source)
 
+    def __copy__(self) -> "Scenario":
+        out = object.__new__(type(self))
+        out.__dict__.update(self.__dict__)  # the same fields and the same memo (_derived)
+        return out
+
+    def __getstate__(self) -> dict[str, Any]:
+        return {k: v for k, v in self.__dict__.items() if k != "_memo"}  # pickled (and deep-copied) without its memo
+
+    def __setstate__(self, state: dict[str, Any]) -> None:
+        self.__dict__.update(state, _memo={})
+
+    def _derived(self, name: str, inputs: tuple[Any, ...], make: Any) -> Any:
+        """The value ``make()`` derived from the fields ``inputs``, memoized while those fields are
+        the same objects.
+
+        A scenario is a frozen value, so what its fields give is computed once; the memo is shared
+        by the shallow copies of :func:`~mpcvs.analysis.sweep.sample_scenario` (they differ in the
+        initial pose and the noise, which no memoized value reads), so the samples of a sweep
+        compute it once (:meth:`__copy__`). A copy made by :meth:`with_changes`, a deep copy and an
+        unpickled scenario start a memo of their own.
+        """
+        memo = self.__dict__.setdefault("_memo", {})
+        entry = memo.get(name)
+        if entry is None or any(a is not b for a, b in zip(entry[0], inputs)):
+            entry = memo[name] = (inputs, make())
+        return entry[1]
+
+    def _desired_points(self) -> np.ndarray:
+        """The target points in the desired camera frame (N, 3), memoized (:meth:`_derived`): do not modify."""
+        return self._derived("desired_points", (self.desired_pose, self.target_points),
+                             lambda: transform_points(self.desired_pose, self.target_points))
+
     def _check_rig(self) -> None:
         rig = self.rig
         if not isinstance(rig, Rig):
@@ -381,7 +414,7 @@ class Scenario:
         if self.simulation.max_depth is not None:
             return self.simulation.max_depth
         z0 = transform_points(self.initial_pose, self.target_points)[:, 2].max()
-        zd = transform_points(self.desired_pose, self.target_points)[:, 2].max()
+        zd = self._desired_points()[:, 2].max()
         return 5.0 * max(z0, zd)
 
     def desired_pixels(self) -> np.ndarray:
@@ -392,7 +425,8 @@ class Scenario:
         numpy.ndarray
             (N, 2) pixels.
         """
-        return self.camera.project(transform_points(self.desired_pose, self.target_points))
+        return self._derived("desired_pixels", (self.camera, self.desired_pose, self.target_points),
+                             lambda: self.camera.project(self._desired_points())).copy()
 
     def initial_pixels(self) -> np.ndarray:
         """The features in the initial image.
@@ -474,7 +508,7 @@ class Scenario:
         """
         streams = streams or self.noise.streams()
         camera = self.controller_camera(streams)
-        desired_depths = transform_points(self.desired_pose, self.target_points)[:, 2]
+        desired_depths = self._desired_points()[:, 2].copy()
         homography = HomographyEstimator(camera, self.desired_pixels(), self.desired_pose, self.target_points,
                                          self.estimation.distance) if self.estimation.uses_homography else None
         setup = EstimatorSetup(camera, self.target_points, desired_depths, self.noise.depth_error, streams["depth"],
@@ -497,17 +531,18 @@ class Scenario:
         ServoTask
             The task.
         """
-        desired_points = transform_points(self.desired_pose, self.target_points)
+        desired_points = self._desired_points()
         factors = np.ones(self.n_points) if depth_factors is None else depth_factors
         return ServoTask(camera=camera, desired_pixels=self.desired_pixels(),
                          desired_depths=desired_points[:, 2] * factors,
                          cdMo=self.desired_pose.copy(), target_points=self.target_points.copy(),
                          dt=self.simulation.dt, control=self._control_space(),
-                         features=Task(self.features), constraints=self.constraints, rig=self.rig,
+                         features=self._derived("task", (self.features,), lambda: Task(self.features)), constraints=self.constraints, rig=self.rig,
                          latency=self.sensor.timing.latency_frames * self.sensor.timing.period(self.simulation.dt))
 
     def _control_space(self) -> ControlSpace:
-        return self.rig.control_space(self.constraints, self.simulation.dt)
+        return self._derived("control", (self.rig, self.constraints, self.simulation),
+                             lambda: self.rig.control_space(self.constraints, self.simulation.dt))
 
     def plant(self) -> Plant:
         """The plant at the start of a run.
