@@ -43,11 +43,12 @@ __all__ = ["Run", "write_atomic", "jsonable", "file_mode"]
 _STATUS_WIDTH = 24
 
 
-def _fill(name: str, dtype: Any) -> Any:
-    """The value of an empty row of field ``name``: NaN ``cond``, empty strings, else zero."""
+def _empty(name: str, shape: tuple[int, ...], dtype: Any) -> np.ndarray:
+    """Empty rows of field ``name``: NaN ``cond`` and ``stability``, else zeroed memory (zeros, empty
+    strings; ``np.zeros`` is a few times faster than ``np.full``)."""
     if name in ("cond", "stability"):
-        return np.nan
-    return "" if np.dtype(dtype).kind in "US" else 0
+        return np.full(shape, np.nan, dtype=dtype)
+    return np.zeros(shape, dtype=dtype)
 
 
 def _fields(n_points: int, n_controls: int = 6, n_joints: int = 0) -> dict[str, tuple[tuple[int, ...], Any]]:
@@ -324,7 +325,7 @@ class Run:
         n_points = check_integer("n_points", n_points, minimum=1)
         n_controls = check_integer("n_controls", n_controls, minimum=1)
         n_joints = check_integer("n_joints", n_joints, minimum=0)
-        arrays = {name: np.full((capacity, *shape), _fill(name, dtype), dtype=dtype)
+        arrays = {name: _empty(name, (capacity, *shape), dtype)
                   for name, (shape, dtype) in {**_fields(n_points, n_controls, n_joints), **(extra or {})}.items()}
         return cls(arrays, meta)
 
@@ -347,7 +348,7 @@ class Run:
             return
         size = max(rows, 2 * capacity, 16)
         for name, old in self._arrays.items():
-            grown = np.full((size, *old.shape[1:]), _fill(name, old.dtype), dtype=old.dtype)
+            grown = _empty(name, (size, *old.shape[1:]), old.dtype)
             grown[:capacity] = old
             self._arrays[name] = grown
 

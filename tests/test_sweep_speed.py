@@ -1,0 +1,99 @@
+"""What makes a sweep's runs cheap gives what the slower path gives: the plant's one compiled move
+per period (the rig's step and the view at the state reached), a scenario's memo shared by the
+samples' copies, the proportional law's step kept across resets on one task, the servo's finite
+test of a command."""
+
+from __future__ import annotations
+
+import copy
+import pickle
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from mpcvs.compiled import compiled
+from mpcvs.constraints import Constraints
+from mpcvs.registry import make_controller
+from mpcvs.servo import finite
+from mpcvs.sim import load_scenario, simulate
+from mpcvs.world.plant import Plant, rig_step_function, rig_view_function
+from test_rigs import RIGS, _random_state
+
+PROBLEMS = Path(__file__).resolve().parent.parent / "problems"
+
+
+@pytest.mark.parametrize("name", sorted(RIGS))
+def test_one_move_is_the_step_then_the_view(name: str) -> None:
+    """Plant.apply's fused call equals the rig's step Function, then its view Function at the state
+    reached, evaluated separately (the view read from the move, not evaluated again)."""
+    rig, nominal = RIGS[name]
+    step, view = compiled(rig_step_function, rig), compiled(rig_view_function, rig)
+    rng = np.random.default_rng(7)
+    for _ in range(5):
+        x = _random_state(rig, nominal, rng)
+        plant = Plant(rig, x, rig.control_space(Constraints(), 0.05))
+        u = rng.uniform(-0.2, 0.2, plant.control.dimension)
+        moved = plant._advance(plant.x, u, 0.05)
+        expected = step(plant.x, u, 0.05)[0].copy()
+        np.testing.assert_array_equal(moved, expected)
+        wMc, jacobian, _ = plant._view(moved)  # read from the move
+        outputs = view(expected)
+        np.testing.assert_array_equal(wMc, outputs[0].reshape(4, 4, order="F"))
+        np.testing.assert_array_equal(jacobian, outputs[1].reshape(jacobian.shape, order="F"))
+        other = _random_state(rig, nominal, rng)  # any other state evaluates the view
+        np.testing.assert_allclose(plant._view(other)[0], rig.camera_pose(other), rtol=0, atol=1e-12)
+
+
+def test_a_scenarios_memo_follows_its_fields() -> None:
+    """Shallow copies (a sweep's samples) share the memo; a field replaced by another object, a
+    with_changes copy or an unpickled scenario computes again; a returned array is the caller's."""
+    base = load_scenario(PROBLEMS / "square-general.toml")
+    first = base.desired_pixels()
+    first[:] = -1.0  # the caller's copy
+    assert (base.desired_pixels() >= 0).all()
+    sample = copy.copy(base)
+    assert sample._memo is base._memo and sample._control_space() is base._control_space()
+    moved = base.desired_pose.copy()
+    moved[2, 3] += 0.1
+    object.__setattr__(sample, "desired_pose", moved)  # a field that is another object
+    np.testing.assert_allclose(sample.desired_pixels(), sample.camera.project(
+        (moved[:3, :3] @ sample.target_points.T).T + moved[:3, 3]), rtol=1e-12)
+    assert not np.allclose(sample.desired_pixels(), base.desired_pixels())
+    changed = base.with_changes(desired_pose=moved)
+    assert changed._memo is not base._memo
+    np.testing.assert_array_equal(changed.desired_pixels(), sample.desired_pixels())
+    restored = pickle.loads(pickle.dumps(base))
+    assert restored._memo == {} and restored.name == base.name
+    np.testing.assert_array_equal(restored.desired_pixels(), base.desired_pixels())
+
+
+def test_a_law_reset_on_the_same_task_keeps_its_step() -> None:
+    """Runs of one controller on copies of a scenario (one task object) reuse its compiled step and
+    record what a fresh controller records; another task builds its own."""
+    base = load_scenario(PROBLEMS / "square-general.toml")
+    shared = make_controller("ibvs-current")
+    first = simulate(base, shared, conditioning=False)
+    function = shared.step_function
+    other = copy.copy(base)
+    object.__setattr__(other, "initial_pose", first.wMc[len(first) // 3])  # start part of the way
+    again = simulate(other, shared, conditioning=False)
+    assert shared.step_function is function
+    fresh = simulate(other, make_controller("ibvs-current"), conditioning=False)
+    assert len(again) == len(fresh) and again.meta["outcome"] == fresh.meta["outcome"]
+    for name in ("control", "pixels", "wMc", "error"):
+        np.testing.assert_array_equal(getattr(again, name), getattr(fresh, name))
+    simulate(base.with_changes(features=("points",)), shared, duration=0.1, conditioning=False)
+    assert shared.step_function is not function  # a task object of its own
+
+
+def test_the_finite_test_of_a_command() -> None:
+    """Finite entries, including sums that overflow, pass; a NaN or an infinity anywhere fails."""
+    assert finite(np.array([0.1, -2.0, 3.0])) and finite(np.zeros(0))
+    assert finite(np.array([1e308, 1e308, -1e308]))  # the sum overflows, every entry is finite
+    for bad in (np.nan, np.inf, -np.inf):
+        for at in range(3):
+            values = np.array([1.0, 2.0, 3.0])
+            values[at] = bad
+            assert not finite(values)
+    assert not finite(np.array([np.inf, -np.inf]))
