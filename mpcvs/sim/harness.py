@@ -191,6 +191,7 @@ def simulate(scenario: Scenario, controller: Controller, *, duration: float | No
     max_depth, tolerance, camera_plane, stop_on_lost = scenario.max_depth, sim.tolerance_px, sim.camera_plane, \
         sim.stop_on_lost
     previous, last_twist = np.zeros(nu), np.zeros(6)
+    last_saturated, last_status = False, Status.OK  # the step before's clip and status, for the progress monitor
     interactions: list[np.ndarray | None] | None = [] if conditioning else None
     outcome, message = "time_limit", ""
     progress = RunProgress(scenario, task, plant, enabled=stall_detection and controller.task_features(task).is_points)
@@ -234,7 +235,7 @@ def simulate(scenario: Scenario, controller: Controller, *, duration: float | No
         if sensor.pixel_error <= tolerance:
             outcome, message = "converged", f"every feature within {tolerance} px at t = {t:.2f} s"
             break
-        verdict = progress.update(t, k, sensor.pixel_error, sensor.min_border, run.arrays)
+        verdict = progress.update(t, k, sensor.pixel_error, sensor.min_border, rec, last_saturated, last_status)
         if verdict is not None:
             outcome, message = verdict.outcome, verdict.message
             progress.mark(rec, verdict, k)
@@ -280,7 +281,9 @@ def simulate(scenario: Scenario, controller: Controller, *, duration: float | No
         if joints is not None:
             rec["stability"][k] = command.stability
             plant.record(rec, k)
-        previous, last_twist = applied, twist
+        previous, last_twist, last_saturated = applied, twist, saturated
+        # the status as row k holds it (another controller's own status string is stored cut to its width)
+        last_status = command.status if command.status in Status.ALL else str(rec["status"][k])
 
     run.truncate(k + 1)
     if interactions is not None:

@@ -252,8 +252,9 @@ class RunProgress:
 
         self.monitor = ProgressMonitor(sim.dt, sim.tolerance_px, reachable)
 
-    def update(self, t: float, k: int, pixel_error: float, min_border: float, arrays: dict) -> Verdict | None:  # noqa: D417
-        """Feed step ``k``: the clip and contacts of the step before it, the joints and the border now.
+    def update(self, t: float, k: int, pixel_error: float, min_border: float, arrays: dict, saturated: bool,
+               status: str) -> Verdict | None:  # noqa: D417
+        """Feed step ``k``: the clip, status and contacts of the step before it, the joints and the border now.
 
         Parameters
         ----------
@@ -267,6 +268,10 @@ class RunProgress:
             The smallest distance of a feature to the image border now (px).
         arrays : dict
             The run's arrays (the rows up to ``k`` written).
+        saturated : bool
+            Whether the drive clipped the command of step ``k - 1`` (False for the first step).
+        status : str
+            The controller's status of step ``k - 1`` (``"ok"`` for the first step).
 
         Returns
         -------
@@ -275,8 +280,6 @@ class RunProgress:
         """
         if not self.enabled:
             return None
-        saturated = bool(arrays["saturated"][k - 1]) if k > 0 else False
-        status = str(arrays["status"][k - 1]) if k > 0 else "ok"
         if self.lower is None and not saturated and status == "ok" and min_border >= self.margin_px + 1.0:
             active: tuple[str, ...] = ()  # what active_constraints returns here, without building it
         else:

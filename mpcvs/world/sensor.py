@@ -27,7 +27,8 @@ __all__ = ["CameraSensor", "build_sensor"]
 
 def sensor_function(n: int) -> ca.Function:
     """The true view of N target points from the camera and target poses ``wMc``, ``wMo``, and
-    what the camera measures: the true pixels plus ``noise`` (2 x N, in pixels).
+    what the camera measures: the true pixels plus ``noise_std`` times ``noise`` (2 x N standard
+    normal draws).
 
     Outputs ``cMo``, ``points``, ``pixels``, ``error``, ``pixel_error``, ``border`` and ``depths``
     per point (the truth), ``measured`` and ``measured_border`` (the noisy pixels and their
@@ -38,6 +39,7 @@ def sensor_function(n: int) -> ca.Function:
     wMc, wMo, target = ca.SX.sym("wMc", 4, 4), ca.SX.sym("wMo", 4, 4), ca.SX.sym("target", 3, n)
     intr, desired = ca.SX.sym("intrinsics", 5), ca.SX.sym("desired_pixels", 2, n)
     size, plane, noise = ca.SX.sym("image_size", 2), ca.SX.sym("camera_plane"), ca.SX.sym("noise", 2, n)
+    std = ca.SX.sym("noise_std")
     intrinsics = tuple(intr[i] for i in range(5))
     cMo = pose_inverse(wMc) @ wMo
     points = cMo[:3, :3] @ target + ca.repmat(cMo[:3, 3], 1, n)
@@ -50,15 +52,15 @@ def sensor_function(n: int) -> ca.Function:
     def border(u: ca.SX, v: ca.SX) -> ca.SX:
         return ca.fmin(ca.fmin(u, size[0] - u), ca.fmin(v, size[1] - v))
 
-    measured = ca.vertcat(u, v) + noise
+    measured = ca.vertcat(u, v) + noise * std
     true_border, measured_border = border(u, v), border(measured[0, :], measured[1, :])
     summary = ca.vertcat(ca.mmin(true_border), ca.mmin(points[2, :]), ca.mmax(points[2, :]), ca.sum1(ca.vec(cMo)),
                          ca.mmin(measured_border))
     return ca.Function(
-        f"camera_sensor_{n}", [wMc, wMo, target, intr, desired, size, plane, noise],
+        f"camera_sensor_{n}", [wMc, wMo, target, intr, desired, size, plane, noise, std],
         [cMo, points, ca.vertcat(u, v), ca.vertcat(x - xd, y - yd), ca.sqrt(ca.mmax(du * du + dv * dv)),
          true_border, points[2, :], measured, measured_border, summary],
-        ["wMc", "wMo", "target", "intrinsics", "desired_pixels", "image_size", "camera_plane", "noise"],
+        ["wMc", "wMo", "target", "intrinsics", "desired_pixels", "image_size", "camera_plane", "noise", "noise_std"],
         ["cMo", "points", "pixels", "error", "pixel_error", "border", "depths", "measured", "measured_border",
          "summary"])
 
@@ -100,6 +102,7 @@ class CameraSensor:
         f.set("desired_pixels", np.asarray(desired_pixels, float).T)
         f.input("image_size")[:] = (camera.width, camera.height)
         f.input("camera_plane")[0] = camera_plane
+        f.input("noise_std")[0] = pixel_std
         self._wMc, self._wMo = f.input_matrix("wMc"), f.input_matrix("wMo")
         self.cMo = f.output_matrix("cMo")
         self.points = f.output("points").reshape(n, 3)
@@ -125,9 +128,8 @@ class CameraSensor:
         """
         self._wMc[:] = wMc
         self._wMo[:] = wMo
-        if self.pixel_std > 0:  # one (N, 2) draw per step, scaled in place
+        if self.pixel_std > 0:  # one (N, 2) draw per step (scaled by the Function)
             self.rng.standard_normal(out=self._noise)
-            self._noise *= self.pixel_std
         self._f.evaluate()
         self.pixel_error = float(self._pixel_error[0])
         self.min_border, self.min_depth, self.max_depth, finite, min_measured = self._summary.tolist()
