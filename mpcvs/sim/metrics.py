@@ -151,6 +151,13 @@ def _float(value: Any, default: float) -> float:
         return default
 
 
+def _row_norms(rows: np.ndarray) -> np.ndarray:
+    """The Euclidean norm of each row of a float array: what ``np.linalg.norm(rows, axis=1)``
+    computes for real values, :math:`\\sqrt{\\sum_j r_{ij}^2}` by the same operations, without its
+    dispatch (a few times its cost on a run's arrays)."""
+    return np.sqrt(np.add.reduce(rows * rows, axis=1))
+
+
 def _border_distance(pixels: np.ndarray, width: float, height: float) -> np.ndarray:
     u, v = pixels[..., 0], pixels[..., 1]
     return np.minimum(np.minimum(u, width - u), np.minimum(v, height - v))
@@ -177,7 +184,7 @@ def joint_metrics(run: Run) -> dict[str, Any]:
     margin = np.minimum(q - lower, upper - q)
     return {
         "joint_limit_margin": float(max(0.0, margin.min())),
-        "joint_path_length": float(np.linalg.norm(np.diff(q, axis=0), axis=1).sum()),
+        "joint_path_length": float(_row_norms(np.diff(q, axis=0)).sum()),
         "peak_joint_speed": float(np.max(np.abs(applied) / speed, initial=0.0)),
         "peak_joint_acceleration": float(np.max(np.abs(changes) / accel, initial=0.0)),
         "joint_limit_steps": int(run.joint_limit_contact[: len(applied)].any(axis=1).sum()),
@@ -236,11 +243,11 @@ def compute_metrics(run: Run) -> Metrics:
         border_violation_px=float(max(0.0, -border.min())),
         margin_violation_px=float(max(0.0, margin - border.min())),
         min_depth=float(run.depths.min()),
-        path_length=float(np.linalg.norm(np.diff(positions, axis=0), axis=1).sum()),
+        path_length=float(_row_norms(np.diff(positions, axis=0)).sum()),
         max_axial_travel=float(np.abs(axial).max()),
         max_retreat=float(max(0.0, axial.max())),
-        peak_linear_speed=float(np.linalg.norm(applied[:, :3], axis=1).max(initial=0.0)),
-        peak_angular_speed=float(np.linalg.norm(applied[:, 3:], axis=1).max(initial=0.0)),
+        peak_linear_speed=float(_row_norms(applied[:, :3]).max(initial=0.0)),
+        peak_angular_speed=float(_row_norms(applied[:, 3:]).max(initial=0.0)),
         twist_bound_excess=twist_excess,
         twist_change_excess=change_excess,
         command_bound_excess=command_excess,
@@ -249,9 +256,9 @@ def compute_metrics(run: Run) -> Metrics:
         compute_p95_ms=float(np.percentile(compute, 95)) if len(compute) else 0.0,
         solve_median_ms=float(np.median(solve)) if len(solve) else 0.0,
         steps=len(applied),
-        non_ok_steps=int(np.sum(run.status[: len(applied)] != "ok")),
-        fallback_steps=int(np.sum(run.fallback[: len(applied)] != "")),
-        saturated_steps=int(np.sum(run.saturated[: len(applied)])),
+        non_ok_steps=int(np.count_nonzero(run.status[: len(applied)] != "ok")),
+        fallback_steps=int(np.count_nonzero(run.fallback[: len(applied)] != "")),
+        saturated_steps=int(np.count_nonzero(run.saturated[: len(applied)])),
         stalled_since=None if meta.get("stalled_since") is None else float(meta["stalled_since"]),
         **joint_metrics(run),
     )
