@@ -12,8 +12,9 @@ checking the samples, starting the workers and writing the results file.
 It then prints the per-sample time outside the simulated steps (issue 19 target: < 1 ms), in this
 process: the median over ``--overhead`` samples of drawing the sample, building its scenario,
 ``simulate`` cut to one control period (its set-up, one step, its metrics) and the results row,
-beside the median of a whole run of the same samples and its steps; wall-clock and this process's
-CPU time (which the other processes of a loaded machine move less).
+beside the median of a whole run of the same samples and its steps, and the CPU time of a simulated
+step (a whole run less the same sample's one-step run, per further row); wall-clock and this
+process's CPU time (which the other processes of a loaded machine move less).
 """
 
 from __future__ import annotations
@@ -59,10 +60,13 @@ def per_sample_overhead(sweep: Sweep, count: int) -> None:
     def median_ms(rows: list[tuple[float, float, int]], column: int) -> float:
         return statistics.median(r[column] for r in rows) * 1e3
 
+    # each simulated step beyond the first: a whole run less the same sample's one-step run, per row
+    per_step = statistics.median((w[1] - o[1]) / (w[2] - o[2]) for w, o in zip(whole, outside) if w[2] > o[2])
     print(f"{sweep.controllers[0]}: per-sample time outside the simulated steps (one step included) "
           f"median {median_ms(outside, 0):.2f} ms wall, {median_ms(outside, 1):.2f} ms CPU; a whole run median "
           f"{median_ms(whole, 0):.2f} ms wall, {median_ms(whole, 1):.2f} ms CPU "
-          f"({statistics.median(n for _, _, n in whole):.0f} rows); load average {os.getloadavg()[0]:.2f}", flush=True)
+          f"({statistics.median(n for _, _, n in whole):.0f} rows), {per_step * 1e6:.1f} us CPU per further step; "
+          f"load average {os.getloadavg()[0]:.2f}", flush=True)
 
 
 def main() -> None:
