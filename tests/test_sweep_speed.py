@@ -97,3 +97,18 @@ def test_the_finite_test_of_a_command() -> None:
             values[at] = bad
             assert not finite(values)
     assert not finite(np.array([np.inf, -np.inf]))
+
+
+def test_the_step_time_percentiles_are_numpys() -> None:
+    """The metrics' one-sort percentiles: the median exactly np.median's, the 95th np.percentile's
+    (to rounding), on samples of every small size."""
+    from mpcvs.sim.metrics import _percentile
+
+    rng = np.random.default_rng(5)
+    assert _percentile(np.zeros(0), 50.0) == 0.0 and _percentile(np.zeros(0), 95.0) == 0.0
+    assert np.isnan(_percentile(np.sort([1.0, np.nan, 2.0]), 50.0)) and np.isnan(_percentile(np.array([np.nan]), 95.0))
+    for n in [*range(1, 30), 281]:
+        values = rng.exponential(size=n) * rng.uniform(0.01, 10.0)
+        ordered = np.sort(values)
+        assert _percentile(ordered, 50.0) == float(np.median(values))
+        np.testing.assert_allclose(_percentile(ordered, 95.0), np.percentile(values, 95), rtol=1e-13)

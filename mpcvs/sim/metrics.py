@@ -151,6 +151,27 @@ def _float(value: Any, default: float) -> float:
         return default
 
 
+def _percentile(ordered: np.ndarray, q: float) -> float:
+    """The ``q``-th percentile of the sorted values ``ordered`` (0 for none), NumPy's default
+    (``"linear"``, Hyndman & Fan's type 7): with :math:`h = (n - 1)\\,q/100`,
+    :math:`x_{\\lfloor h\\rfloor} + (h - \\lfloor h\\rfloor)(x_{\\lfloor h\\rfloor + 1} - x_{\\lfloor h\\rfloor})`; the
+    median is the middle value or the mean of the two middle values, as ``np.median`` gives it.
+    One sort for the three step-time numbers instead of a quantile selection each."""
+    n = len(ordered)
+    if n == 0:
+        return 0.0
+    if math.isnan(ordered[-1]):  # sorted last: NaN, as NumPy's percentiles of data with a NaN
+        return math.nan
+    if q == 50.0:
+        middle = n // 2
+        return float(ordered[middle]) if n % 2 else (float(ordered[middle - 1]) + float(ordered[middle])) / 2.0
+    h = (n - 1) * q / 100.0
+    low = min(int(math.floor(h)), n - 1)
+    high = min(low + 1, n - 1)
+    a, b = float(ordered[low]), float(ordered[high])
+    return a + (h - low) * (b - a)
+
+
 def _row_norms(rows: np.ndarray) -> np.ndarray:
     """The Euclidean norm of each row of a float array: what ``np.linalg.norm(rows, axis=1)``
     computes for real values, :math:`\\sqrt{\\sum_j r_{ij}^2}` by the same operations, without its
@@ -233,6 +254,7 @@ def compute_metrics(run: Run) -> Metrics:
     converged = run.outcome == "converged"
     compute = run.compute_time[: len(applied)] * 1e3
     solve = run.solve_time[: len(applied)] * 1e3
+    compute_sorted = np.sort(compute)
     return Metrics(
         controller=run.name,
         scenario=str(meta.get("scenario", "")),
@@ -252,9 +274,9 @@ def compute_metrics(run: Run) -> Metrics:
         twist_change_excess=change_excess,
         command_bound_excess=command_excess,
         workspace_excess=workspace_excess,
-        compute_median_ms=float(np.median(compute)) if len(compute) else 0.0,
-        compute_p95_ms=float(np.percentile(compute, 95)) if len(compute) else 0.0,
-        solve_median_ms=float(np.median(solve)) if len(solve) else 0.0,
+        compute_median_ms=_percentile(compute_sorted, 50.0),
+        compute_p95_ms=_percentile(compute_sorted, 95.0),
+        solve_median_ms=_percentile(np.sort(solve), 50.0),
         steps=len(applied),
         non_ok_steps=int(np.count_nonzero(run.status[: len(applied)] != "ok")),
         fallback_steps=int(np.count_nonzero(run.fallback[: len(applied)] != "")),
