@@ -227,5 +227,15 @@ def finite(values: np.ndarray) -> bool:
     A sum of floats is finite only when every term is (a NaN or an infinity propagates), so a
     finite Python sum of the entries decides at once -- several times cheaper than a NumPy
     reduction on a vector of a few entries; a sum that overflowed is checked entry by entry.
+
+    Parameters
+    ----------
+    values : numpy.ndarray
+        A 1-D float array (a command's control).
+
+    Returns
+    -------
+    bool
+        True when no entry is NaN or infinite.
     """
     return math.isfinite(sum(values.tolist())) or bool(np.isfinite(values).all())
