@@ -537,7 +537,8 @@ class Scenario:
                          desired_depths=desired_points[:, 2] * factors,
                          cdMo=self.desired_pose.copy(), target_points=self.target_points.copy(),
                          dt=self.simulation.dt, control=self._control_space(),
-                         features=self._derived("task", (self.features,), lambda: Task(self.features)), constraints=self.constraints, rig=self.rig,
+                         features=self._derived("task", (self.features,), lambda: Task(self.features)),
+                         constraints=self.constraints, rig=self.rig,
                          latency=self.sensor.timing.latency_frames * self.sensor.timing.period(self.simulation.dt))
 
     def _control_space(self) -> ControlSpace:
