@@ -178,6 +178,12 @@ def known_rank_solve(l_hat: ca.SX, combine: np.ndarray, e: ca.SX) -> tuple[ca.SX
     return direction, ca.if_else(mismatch, 0.0, ratio)
 
 
+def _same_structure(built: tuple[Any, ...], wanted: tuple[Any, ...]) -> bool:
+    """Whether a step built for ``built`` = (task, n, interaction, inversion, depth, backend)
+    serves ``wanted``: the same task object and equal settings."""
+    return len(built) == len(wanted) and built[0] is wanted[0] and built[1:] == wanted[1:]
+
+
 class ProportionalLaw(TwistLaw):
     """The proportional law on a feature task (module docstring).
 
@@ -228,6 +234,7 @@ class ProportionalLaw(TwistLaw):
         self.backend = backend
         self.name = name or f"law-{interaction}"
         self._function = None
+        self._structure: tuple[Any, ...] = ()
         self._through: Controller | None = None
         self._needs_e0 = False
 
@@ -273,8 +280,13 @@ class ProportionalLaw(TwistLaw):
         k = features.dimension(task.n_points)
         require(self.inversion != "inverse" or k == 6, "inversion", self.inversion,
                 f"'inverse' needs a square L (6 rows), the task has {k}")
-        f = self._function = compiled(law_step_function, features, task.n_points, self.interaction,
-                                      self.inversion, self.depth, backend=self.backend)
+        structure = (features, task.n_points, self.interaction, self.inversion, self.depth, self.backend)
+        if self._function is None or not _same_structure(self._structure, structure):
+            # the step of this structure; a reset on the same task object (the samples of a sweep
+            # share theirs) keeps its function and rewrites every input below
+            self._function = compiled(law_step_function, *structure[:5], backend=self.backend)
+            self._structure = structure
+        f = self._function
         f.input("gain")[:] = self.options.gain_vector
         f.input("bound")[:] = self.options.bound
         f.input("e0")[:] = 0.0
@@ -283,6 +295,7 @@ class ProportionalLaw(TwistLaw):
         f.set("cdMo", task.cdMo)
         f.input("intrinsics")[:] = task.camera.intrinsics
         self._pixels, self._depths, self._cMo = f.input("pixels"), f.input("depths"), f.input_matrix("cMo")
+        self._pixel_rows = self._pixels.reshape(-1, 2)  # (N, 2) view: the pixels' row-major layout
         self._decay, self._e0 = f.input("decay"), f.input("e0")
         self._twist, self._error, self._check = f.output("twist"), f.output("error"), f.output("check")
         self._interaction = f.output_matrix("interaction")
@@ -313,7 +326,7 @@ class ProportionalLaw(TwistLaw):
         f = self._function
         if f is None:
             raise RuntimeError(f"{self.name}: call reset(task) before step()")
-        self._pixels[:] = observation.pixels.reshape(-1)
+        self._pixel_rows[:] = observation.pixels
         self._depths[:] = observation.depths
         if self._check_pose:
             self._cMo[:] = observation.cMo
@@ -328,7 +341,7 @@ class ProportionalLaw(TwistLaw):
         f.evaluate()
 
     def twist_step(self, observation: Observation) -> Command:
-        if lost_points(observation).any():
+        if not all(np.asarray(observation.visible, bool).tolist()):  # a lost point (lost_points), without a reduction
             return self._visible_rows_command(observation)
         self._evaluate(observation)
         min_depth, ratio, finite = self._check.tolist()

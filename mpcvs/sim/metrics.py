@@ -151,6 +151,34 @@ def _float(value: Any, default: float) -> float:
         return default
 
 
+def _percentile(ordered: np.ndarray, q: float) -> float:
+    """The ``q``-th percentile of the sorted values ``ordered`` (0 for none), NumPy's default
+    (``"linear"``, Hyndman & Fan's type 7): with :math:`h = (n - 1)\\,q/100`,
+    :math:`x_{\\lfloor h\\rfloor} + (h - \\lfloor h\\rfloor)(x_{\\lfloor h\\rfloor + 1} - x_{\\lfloor h\\rfloor})`; the
+    median is the middle value or the mean of the two middle values, as ``np.median`` gives it.
+    One sort for the three step-time numbers instead of a quantile selection each."""
+    n = len(ordered)
+    if n == 0:
+        return 0.0
+    if math.isnan(ordered[-1]):  # sorted last: NaN, as NumPy's percentiles of data with a NaN
+        return math.nan
+    if q == 50.0:
+        middle = n // 2
+        return float(ordered[middle]) if n % 2 else (float(ordered[middle - 1]) + float(ordered[middle])) / 2.0
+    h = (n - 1) * q / 100.0
+    low = min(int(math.floor(h)), n - 1)
+    high = min(low + 1, n - 1)
+    a, b = float(ordered[low]), float(ordered[high])
+    return a + (h - low) * (b - a)
+
+
+def _row_norms(rows: np.ndarray) -> np.ndarray:
+    """The Euclidean norm of each row of a float array: what ``np.linalg.norm(rows, axis=1)``
+    computes for real values, :math:`\\sqrt{\\sum_j r_{ij}^2}` by the same operations, without its
+    dispatch (a few times its cost on a run's arrays)."""
+    return np.sqrt(np.add.reduce(rows * rows, axis=1))
+
+
 def _border_distance(pixels: np.ndarray, width: float, height: float) -> np.ndarray:
     u, v = pixels[..., 0], pixels[..., 1]
     return np.minimum(np.minimum(u, width - u), np.minimum(v, height - v))
@@ -177,7 +205,7 @@ def joint_metrics(run: Run) -> dict[str, Any]:
     margin = np.minimum(q - lower, upper - q)
     return {
         "joint_limit_margin": float(max(0.0, margin.min())),
-        "joint_path_length": float(np.linalg.norm(np.diff(q, axis=0), axis=1).sum()),
+        "joint_path_length": float(_row_norms(np.diff(q, axis=0)).sum()),
         "peak_joint_speed": float(np.max(np.abs(applied) / speed, initial=0.0)),
         "peak_joint_acceleration": float(np.max(np.abs(changes) / accel, initial=0.0)),
         "joint_limit_steps": int(run.joint_limit_contact[: len(applied)].any(axis=1).sum()),
@@ -226,6 +254,7 @@ def compute_metrics(run: Run) -> Metrics:
     converged = run.outcome == "converged"
     compute = run.compute_time[: len(applied)] * 1e3
     solve = run.solve_time[: len(applied)] * 1e3
+    compute_sorted = np.sort(compute)
     return Metrics(
         controller=run.name,
         scenario=str(meta.get("scenario", "")),
@@ -236,22 +265,22 @@ def compute_metrics(run: Run) -> Metrics:
         border_violation_px=float(max(0.0, -border.min())),
         margin_violation_px=float(max(0.0, margin - border.min())),
         min_depth=float(run.depths.min()),
-        path_length=float(np.linalg.norm(np.diff(positions, axis=0), axis=1).sum()),
+        path_length=float(_row_norms(np.diff(positions, axis=0)).sum()),
         max_axial_travel=float(np.abs(axial).max()),
         max_retreat=float(max(0.0, axial.max())),
-        peak_linear_speed=float(np.linalg.norm(applied[:, :3], axis=1).max(initial=0.0)),
-        peak_angular_speed=float(np.linalg.norm(applied[:, 3:], axis=1).max(initial=0.0)),
+        peak_linear_speed=float(_row_norms(applied[:, :3]).max(initial=0.0)),
+        peak_angular_speed=float(_row_norms(applied[:, 3:]).max(initial=0.0)),
         twist_bound_excess=twist_excess,
         twist_change_excess=change_excess,
         command_bound_excess=command_excess,
         workspace_excess=workspace_excess,
-        compute_median_ms=float(np.median(compute)) if len(compute) else 0.0,
-        compute_p95_ms=float(np.percentile(compute, 95)) if len(compute) else 0.0,
-        solve_median_ms=float(np.median(solve)) if len(solve) else 0.0,
+        compute_median_ms=_percentile(compute_sorted, 50.0),
+        compute_p95_ms=_percentile(compute_sorted, 95.0),
+        solve_median_ms=_percentile(np.sort(solve), 50.0),
         steps=len(applied),
-        non_ok_steps=int(np.sum(run.status[: len(applied)] != "ok")),
-        fallback_steps=int(np.sum(run.fallback[: len(applied)] != "")),
-        saturated_steps=int(np.sum(run.saturated[: len(applied)])),
+        non_ok_steps=int(np.count_nonzero(run.status[: len(applied)] != "ok")),
+        fallback_steps=int(np.count_nonzero(run.fallback[: len(applied)] != "")),
+        saturated_steps=int(np.count_nonzero(run.saturated[: len(applied)])),
         stalled_since=None if meta.get("stalled_since") is None else float(meta["stalled_since"]),
         **joint_metrics(run),
     )
