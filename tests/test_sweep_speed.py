@@ -68,6 +68,20 @@ def test_a_scenarios_memo_follows_its_fields() -> None:
     np.testing.assert_array_equal(restored.desired_pixels(), base.desired_pixels())
 
 
+def test_a_scenarios_arrays_are_read_only_copies() -> None:
+    """What the memo reads cannot change in place (a silently stale desired image otherwise): the
+    scenario's arrays are read-only copies, the caller's own arrays stay writable and unshared."""
+    base = load_scenario(PROBLEMS / "square-general.toml")
+    points, pose = base.target_points.copy(), base.initial_pose.copy()
+    scenario = base.with_changes(target_points=points, initial_pose=pose)
+    for name in ("target_points", "initial_pose", "desired_pose", "target_twist"):
+        with pytest.raises(ValueError, match="read-only"):
+            getattr(scenario, name)[0] = 0.0
+    assert scenario.target_points is not points and points.flags.writeable and pose.flags.writeable
+    points[0, 0] += 1.0  # the caller's array is not the scenario's
+    np.testing.assert_array_equal(scenario.target_points, base.target_points)
+
+
 def test_a_law_reset_on_the_same_task_keeps_its_step() -> None:
     """Runs of one controller on copies of a scenario (one task object) reuse its compiled step and
     record what a fresh controller records; another task builds its own."""

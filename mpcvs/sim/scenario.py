@@ -44,6 +44,14 @@ def _numbers(field_name: str, value: Any, source: str | None) -> np.ndarray:
         raise ScenarioError(field_name, value, "must be numbers (not strings or booleans)", source) from None
 
 
+def _frozen(array: np.ndarray) -> np.ndarray:
+    """A read-only copy: a scenario is a value, and what its fields give is memoized (``_derived``),
+    so its arrays cannot change in place (the caller's array stays writable)."""
+    out = np.array(array, dtype=float)
+    out.setflags(write=False)
+    return out
+
+
 def square_target(side: float) -> np.ndarray:
     """Four corners of a square of the given side, centred on the origin of the plane z = 0.
 
@@ -285,7 +293,7 @@ class Scenario:
         if points.ndim != 2 or points.shape[1] != 3 or points.shape[0] < 3 or not np.isfinite(points).all():
             raise ScenarioError("target.points", self.target_points, "must be a finite (N, 3) array with N >= 3",
                                 self.source)
-        object.__setattr__(self, "target_points", points)
+        object.__setattr__(self, "target_points", _frozen(points))
         if self.sensor.kind == "image":
             try:
                 target_texture(self.sensor, points)
@@ -297,7 +305,7 @@ class Scenario:
         twist = _numbers("target.twist", self.target_twist, self.source).reshape(-1)
         if twist.shape != (6,) or not np.isfinite(twist).all():
             raise ScenarioError("target.twist", self.target_twist, "must be 6 finite numbers", self.source)
-        object.__setattr__(self, "target_twist", twist)
+        object.__setattr__(self, "target_twist", _frozen(twist))
         try:
             object.__setattr__(self, "features", tuple(Task(self.features).features))
         except ConfigurationError as exc:
@@ -322,7 +330,7 @@ class Scenario:
                 i = int(np.argmin(border))
                 raise ScenarioError(label, value, f"target point {i} is outside the image "
                                     f"({-border[i]:.3g} px beyond the border)", self.source)
-            object.__setattr__(self, f"{label}_pose", m)
+            object.__setattr__(self, f"{label}_pose", _frozen(m))
         self.controller_camera(self.noise.streams())  # a calibration error that draws an impossible camera
         self._check_rig()
         margin = self.constraints.margin_px
@@ -397,7 +405,7 @@ class Scenario:
                 raise ScenarioError("rig.initial_state", x0.tolist(), f"outside the joint limits "
                                     f"({limits.lower.tolist()} .. {limits.upper.tolist()})", self.source)
         if self.initial_state is not None:
-            object.__setattr__(self, "initial_state", x0)
+            object.__setattr__(self, "initial_state", _frozen(x0))
         cMo = np.asarray(rig.camera_target(x0), dtype=float)
         if not np.allclose(cMo, self.initial_pose, atol=1e-6):
             raise ScenarioError("initial", self.initial_pose.tolist(), "is not the cMo the initial state gives "
