@@ -25,6 +25,7 @@ __all__ = [
     "vee",
     "rotation_from_thetau",
     "thetau_from_rotation",
+    "rotation_angle_between",
     "homogeneous",
     "pose_inverse",
     "so3_left_jacobian",
@@ -187,6 +188,25 @@ def thetau_from_rotation(rotation: Any) -> Any:
     sign = ops.where(ops.dot(u, w) < 0.0, -1.0, 1.0)
     near_pi_branch = sign * theta * u
     return ops.where(cos_t < 0.0, near_pi_branch, near_zero_branch)
+
+
+def rotation_angle_between(first: np.ndarray, second: np.ndarray) -> float:
+    r"""The angle of the rotation from ``first`` to ``second`` (rad, in :math:`[0, \pi]`).
+
+    :math:`\theta = \arccos((\operatorname{tr}(R_1^T R_2) - 1)/2)`, the argument clipped to [-1, 1]
+    against rounding.
+
+    Parameters
+    ----------
+    first, second : (3, 3) array
+        Rotation matrices.
+
+    Returns
+    -------
+    float
+        The angle (rad).
+    """
+    return float(np.arccos(np.clip((np.trace(first.T @ second) - 1) / 2, -1, 1)))
 
 
 def homogeneous(rotation: Any, translation: Any) -> Any:

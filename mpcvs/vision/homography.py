@@ -32,6 +32,7 @@ import numpy as np
 
 from ..camera import PinholeCamera
 from ..errors import GeometryError
+from ..geometry import rotation_angle_between
 
 __all__ = ["Candidate", "HomographyFit", "HomographyDecomposition", "estimate_homography",
            "decompose_homography", "depth_ratios", "homography_from_pixels"]
@@ -142,7 +143,7 @@ def _choose(candidates: list[Candidate], prior: np.ndarray,
     else:
         r_prev, n_prev = np.asarray(previous[0], float), np.asarray(previous[1], float)
         rule = "closest to the previous estimate (rotation angle + normal angle, rad)"
-        cost = [np.arccos(np.clip((np.trace(r_prev.T @ c.rotation) - 1) / 2, -1, 1))
+        cost = [rotation_angle_between(r_prev, c.rotation)
                 + angle(c.normal, n_prev / np.linalg.norm(n_prev)) if c.valid else np.inf
                 for c in candidates]
     best = int(np.argmin(cost))

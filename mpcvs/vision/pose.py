@@ -16,6 +16,7 @@ import numpy as np
 
 from ..camera import PinholeCamera
 from ..errors import GeometryError
+from ..geometry import rotation_angle_between
 
 __all__ = ["estimate_pose", "is_planar", "nearest_three_point_pose"]
 
@@ -156,8 +157,8 @@ def nearest_three_point_pose(target_points: np.ndarray, pixels: np.ndarray, came
             continue
         if ((obj @ rotation.T + translation)[:, 2] <= 0).any():
             continue
-        turn = np.arccos(np.clip((np.trace(previous[:3, :3].T @ rotation) - 1.0) / 2.0, -1.0, 1.0))
-        distance = float(turn + np.linalg.norm(translation - previous[:3, 3]) / scale)
+        distance = rotation_angle_between(previous[:3, :3], rotation) + \
+            float(np.linalg.norm(translation - previous[:3, 3])) / scale
         if best is None or distance < best[0]:
             cMo = np.eye(4)
             cMo[:3, :3], cMo[:3, 3] = rotation, translation
